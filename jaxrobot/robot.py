@@ -5,6 +5,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from ._geometry import box_t, circle_t, safe_inv
 from .worlds.types import World
 
 
@@ -20,7 +21,6 @@ class RobotParams:
     odom_noise_w: float = 0.0  # relative std of the odometry's angular increment
     odom_noise_drift: float = 0.0  # std of an additive heading drift, rad per metre travelled
     substeps: int = struct.field(pytree_node=False, default=2)  # collision sub-steps per control period
-    bisection: int = struct.field(pytree_node=False, default=6)  # halvings to find the contact point
 
 
 @struct.dataclass
@@ -50,54 +50,79 @@ def clearance(world: World, xy, ignore_targets: bool = False) -> jax.Array:
     at xy overlaps nothing exactly when clearance >= r.
     """
     xy = jnp.asarray(xy, jnp.float32)
-    x, y = xy[..., 0], xy[..., 1]
+    return _clearance(world, xy[..., 0], xy[..., 1], ignore_targets)
+
+
+def _clearance(world: World, x, y, ignore_targets: bool = False):
+    # Vectorised over primitives with a min-reduce: the reduction materialises each stage, so XLA
+    # does not fuse (and recompute) a whole chained stage into every use of its output, which made
+    # an unrolled form compile for minutes. Robot code touches few points, so (K,) arrays are cheap.
+    x = jnp.asarray(x)[..., None]
+    y = jnp.asarray(y)[..., None]
     wx, wy = world.extent
-    d = jnp.maximum(jnp.minimum(jnp.minimum(x, wx - x), jnp.minimum(y, wy - y)), 0.0)
+    d = jnp.maximum(jnp.minimum(jnp.minimum(x, wx - x), jnp.minimum(y, wy - y)), 0.0)[..., 0]
     b = world.boxes
-    for k in range(b.shape[0]):
-        ex = jnp.maximum(jnp.maximum(b[k, 0] - x, x - b[k, 2]), 0.0)
-        ey = jnp.maximum(jnp.maximum(b[k, 1] - y, y - b[k, 3]), 0.0)
-        dk = jnp.sqrt(ex * ex + ey * ey + 1e-20)
-        d = jnp.minimum(d, jnp.where(world.box_valid[k], dk, jnp.inf))
-    o = world.obj_xy
+    ex = jnp.maximum(jnp.maximum(b[:, 0] - x, x - b[:, 2]), 0.0)
+    ey = jnp.maximum(jnp.maximum(b[:, 1] - y, y - b[:, 3]), 0.0)
+    db = jnp.where(world.box_valid, jnp.sqrt(ex * ex + ey * ey + 1e-20), jnp.inf)
     valid = world.obj_valid & ~world.obj_target if ignore_targets else world.obj_valid
-    for k in range(o.shape[0]):
-        ddx, ddy = x - o[k, 0], y - o[k, 1]
-        dk = jnp.sqrt(ddx * ddx + ddy * ddy + 1e-20) - world.obj_radius[k]
-        d = jnp.minimum(d, jnp.where(valid[k], dk, jnp.inf))
-    return d
+    ddx, ddy = x - world.obj_xy[:, 0], y - world.obj_xy[:, 1]
+    do = jnp.where(valid, jnp.sqrt(ddx * ddx + ddy * ddy + 1e-20) - world.obj_radius, jnp.inf)
+    return jnp.minimum(d, jnp.minimum(jnp.min(db, -1, initial=jnp.inf), jnp.min(do, -1, initial=jnp.inf)))
 
 
-def _free(world, xy, r):
-    return clearance(world, xy) >= r
+def cast_disc(world: World, xy, direction, radius, max_dist) -> jax.Array:
+    """Exact distance (metres) a disc of `radius` at xy (2,) can travel along the unit `direction` (2,)
+    before touching a solid cell, the grid's edge or an object, capped at `max_dist` (metres).
+
+    Sweeping a disc is a ray cast of its centre against the primitives grown by the radius: each box
+    becomes two slabs and four corner circles, each object a circle of radius R + radius, and the grid
+    shrinks by the radius. A disc already touching a surface may slide along it or move away.
+    """
+    return _cast_disc(world, xy[0], xy[1], direction[0], direction[1], radius, max_dist)
 
 
-def _move(world: World, xy, delta, r, bisection: int):
-    """Largest collision-free part of the straight move xy -> xy + delta, then axis slides."""
-    ok_full = _free(world, xy + delta, r)
+def _cast_disc(world: World, ox, oy, dx, dy, r, max_dist):
+    # vectorised over primitives with a min-reduce (see _clearance); ox ... dy are scalars
+    ix, iy = safe_inv(dx), safe_inv(dy)
+    wx, wy = world.extent
+    t = jnp.minimum(jnp.maximum((r - ox) * ix, (wx - r - ox) * ix), jnp.maximum((r - oy) * iy, (wy - r - oy) * iy))
+    inside = (ox >= r) & (ox <= wx - r) & (oy >= r) & (oy <= wy - r)
+    t = jnp.minimum(jnp.where(inside, jnp.maximum(t, 0.0), 0.0), max_dist)
+    b = jnp.where(world.box_valid[:, None], world.boxes, 1e6)
+    x0, y0, x1, y1 = b[:, 0], b[:, 1], b[:, 2], b[:, 3]
+    tb = jnp.minimum(box_t(x0 - r, y0, x1 + r, y1, ox, oy, ix, iy, strict=True),
+                     box_t(x0, y0 - r, x1, y1 + r, ox, oy, ix, iy, strict=True))
+    cx = jnp.concatenate([x0, x1, x0, x1, world.obj_xy[:, 0]])
+    cy = jnp.concatenate([y0, y1, y1, y0, world.obj_xy[:, 1]])
+    cr = jnp.concatenate([jnp.full((4 * b.shape[0],), r, jnp.float32),
+                          jnp.where(world.obj_valid, world.obj_radius + r, 0.0)])
+    tc = circle_t(cx, cy, cr, ox, oy, dx, dy)
+    return jnp.minimum(t, jnp.minimum(jnp.min(tb, initial=jnp.inf), jnp.min(tc, initial=jnp.inf)))
 
-    def search(_):
-        lo, hi = jnp.float32(0.0), jnp.float32(1.0)
 
-        def body(_, lh):
-            lo, hi = lh
-            mid = 0.5 * (lo + hi)
-            ok = _free(world, xy + mid * delta, r)
-            return jnp.where(ok, mid, lo), jnp.where(ok, hi, mid)
+_BACKOFF = 1e-4  # metres kept between a blocked body and the surface it stopped at
 
-        lo, _ = jax.lax.fori_loop(0, bisection, body, (lo, hi))
-        p = xy + lo * delta
-        rest = (1.0 - lo) * delta
-        px = p + jnp.stack([rest[0], 0.0])
-        p = jnp.where(_free(world, px, r), px, p)
-        py = p + jnp.stack([0.0, rest[1]])
-        p = jnp.where(_free(world, py, r), py, p)
-        return p
 
-    new = jnp.where(ok_full, xy + delta, search(None))
-    # never end a step overlapping: stay put if even the start was not free (e.g. a bad start pose)
-    new = jnp.where(_free(world, new, r) | ~_free(world, xy, r), new, xy)
-    return new, ~ok_full
+def _move(world: World, x, y, mx, my, r):
+    """The body's move from (x, y) by (mx, my) metres: straight to contact (exact swept-disc cast),
+    then the rest of the motion slides along x, then y, where the disc stays free.
+    Returns (new x, new y, blocked)."""
+    dist = jnp.sqrt(mx * mx + my * my)
+    moving = dist > 0
+    safe = jnp.where(moving, dist, 1.0)
+    ux, uy = jnp.where(moving, mx / safe, 1.0), jnp.where(moving, my / safe, 0.0)
+    toi = _cast_disc(world, x, y, ux, uy, r, dist)
+    blocked = moving & (toi < dist)
+    s = jnp.where(blocked, jnp.maximum(toi - _BACKOFF, 0.0), dist)
+    px, py = x + s * ux, y + s * uy
+    rx = jnp.where(blocked, x + mx - px, 0.0)
+    ry = jnp.where(blocked, y + my - py, 0.0)
+    px = jnp.where(_clearance(world, px + rx, py) >= r, px + rx, px)
+    py = jnp.where(_clearance(world, px, py + ry) >= r, py + ry, py)
+    # never end a step overlapping (guards rounding): stay put unless the new place is free
+    ok = (_clearance(world, px, py) >= r) | (_clearance(world, x, y) < r)
+    return jnp.where(ok, px, x), jnp.where(ok, py, y), blocked
 
 
 def sanitize_action(action) -> jax.Array:
@@ -111,22 +136,22 @@ def step_robot(world: World, state: RobotState, action, params: RobotParams, key
 
     action: (2,) (linear, angular) command in [-1, 1] (clipped; non-finite components count as 0),
     scaled by max_speed (m/s) and max_turn (rad/s). The body (radius metres) never overlaps a solid
-    cell, the grid's edge or an object: a blocked move stops at contact and slides along the blocking
-    axis. `key` drives the odometry noise (needed only when a noise level is non-zero).
+    cell, the grid's edge or an object: a blocked move stops at contact (exact swept-disc cast) and
+    the rest of the motion slides along x and y. `key` drives the odometry noise (needed only when a noise level is non-zero).
     """
     a = sanitize_action(action)
     v = a[0] * params.max_speed
     w = a[1] * params.max_turn
     n = params.substeps
     h = params.dt / n
-    pose = state.pose
+    x, y, th = state.pose[0], state.pose[1], state.pose[2]
     collided = jnp.zeros((), bool)
     for _ in range(n):
-        th_mid = pose[2] + 0.5 * w * h
-        delta = v * h * jnp.stack([jnp.cos(th_mid), jnp.sin(th_mid)])
-        xy, hit = _move(world, pose[:2], delta, params.radius, params.bisection)
-        pose = jnp.concatenate([xy, wrap_angle(pose[2:3] + w * h)])
+        th_mid = th + 0.5 * w * h
+        x, y, hit = _move(world, x, y, v * h * jnp.cos(th_mid), v * h * jnp.sin(th_mid), params.radius)
+        th = wrap_angle(th + w * h)
         collided = collided | hit
+    pose = jnp.stack([x, y, th])
     disp = pose[:2] - state.pose[:2]
     dist = jnp.sqrt(jnp.sum(disp * disp) + 1e-20)
     dth = wrap_angle(pose[2] - state.pose[2])

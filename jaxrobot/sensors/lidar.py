@@ -2,7 +2,7 @@
 
 Every beam is intersected exactly (slab test per box, stable quadratic per cylinder, exit from the
 grid's bounds) with a running minimum over primitives. The primitives are unrolled into one fused
-elementwise expression (chunks of `_CHUNK` inside a `fori_loop` for large worlds), so no
+elementwise expression (chunks of `CHUNK` inside a `fori_loop` for large worlds), so no
 (batch, beams, primitives) array is ever materialised.
 """
 from __future__ import annotations
@@ -13,11 +13,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._geometry import box_t, circle_t, running_min, safe_inv
 from ..worlds.types import World
 
-_CHUNK = 32  # primitives unrolled per loop iteration
-_UNROLL_ALL = 96  # worlds with at most this many primitives are unrolled completely
-_EPS = 1e-9
 
 
 def slayo_angles() -> jax.Array:
@@ -39,64 +37,6 @@ def uniform_angles(n: int, fov: float = 2 * math.pi) -> jax.Array:
     if fov >= 2 * math.pi - 1e-9:
         return jnp.asarray(np.linspace(-np.pi, np.pi, n, endpoint=False), jnp.float32)
     return jnp.asarray(np.linspace(-fov / 2, fov / 2, n), jnp.float32)
-
-
-def _safe_inv(d):
-    d = jnp.where(jnp.abs(d) < _EPS, jnp.where(d < 0, -_EPS, _EPS), d)
-    return 1.0 / d
-
-
-def _box_t(b, ox, oy, ix, iy):
-    """Distance along the ray to closed box b = [x0, y0, x1, y1]; inf if missed; 0 if inside."""
-    tx1 = (b[0] - ox) * ix
-    tx2 = (b[2] - ox) * ix
-    ty1 = (b[1] - oy) * iy
-    ty2 = (b[3] - oy) * iy
-    tnear = jnp.maximum(jnp.minimum(tx1, tx2), jnp.minimum(ty1, ty2))
-    tfar = jnp.minimum(jnp.maximum(tx1, tx2), jnp.maximum(ty1, ty2))
-    hit = (tnear <= tfar) & (tfar >= 0)
-    return jnp.where(hit, jnp.maximum(tnear, 0.0), jnp.inf)
-
-
-def _cyl_t(c, r, ox, oy, dx, dy):
-    """Distance along the ray to the circle (c, r) from outside; inf if missed or origin inside."""
-    px = c[0] - ox
-    py = c[1] - oy
-    b = px * dx + py * dy  # distance along the ray to the closest approach
-    qx = px - b * dx
-    qy = py - b * dy
-    disc = r * r - (qx * qx + qy * qy)  # squared half-chord, stable form
-    c2 = px * px + py * py - r * r  # > 0: origin outside
-    hit = (disc >= 0) & (c2 > 0) & (b > 0) & (r > 0)
-    sd = jnp.sqrt(jnp.where(disc > 0, disc, 1.0))  # guarded so that gradients stay finite
-    den = jnp.where(hit, b + jnp.where(disc > 0, sd, 0.0), 1.0)
-    return jnp.where(hit, c2 / den, jnp.inf)  # c2 / (b + sqrt(disc)) = b - sqrt(disc), no cancellation
-
-
-def _running_min(fn, params, n: int, init):
-    """min(init, fn(params[0]), ..., fn(params[n-1])) with params a tuple of (n, ...) arrays.
-
-    Padding (for the chunked loop) repeats the last primitive, which leaves the minimum unchanged."""
-    if n == 0:
-        return init
-    if n <= _UNROLL_ALL:
-        t = init
-        for k in range(n):
-            t = jnp.minimum(t, fn(*(p[k] for p in params)))
-        return t
-    nchunk = -(-n // _CHUNK)
-    pad = nchunk * _CHUNK - n
-
-    params = tuple(jnp.concatenate([p, jnp.broadcast_to(p[-1:], (pad,) + p.shape[1:])]) if pad else p
-                   for p in params)
-
-    def body(i, t):
-        chunk = tuple(jax.lax.dynamic_slice_in_dim(p, i * _CHUNK, _CHUNK) for p in params)
-        for k in range(_CHUNK):
-            t = jnp.minimum(t, fn(*(p[k] for p in chunk)))
-        return t
-
-    return jax.lax.fori_loop(0, nchunk, body, init)
 
 
 def lidar(world: World, pose, angles, max_range, *, height=None, noise_std: float = 0.0,
@@ -124,8 +64,8 @@ def lidar(world: World, pose, angles, max_range, *, height=None, noise_std: floa
     a = pose[..., 2:3] + angles
     dx = jnp.cos(a)
     dy = jnp.sin(a)
-    ix = _safe_inv(dx)
-    iy = _safe_inv(dy)
+    ix = safe_inv(dx)
+    iy = safe_inv(dy)
     wx, wy = world.extent
     # exit from the grid rectangle; 0 when the origin is outside it (outside is solid)
     tb = jnp.minimum(jnp.maximum(-ox * ix, (wx - ox) * ix), jnp.maximum(-oy * iy, (wy - oy) * iy))
@@ -140,9 +80,9 @@ def lidar(world: World, pose, angles, max_range, *, height=None, noise_std: floa
         bmask = bmask & (world.box_height >= height) & (height >= 0)
         omask = omask & (world.obj_base <= height) & (world.obj_base + world.obj_height >= height)
     boxes = jnp.where(bmask[:, None], boxes, jnp.float32(1e6))  # masked boxes moved far away
-    t = _running_min(lambda b: _box_t(b, ox, oy, ix, iy), (boxes,), boxes.shape[0], t)
+    t = running_min(lambda b: box_t(b[0], b[1], b[2], b[3], ox, oy, ix, iy), (boxes,), boxes.shape[0], t)
     rad = jnp.where(omask, world.obj_radius, 0.0)  # radius 0 never hits
-    t = _running_min(lambda c, r: _cyl_t(c, r, ox, oy, dx, dy), (world.obj_xy, rad), rad.shape[0], t)
+    t = running_min(lambda c, r: circle_t(c[0], c[1], r, ox, oy, dx, dy), (world.obj_xy, rad), rad.shape[0], t)
 
     if noise_std or dropout:
         k1, k2 = jax.random.split(key)

@@ -1,0 +1,125 @@
+"""Command line: `jaxrobot render | world | envs`."""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from importlib import resources
+
+import yaml
+
+RENDER_KEYS = {"env", "steps", "seed", "out", "scale", "fps", "overrides"}
+
+
+def load_config(path: str | None, name: str) -> dict:
+    """A YAML config (default: the packaged `jaxrobot/configs/<name>.yaml`); errors name the file."""
+    if path is None:
+        text = resources.files("jaxrobot").joinpath("configs", f"{name}.yaml").read_text()
+        path = f"<packaged {name}.yaml>"
+    else:
+        if not os.path.exists(path):
+            raise SystemExit(f"error: config file not found: {path}")
+        with open(path) as f:
+            text = f.read()
+    try:
+        cfg = yaml.safe_load(text) or {}
+    except yaml.YAMLError as e:
+        raise SystemExit(f"error: config {path} is not valid YAML: {e}")
+    if not isinstance(cfg, dict):
+        raise SystemExit(f"error: config {path} must be a mapping of keys to values")
+    return cfg
+
+
+def _parse_set(items: list[str]) -> dict:
+    out = {}
+    for it in items:
+        if "=" not in it:
+            raise SystemExit(f"error: --set expects key=value, got {it!r}")
+        k, v = it.split("=", 1)
+        out[k] = yaml.safe_load(v)
+    return out
+
+
+def cmd_render(args) -> int:
+    import jax
+
+    import jaxrobot as jr
+
+    cfg = load_config(args.config, "render")
+    bad = sorted(set(cfg) - RENDER_KEYS)
+    if bad:
+        raise SystemExit(f"error: unknown key(s) {bad} in render config; known: {sorted(RENDER_KEYS)}")
+    for k in ("env", "steps", "seed", "out"):
+        v = getattr(args, k)
+        if v is not None:
+            cfg[k] = v
+    overrides = {**(cfg.get("overrides") or {}), **_parse_set(args.set)}
+    try:
+        env = jr.make(cfg.get("env", "TMazeSearch"), **overrides)
+    except (KeyError, ValueError) as e:
+        raise SystemExit(f"error: {e.args[0] if e.args else e}")
+    steps = int(cfg.get("steps", 200))
+    frames, summary = jr.viz.episode_frames(env, jax.random.PRNGKey(int(cfg.get("seed", 0))), steps,
+                                            scale=float(cfg.get("scale", 60)))
+    out = cfg.get("out", "out/episode.gif")
+    jr.viz.save_video(frames, out, fps=float(cfg.get("fps", 10)))
+    png = os.path.splitext(out)[0] + ".png"
+    jr.viz.save_png(frames[-1], png)
+    print(f"{cfg.get('env', 'TMazeSearch')}: {summary['steps']} steps, return {summary['return']:.3f}, "
+          f"success {summary['success']:.0f}, collisions {summary['collisions']:.0f}")
+    print(f"wrote {out} ({len(frames)} frames) and {png}")
+    return 0
+
+
+def cmd_world(args) -> int:
+    import jaxrobot as jr
+
+    try:
+        gen = jr.worlds.make_generator(args.name, **_parse_set(args.set))
+    except (KeyError, ValueError) as e:
+        raise SystemExit(f"error: {e.args[0] if e.args else e}")
+    world, starts = gen.make(args.seed)
+    img = jr.viz.draw_robots(jr.viz.draw_world(world, args.scale), world, starts[:1], gen.robot_radius,
+                             scale=args.scale)
+    out = args.out or f"out/{args.name}_{args.seed}.png"
+    jr.viz.save_png(img, out)
+    print(f"{args.name} seed {args.seed}: {world.shape[0]}x{world.shape[1]} cells, "
+          f"{int(world.box_valid.sum())} boxes, {int(world.obj_valid.sum())} objects; wrote {out}")
+    return 0
+
+
+def cmd_envs(args) -> int:
+    import jaxrobot as jr
+
+    for n in jr.registered():
+        print(n)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the `jaxrobot` console script."""
+    p = argparse.ArgumentParser(prog="jaxrobot", description="jaxrobot: batched robot search simulator")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("render", help="render a random-policy episode as GIF/MP4 + PNG")
+    r.add_argument("--config", help="YAML config (default: the packaged render.yaml)")
+    r.add_argument("--env")
+    r.add_argument("--steps", type=int)
+    r.add_argument("--seed", type=int)
+    r.add_argument("--out", help="output .gif or .mp4")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="env config override")
+    r.set_defaults(fn=cmd_render)
+    w = sub.add_parser("world", help="draw one world of a generator as PNG")
+    w.add_argument("name", help="t_maze | office | apartment | rooms")
+    w.add_argument("--seed", type=int, default=0)
+    w.add_argument("--scale", type=float, default=40.0)
+    w.add_argument("--out")
+    w.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="generator option")
+    w.set_defaults(fn=cmd_world)
+    e = sub.add_parser("envs", help="list registered environments")
+    e.set_defaults(fn=cmd_envs)
+    args = p.parse_args(argv)
+    return args.fn(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

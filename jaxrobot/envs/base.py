@@ -1,0 +1,52 @@
+"""Brax-compatible base class of jaxrobot environments, and config handling."""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from brax.envs.base import Env as BraxEnv
+from brax.envs.base import State
+
+__all__ = ["JaxRobotEnv", "State", "raw_key", "apply_overrides"]
+
+
+def raw_key(key) -> jax.Array:
+    """A PRNG key as a raw uint32 array (typed keys are unwrapped), so state dtypes never change."""
+    key = jnp.asarray(key) if not isinstance(key, jax.Array) else key
+    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+        return jax.random.key_data(key)
+    if key.dtype != jnp.uint32:
+        raise TypeError(f"expected a PRNG key (jax.random.key or PRNGKey), got dtype {key.dtype}")
+    return key
+
+
+def apply_overrides(config, overrides: dict[str, Any], where: str):
+    """`dataclasses.replace(config, **overrides)` with an error naming any unknown key."""
+    fields = {f.name: f for f in dataclasses.fields(config)}
+    bad = sorted(set(overrides) - set(fields))
+    if bad:
+        raise KeyError(f"unknown config key(s) {bad} for {where}; known keys: {sorted(fields)}")
+    return dataclasses.replace(config, **overrides)
+
+
+class JaxRobotEnv(BraxEnv):
+    """A jaxrobot environment: Brax's `Env` interface (`reset(key) -> State`, `step(state, action)`).
+
+    All per-episode state lives in `state.pipeline_state`; `state.info` holds only our own keys
+    (``t``: steps since reset, int32); `state.metrics` holds float32 scalars. `reset` and `step`
+    return States of identical structure, shapes and dtypes.
+    """
+
+    def __init__(self, config):
+        self.config = config
+
+    @property
+    def backend(self) -> str:
+        return "jaxrobot"
+
+    @property
+    def dt(self) -> float:
+        """Control period in seconds."""
+        return float(self.config.dt)

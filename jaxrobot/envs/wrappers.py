@@ -1,0 +1,87 @@
+"""Our wrappers: episode length, auto-reset to a *fresh* random world and start, and vmap.
+
+They keep Brax's interface (each is a `brax.envs.base.Wrapper`) but write only our own `info`
+keys (`truncated`), never Brax's (`steps`, `truncation`, `first_*`, `episode_*`), so Brax's own
+training wrappers can still be stacked on top.
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from brax.envs.base import Env, State, Wrapper
+
+from .base import raw_key
+
+_RESET_SALT = 0x5EED
+
+
+class EpisodeWrapper(Wrapper):
+    """Ends an episode after `episode_length` steps (info['truncated'] = 1 when cut by time).
+
+    Unbatched (apply before `VmapWrapper`). Uses the env's own step counter `info['t']`.
+    """
+
+    def __init__(self, env: Env, episode_length: int):
+        super().__init__(env)
+        if episode_length < 1:
+            raise ValueError(f"episode_length must be >= 1, got {episode_length}")
+        self.episode_length = int(episode_length)
+
+    def reset(self, rng) -> State:
+        s = self.env.reset(rng)
+        s.info["truncated"] = jnp.zeros((), jnp.float32)
+        return s
+
+    def step(self, state: State, action) -> State:
+        s = self.env.step(state, action)
+        out_of_time = s.info["t"] >= self.episode_length
+        s.info["truncated"] = (out_of_time & (s.done == 0)).astype(jnp.float32)
+        return s.replace(done=jnp.maximum(s.done, out_of_time.astype(s.done.dtype)))
+
+
+class AutoResetWrapper(Wrapper):
+    """When a step ends an episode, replaces the state by `reset` with a fresh key: a new random
+    world from the bank and a new start (not a cached first state). The returned `reward`, `done`
+    and `metrics` are those of the finishing step; `obs` and `pipeline_state` are the new episode's.
+    Unbatched (apply before `VmapWrapper`). The env's pipeline_state must have a `key` field.
+    """
+
+    def step(self, state: State, action) -> State:
+        s = self.env.step(state, action)
+        new_key = jax.random.fold_in(raw_key(s.pipeline_state.key), _RESET_SALT)
+        r = self.env.reset(new_key)
+        done = s.done > 0
+
+        def pick(a, b):
+            return jnp.where(done, a, b)
+
+        info = dict(s.info)
+        for k in r.info:
+            if k not in ("truncated",):
+                info[k] = pick(r.info[k], s.info[k])
+        return s.replace(pipeline_state=jax.tree_util.tree_map(pick, r.pipeline_state, s.pipeline_state),
+                         obs=jax.tree_util.tree_map(pick, r.obs, s.obs), info=info)
+
+
+class VmapWrapper(Wrapper):
+    """Batches an env: `reset(keys)` with keys (B, 2) or a (B,) typed key array, or `reset(key)`
+    with `batch_size` set; `step(states, actions (B, action_size))`."""
+
+    def __init__(self, env: Env, batch_size: int | None = None):
+        super().__init__(env)
+        self.batch_size = batch_size
+
+    def reset(self, rng) -> State:
+        if self.batch_size is not None:
+            rng = jax.random.split(rng, self.batch_size)
+        return jax.vmap(self.env.reset)(rng)
+
+    def step(self, state: State, action) -> State:
+        return jax.vmap(self.env.step)(state, action)
+
+
+def wrap(env: Env, episode_length: int | None = None, batch_size: int | None = None) -> Env:
+    """Episode length (default: the env config's `episode_length`), fresh auto-reset, then vmap."""
+    if episode_length is None:
+        episode_length = env.config.episode_length
+    return VmapWrapper(AutoResetWrapper(EpisodeWrapper(env, episode_length)), batch_size=batch_size)
