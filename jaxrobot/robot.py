@@ -152,19 +152,27 @@ def step_robot(world: World, state: RobotState, action, params: RobotParams, key
         th = wrap_angle(th + w * h)
         collided = collided | hit
     pose = jnp.stack([x, y, th])
+    # achieved increment in the robot frame at the mid heading: forward, lateral (slides), turn
     disp = pose[:2] - state.pose[:2]
     dist = jnp.sqrt(jnp.sum(disp * disp) + 1e-20)
     dth = wrap_angle(pose[2] - state.pose[2])
-    fwd = disp[0] * jnp.cos(state.pose[2] + 0.5 * dth) + disp[1] * jnp.sin(state.pose[2] + 0.5 * dth)
+    c, sn = jnp.cos(state.pose[2] + 0.5 * dth), jnp.sin(state.pose[2] + 0.5 * dth)
+    fwd = disp[0] * c + disp[1] * sn
+    lat = -disp[0] * sn + disp[1] * c
     velocity = jnp.stack([fwd / params.dt, dth / params.dt])
 
-    # odometry: the achieved increment in the robot frame, corrupted multiplicatively
-    ds, dphi = fwd, dth
+    # odometry integrates that increment, corrupted multiplicatively (exact when the noise is 0)
+    noisy = [params.odom_noise_v, params.odom_noise_w, params.odom_noise_drift]
+    if key is None and all(isinstance(v, (int, float)) for v in noisy) and any(v > 0 for v in noisy):
+        raise ValueError("step_robot: odometry noise is set but no `key` was given")
+    ds, dl, dphi = fwd, lat, dth
     if key is not None:
         e = jax.random.normal(key, (3,))
         ds = ds * (1.0 + params.odom_noise_v * e[0])
+        dl = dl * (1.0 + params.odom_noise_v * e[0])
         dphi = dphi * (1.0 + params.odom_noise_w * e[1]) + params.odom_noise_drift * dist * e[2]
     o = state.odom_pose
     th_m = o[2] + 0.5 * dphi
-    odom = jnp.stack([o[0] + ds * jnp.cos(th_m), o[1] + ds * jnp.sin(th_m), wrap_angle(o[2] + dphi)])
+    cm, sm = jnp.cos(th_m), jnp.sin(th_m)
+    odom = jnp.stack([o[0] + ds * cm - dl * sm, o[1] + ds * sm + dl * cm, wrap_angle(o[2] + dphi)])
     return RobotState(pose=pose, velocity=velocity, odom_pose=odom, collided=collided)

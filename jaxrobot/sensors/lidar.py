@@ -16,6 +16,8 @@ import numpy as np
 from .._geometry import box_t, circle_t, running_min, safe_inv
 from ..worlds.types import World
 
+_GROW = 1e-5  # metres: boxes are cast 10 um larger than the cells (well inside the 1e-3 m accuracy)
+
 
 
 def slayo_angles() -> jax.Array:
@@ -53,7 +55,7 @@ def lidar(world: World, pose, angles, max_range, *, height=None, noise_std: floa
     noise_std: Gaussian range noise (metres); dropout: probability that a beam returns `max_range`;
     both need `key` (a PRNGKey array or typed key) and are off by default. Differentiable in `pose`.
     """
-    if isinstance(max_range, (int, float)) and not max_range > 0:
+    if not isinstance(max_range, jax.core.Tracer) and np.ndim(max_range) == 0 and not float(max_range) > 0:
         raise ValueError(f"max_range must be > 0 metres, got {max_range}")
     if (noise_std or dropout) and key is None:
         raise ValueError("lidar noise or dropout needs a `key`")
@@ -79,7 +81,9 @@ def lidar(world: World, pose, angles, max_range, *, height=None, noise_std: floa
     if height is not None:
         bmask = bmask & (world.box_height >= height) & (height >= 0)
         omask = omask & (world.obj_base <= height) & (world.obj_base + world.obj_height >= height)
-    boxes = jnp.where(bmask[:, None], boxes, jnp.float32(1e6))  # masked boxes moved far away
+    # masked boxes are moved far away; the others grow by _GROW so that a beam exactly parallel to and
+    # on a cell's edge still hits the closed cell (an exact 0 direction component meets the edge)
+    boxes = jnp.where(bmask[:, None], boxes + jnp.array([-_GROW, -_GROW, _GROW, _GROW]), jnp.float32(1e6))
     t = running_min(lambda b: box_t(b[0], b[1], b[2], b[3], ox, oy, ix, iy), (boxes,), boxes.shape[0], t)
     rad = jnp.where(omask, world.obj_radius, 0.0)  # radius 0 never hits
     t = running_min(lambda c, r: circle_t(c[0], c[1], r, ox, oy, dx, dy), (world.obj_xy, rad), rad.shape[0], t)
@@ -87,7 +91,8 @@ def lidar(world: World, pose, angles, max_range, *, height=None, noise_std: floa
     if noise_std or dropout:
         k1, k2 = jax.random.split(key)
         if noise_std:
-            t = jnp.clip(t + noise_std * jax.random.normal(k1, t.shape, t.dtype), 0.0, max_range)
+            noisy = jnp.clip(t + noise_std * jax.random.normal(k1, t.shape, t.dtype), 0.0, max_range)
+            t = jnp.where(t > 0, noisy, t)  # a pose inside a solid cell keeps reading 0
         if dropout:
             t = jnp.where(jax.random.bernoulli(k2, dropout, t.shape), jnp.asarray(max_range, t.dtype), t)
     return t
