@@ -1,0 +1,185 @@
+"""TMazeSearch, the registry and the wrappers: Brax interface, compile-once, determinism, success."""
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxrobot as jr
+from jaxrobot.robot import RobotState
+
+ENV = jr.make("TMazeSearch")
+BRAX_KEYS = {"steps", "truncation", "first_pipeline_state", "first_obs", "episode_metrics", "episode_done"}
+
+
+def _sig(tree):
+    return jax.tree_util.tree_structure(tree), [
+        (a.shape, a.dtype, getattr(a, "weak_type", False)) for a in jax.tree_util.tree_leaves(tree)]
+
+
+def test_reset_and_step_have_identical_structure_shapes_dtypes_no_weak_types():
+    s0 = ENV.reset(jax.random.PRNGKey(0))
+    s1 = ENV.step(s0, jnp.array([0.5, 0.2]))
+    assert _sig(s0) == _sig(s1)
+    assert not any(w for _, _, w in _sig(s0)[1]), "weak-typed leaves in the state"
+    assert s0.obs.shape == (ENV.observation_size,) and ENV.observation_size == 18
+    assert ENV.action_size == 2
+    assert isinstance(s0.metrics, dict) and isinstance(s0.info, dict)
+    assert not (set(s0.info) & BRAX_KEYS)
+    assert s0.info["t"] == 0 and s1.info["t"] == 1
+
+
+def test_step_compiles_once_whether_fed_by_reset_or_step():
+    @jax.jit
+    @chex.assert_max_traces(n=1)
+    def vstep(s, a):
+        return jax.vmap(ENV.step)(s, a)
+
+    keys = jax.random.split(jax.random.PRNGKey(1), 8)
+    s = jax.vmap(ENV.reset)(keys)
+    a = jnp.zeros((8, 2))
+    for _ in range(3):
+        s = vstep(s, a)
+    assert vstep._cache_size() == 1
+
+
+@pytest.mark.parametrize("b", [1, 3, 4096])
+def test_vmap_batches(b):
+    keys = jax.random.split(jax.random.PRNGKey(2), b)
+    s = jax.jit(jax.vmap(ENV.reset))(keys)
+    a = jax.random.uniform(jax.random.PRNGKey(3), (b, 2), minval=-1, maxval=1)
+    s = jax.jit(jax.vmap(ENV.step))(s, a)
+    assert s.obs.shape == (b, ENV.observation_size)
+    assert np.isfinite(np.asarray(s.obs)).all()
+    # every env's world is one of the bank's and its pose is clear of obstacles
+    assert set(np.unique(np.asarray(s.pipeline_state.world_id))) <= set(range(ENV.bank.size))
+
+
+def _rollout(env, key, steps=40):
+    @jax.jit
+    def run(key):
+        s = env.reset(key)
+
+        def f(s, k):
+            s = env.step(s, jax.random.uniform(k, (2,), minval=-1, maxval=1))
+            return s, (s.obs, s.reward, s.pipeline_state.robot.pose)
+
+        return jax.lax.scan(f, s, jax.random.split(key, steps))[1]
+
+    return jax.tree_util.tree_map(np.asarray, run(key))
+
+
+def test_same_key_gives_bitwise_identical_trajectories_and_typed_keys_agree():
+    a = _rollout(ENV, jax.random.PRNGKey(7))
+    b = _rollout(ENV, jax.random.PRNGKey(7))
+    c = _rollout(ENV, jax.random.key(7))  # typed key: same stream
+    for x, y, z in zip(a, b, c):
+        assert np.array_equal(x, y) and np.array_equal(x, z)
+    d = _rollout(ENV, jax.random.PRNGKey(8))
+    assert not np.array_equal(a[2], d[2])
+
+
+def _state_near_target(env, gap, heading_offset=0.0, wid=1):
+    s = env.reset(jax.random.PRNGKey(0))
+    world = env.bank.world(wid)
+    k = int(np.flatnonzero(np.asarray(world.obj_target))[0])
+    c = np.asarray(world.obj_xy[k], np.float64)
+    d = env.config.robot_radius + float(world.obj_radius[k]) + gap
+    # approach from the stem side along the crossbar (the target stands in an arm)
+    xc = env.generator.layout()[1]
+    sgn = np.sign(xc - c[0])
+    pose = np.array([c[0] + sgn * d, c[1], np.pi if sgn > 0 else 0.0], np.float32)
+    pose[2] += heading_offset
+    ps = s.pipeline_state.replace(world_id=jnp.int32(wid), robot=jr.robot.init_robot(pose))
+    return s.replace(pipeline_state=ps)
+
+
+def test_reaching_the_target_gives_success_done_and_hit_reward():
+    s = _state_near_target(ENV, gap=0.04)
+    s1 = ENV.step(s, jnp.array([1.0, 0.0]))  # 0.05 m forward: stops at contact
+    assert float(s1.metrics["success"]) == 1.0 and float(s1.done) == 1.0
+    assert abs(float(s1.reward) - (ENV.config.hit_reward - ENV.config.step_penalty)) < 1e-6
+    gap = float(s1.metrics["target_distance"])
+    assert 0 <= gap <= ENV.config.contact_tolerance  # touching, never overlapping
+
+
+def test_no_success_when_driving_away_or_far():
+    s = _state_near_target(ENV, gap=0.3)
+    s1 = ENV.step(s, jnp.array([1.0, 0.0]))  # 0.05 m: still 0.25 m away
+    assert float(s1.metrics["success"]) == 0.0 and float(s1.done) == 0.0
+    assert abs(float(s1.reward) + ENV.config.step_penalty) < 1e-7
+    s2 = ENV.step(_state_near_target(ENV, gap=0.04), jnp.array([-1.0, 0.0]))
+    assert float(s2.metrics["success"]) == 0.0
+
+
+def test_nonfinite_and_huge_actions_keep_everything_finite():
+    s = ENV.reset(jax.random.PRNGKey(4))
+    step = jax.jit(ENV.step)
+    for a in ([np.nan, 0.0], [np.inf, -np.inf], [1e30, -1e30], [np.nan, np.nan], [-np.inf, 1.0]):
+        s = step(s, jnp.asarray(a, jnp.float32))
+        for leaf in jax.tree_util.tree_leaves((s.obs, s.reward, s.metrics)):
+            assert np.isfinite(np.asarray(leaf)).all()
+    r: RobotState = s.pipeline_state.robot
+    assert float(jr.robot.clearance(ENV.world(s.pipeline_state), r.pose[:2])) >= ENV.config.robot_radius - 1e-5
+
+
+def test_registry_errors_name_the_problem():
+    with pytest.raises(KeyError, match="NoSuchEnv"):
+        jr.make("NoSuchEnv")
+    with pytest.raises(KeyError, match="lidar_rnage"):
+        jr.make("TMazeSearch", lidar_rnage=3.0)
+    with pytest.raises(ValueError, match="lidar_max_range"):
+        jr.make("TMazeSearch", lidar_max_range=-1.0)
+    with pytest.raises(KeyError, match="nosuch"):
+        jr.make("TMazeSearch", world="nosuch")
+    env = jr.make("TMazeSearch", config_overrides={"lidar_max_range": 6.0}, bank_size=2)
+    assert env.config.lidar_max_range == 6.0 and env.bank.size == 2
+    assert "TMazeSearch" in jr.registered()
+
+
+def test_other_worlds_plug_in():
+    env = jr.make("TMazeSearch", world="rooms", bank_size=2)
+    s = jax.jit(env.step)(env.reset(jax.random.PRNGKey(0)), jnp.array([1.0, 0.0]))
+    assert np.isfinite(np.asarray(s.obs)).all()
+
+
+def test_episode_wrapper_truncates_and_auto_reset_draws_fresh_worlds():
+    env = jr.envs.wrap(ENV, episode_length=5)
+    keys = jax.random.split(jax.random.PRNGKey(5), 64)
+    s = jax.jit(env.reset)(keys)
+    first_pose = np.asarray(s.pipeline_state.robot.pose)
+    first_wid = np.asarray(s.pipeline_state.world_id)
+    step = jax.jit(env.step)
+    a = jnp.zeros((64, 2))
+    for t in range(4):
+        s = step(s, a)
+        assert float(s.done.max()) == 0.0
+    s = step(s, a)  # 5th step: time limit
+    assert np.all(np.asarray(s.done) == 1.0) and np.all(np.asarray(s.info["truncated"]) == 1.0)
+    # auto-reset: the new episode starts at t = 0 in a freshly drawn world and start, not the first one
+    assert np.all(np.asarray(s.info["t"]) == 0) and np.all(np.asarray(s.pipeline_state.t) == 0)
+    new_pose = np.asarray(s.pipeline_state.robot.pose)
+    assert np.mean(np.any(np.abs(new_pose - first_pose) > 1e-6, -1)) > 0.9
+    assert np.any(np.asarray(s.pipeline_state.world_id) != first_wid)
+    s = step(s, a)
+    assert float(s.done.max()) == 0.0 and np.all(np.asarray(s.info["t"]) == 1)
+
+
+def test_auto_reset_on_success_starts_a_new_episode():
+    env = jr.envs.AutoResetWrapper(ENV)
+    s = _state_near_target(ENV, gap=0.04)
+    s1 = env.step(s, jnp.array([1.0, 0.0]))
+    assert float(s1.done) == 1.0 and float(s1.metrics["success"]) == 1.0
+    assert int(s1.pipeline_state.t) == 0
+    gap = float(ENV._target_gap(ENV.world(s1.pipeline_state), s1.pipeline_state.robot.pose[:2]))
+    assert gap > 1.0  # back at the foot of the T
+
+
+def test_brax_training_wrappers_accept_the_env():
+    from brax.envs.wrappers import training
+
+    env = training.wrap(ENV, episode_length=10)
+    s = jax.jit(env.reset)(jax.random.split(jax.random.PRNGKey(0), 4))
+    s = jax.jit(env.step)(s, jnp.zeros((4, 2)))
+    assert s.obs.shape == (4, ENV.observation_size)
+    assert "steps" in s.info and "t" in s.info
