@@ -54,14 +54,24 @@ def cmd_render(args) -> int:
         if v is not None:
             cfg[k] = v
     overrides = {**(cfg.get("overrides") or {}), **_parse_set(args.set)}
+    out = cfg.get("out", "out/episode.gif")
+    if os.path.splitext(str(out))[1].lower() not in (".gif", ".mp4"):
+        raise SystemExit(f"error: --out must end in .gif or .mp4, got {out!r}")
+    try:
+        steps = int(cfg.get("steps", 200))
+        seed = int(cfg.get("seed", 0))
+    except (TypeError, ValueError):
+        raise SystemExit(f"error: steps and seed must be integers, got {cfg.get('steps')!r}, {cfg.get('seed')!r}")
+    if steps < 1:
+        raise SystemExit(f"error: steps must be >= 1, got {steps}")
     try:
         env = jr.make(cfg.get("env", "TMazeSearch"), **overrides)
     except (KeyError, ValueError) as e:
         raise SystemExit(f"error: {e.args[0] if e.args else e}")
-    steps = int(cfg.get("steps", 200))
-    frames, summary = jr.viz.episode_frames(env, jax.random.PRNGKey(int(cfg.get("seed", 0))), steps,
+    except TypeError as e:
+        raise SystemExit(f"error: an override has a value of the wrong type ({sorted(overrides)}): {e}")
+    frames, summary = jr.viz.episode_frames(env, jax.random.PRNGKey(seed), steps,
                                             scale=float(cfg.get("scale", 60)))
-    out = cfg.get("out", "out/episode.gif")
     jr.viz.save_video(frames, out, fps=float(cfg.get("fps", 10)))
     png = os.path.splitext(out)[0] + ".png"
     jr.viz.save_png(frames[-1], png)
@@ -74,11 +84,16 @@ def cmd_render(args) -> int:
 def cmd_world(args) -> int:
     import jaxrobot as jr
 
+    if args.seed < 0:
+        raise SystemExit(f"error: --seed must be >= 0, got {args.seed}")
+    opts = _parse_set(args.set)
     try:
-        gen = jr.worlds.make_generator(args.name, **_parse_set(args.set))
+        gen = jr.worlds.make_generator(args.name, **opts)
+        world, starts = gen.make(args.seed)
     except (KeyError, ValueError) as e:
         raise SystemExit(f"error: {e.args[0] if e.args else e}")
-    world, starts = gen.make(args.seed)
+    except TypeError as e:
+        raise SystemExit(f"error: a generator option has a value of the wrong type ({sorted(opts)}): {e}")
     img = jr.viz.draw_robots(jr.viz.draw_world(world, args.scale), world, starts[:1], gen.robot_radius,
                              scale=args.scale)
     out = args.out or f"out/{args.name}_{args.seed}.png"

@@ -23,11 +23,23 @@ def raw_key(key) -> jax.Array:
 
 
 def apply_overrides(config, overrides: dict[str, Any], where: str):
-    """`dataclasses.replace(config, **overrides)` with an error naming any unknown key."""
+    """`dataclasses.replace(config, **overrides)` with an error naming any unknown key or any value
+    whose type does not match the default's (numbers are converted to the default's type)."""
+    overrides = dict(overrides)
     fields = {f.name: f for f in dataclasses.fields(config)}
     bad = sorted(set(overrides) - set(fields))
     if bad:
         raise KeyError(f"unknown config key(s) {bad} for {where}; known keys: {sorted(fields)}")
+    for k, v in overrides.items():
+        old = getattr(config, k)
+        if isinstance(old, (int, float)) and not isinstance(old, bool):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError(f"config key {k!r} of {where} must be a number, got {v!r}")
+            if isinstance(old, int) and not isinstance(old, bool) and isinstance(v, float) and not float(v).is_integer():
+                raise ValueError(f"config key {k!r} of {where} must be an integer, got {v!r}")
+            overrides[k] = type(old)(v)
+        elif isinstance(old, str) and not isinstance(v, str):
+            raise ValueError(f"config key {k!r} of {where} must be a string, got {v!r}")
     return dataclasses.replace(config, **overrides)
 
 

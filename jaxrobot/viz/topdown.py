@@ -74,16 +74,24 @@ def save_png(img: np.ndarray, path: str | os.PathLike) -> str:
     d = os.path.dirname(path)
     if d:
         os.makedirs(d, exist_ok=True)
-    if not cv2.imwrite(path, np.ascontiguousarray(img[..., ::-1])):
+    try:
+        ok = cv2.imwrite(path, np.ascontiguousarray(img[..., ::-1]))
+    except cv2.error as e:
+        raise OSError(f"could not write image {path}: {e}") from None
+    if not ok:
         raise OSError(f"could not write image {path}")
     return path
 
 
 def save_video(frames: list[np.ndarray], path: str | os.PathLike, fps: float = 10.0) -> str:
-    """Write RGB uint8 frames as an animated GIF (Pillow) or MP4 (opencv), by the path's suffix."""
+    """Write RGB uint8 frames as an animated GIF (Pillow) or MP4 (opencv), by the path's suffix.
+
+    In a GIF, identical consecutive frames are stored once and shown for their summed duration."""
     path = os.fspath(path)
     if not frames:
         raise ValueError("save_video: no frames")
+    if not fps > 0:
+        raise ValueError(f"save_video: fps must be > 0, got {fps}")
     d = os.path.dirname(path)
     if d:
         os.makedirs(d, exist_ok=True)

@@ -1,0 +1,73 @@
+"""Times formulations of the lidar's inner loop side by side on one device (kept as the record of
+what was tried; see docs/benchmarks.md). Run: python eval/lidar_variants.py [B ...]"""
+import sys, time, statistics
+import numpy as np
+import jax, jax.numpy as jnp
+import jaxrobot as jr
+from jaxrobot import _geometry as g
+import importlib
+L = importlib.import_module("jaxrobot.sensors.lidar")  # the module (the package re-exports the function)
+
+def scenes():
+    out = {"apartment": jr.worlds.make_generator("apartment").make(0)[0]}
+    rng = np.random.default_rng(0)
+    occ = np.zeros((120, 160), bool)
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
+    for _ in range(26):
+        i, j = rng.integers(2, 110), rng.integers(2, 150)
+        occ[i:i + rng.integers(1, 12), j:j + rng.integers(1, 12)] = True
+    out["random31"] = jr.worlds.from_grid(occ, 0.05)
+    return out
+
+def sel_box_t(x0, y0, x1, y1, ox, oy, ix, iy, strict=False):
+    # near/far planes chosen by the ray's direction signs: selects + FMAs instead of min/max pairs
+    sx, sy = ix >= 0, iy >= 0
+    oxi, oyi = ox * ix, oy * iy
+    nx = jnp.where(sx, x0, x1) * ix - oxi
+    fx = jnp.where(sx, x1, x0) * ix - oxi
+    ny = jnp.where(sy, y0, y1) * iy - oyi
+    fy = jnp.where(sy, y1, y0) * iy - oyi
+    tnear = jnp.maximum(nx, ny)
+    tfar = jnp.minimum(fx, fy)
+    hit = (tnear <= tfar) & ((tfar > 0) if strict else (tfar >= 0))
+    return jnp.where(hit, jnp.maximum(tnear, 0.0), jnp.inf)
+
+def timeit(f, x, reps=9):
+    jax.block_until_ready(f(x)); ts = []
+    for _ in range(reps):
+        t = time.perf_counter(); jax.block_until_ready(f(x)); ts.append(time.perf_counter() - t)
+    return statistics.median(ts), min(ts)
+
+def main():
+    Bs = [int(b) for b in sys.argv[1:]] or [16384, 65536]
+    ang = jr.sensors.uniform_angles(64)
+    print("device", jax.devices()[0].device_kind, "jax", jax.__version__)
+    orig_box, orig_unroll, orig_chunk = g.box_t, g.UNROLL_ALL, g.CHUNK
+    variants = {
+        "current": lambda: None,
+        "select-fma": lambda: setattr(L, "box_t", sel_box_t),
+        "chunk8-loop": lambda: (setattr(g, "UNROLL_ALL", 0), setattr(g, "CHUNK", 8)),
+        "chunk16-loop": lambda: (setattr(g, "UNROLL_ALL", 0), setattr(g, "CHUNK", 16)),
+        "select-fma+chunk16": lambda: (setattr(L, "box_t", sel_box_t), setattr(g, "UNROLL_ALL", 0), setattr(g, "CHUNK", 16)),
+    }
+    for name, w in scenes().items():
+        for B in Bs:
+            rng = np.random.default_rng(1)
+            wx, wy = w.extent
+            P = jnp.asarray(np.stack([rng.uniform(0.3, wx - 0.3, B), rng.uniform(0.3, wy - 0.3, B),
+                                      rng.uniform(-np.pi, np.pi, B)], -1), jnp.float32)
+            ref = None
+            for vname, setup in variants.items():
+                L.box_t, g.UNROLL_ALL, g.CHUNK = orig_box, orig_unroll, orig_chunk
+                setup()
+                f = jax.jit(lambda p, w=w: L.lidar(w, p, ang, 8.0))
+                t0 = time.perf_counter(); c = f.lower(P).compile(); tc = time.perf_counter() - t0
+                nf = c.as_text().count(" fusion(")
+                med, mn = timeit(f, P)
+                out = np.asarray(f(P)); ref = out if ref is None else ref
+                print(f"{name:10s} B={B:6d} {vname:20s} compile {tc:5.2f}s fusions {nf:3d} "
+                      f"{B*64/med:.3e} rays/s (min {B*64/mn:.3e})  max|diff| {np.abs(out-ref).max():.1e}", flush=True)
+    L.box_t, g.UNROLL_ALL, g.CHUNK = orig_box, orig_unroll, orig_chunk
+
+if __name__ == "__main__":
+    main()
