@@ -1,6 +1,7 @@
 """Times formulations of the lidar's inner loop side by side on one device (kept as the record of
 what was tried; see docs/benchmarks.md). Run: python eval/lidar_variants.py [B ...]"""
 import sys, time, statistics
+from pathlib import Path
 import numpy as np
 import jax, jax.numpy as jnp
 import jaxrobot as jr
@@ -9,15 +10,12 @@ import importlib
 L = importlib.import_module("jaxrobot.sensors.lidar")  # the module (the package re-exports the function)
 
 def scenes():
-    out = {"apartment": jr.worlds.make_generator("apartment").make(0)[0]}
-    rng = np.random.default_rng(0)
-    occ = np.zeros((120, 160), bool)
-    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
-    for _ in range(26):
-        i, j = rng.integers(2, 110), rng.integers(2, 150)
-        occ[i:i + rng.integers(1, 12), j:j + rng.integers(1, 12)] = True
-    out["random31"] = jr.worlds.from_grid(occ, 0.05)
-    return out
+    """The benchmark's scenes: the peer scene rasterised at 0.05 m (31 boxes) and `apartment`."""
+    sys.path.insert(0, str(Path(__file__).parent))
+    import bench
+
+    return {"peer-grid": jr.worlds.from_grid(bench.rasterise_peer(), 0.05), "apartment": jr.worlds.make_generator("apartment").make(0)[0]}
+
 
 def sel_box_t(x0, y0, x1, y1, ox, oy, ix, iy, strict=False):
     # near/far planes chosen by the ray's direction signs: selects + FMAs instead of min/max pairs
@@ -31,6 +29,9 @@ def sel_box_t(x0, y0, x1, y1, ox, oy, ix, iy, strict=False):
     tfar = jnp.minimum(fx, fy)
     hit = (tnear <= tfar) & ((tfar > 0) if strict else (tfar >= 0))
     return jnp.where(hit, jnp.maximum(tnear, 0.0), jnp.inf)
+
+REP = 32
+
 
 def timeit(f, x, reps=9):
     jax.block_until_ready(f(x)); ts = []
@@ -61,12 +62,21 @@ def main():
                 L.box_t, g.UNROLL_ALL, g.CHUNK = orig_box, orig_unroll, orig_chunk
                 setup()
                 f = jax.jit(lambda p, w=w: L.lidar(w, p, ang, 8.0))
+
+                @jax.jit
+                def loop(p, w=w):  # REP scans in one program: throughput without per-call host latency
+                    def body(i, acc):
+                        q = p + jnp.array([1e-4, 1e-4, 1e-3]) * i.astype(jnp.float32)
+                        return jnp.minimum(acc, L.lidar(w, q, ang, 8.0))
+                    return jax.lax.fori_loop(0, REP, body, jnp.full(p.shape[:-1] + ang.shape, 8.0))
                 t0 = time.perf_counter(); c = f.lower(P).compile(); tc = time.perf_counter() - t0
                 nf = c.as_text().count(" fusion(")
                 med, mn = timeit(f, P)
+                lmed, lmn = timeit(loop, P, reps=5)
                 out = np.asarray(f(P)); ref = out if ref is None else ref
-                print(f"{name:10s} B={B:6d} {vname:20s} compile {tc:5.2f}s fusions {nf:3d} "
-                      f"{B*64/med:.3e} rays/s (min {B*64/mn:.3e})  max|diff| {np.abs(out-ref).max():.1e}", flush=True)
+                print(f"{name:10s} B={B:6d} {vname:20s} compile {tc:5.2f}s fusions {nf:3d} per call "
+                      f"{B*64/med:.3e} rays/s (min {B*64/mn:.3e})  in a {REP}-scan loop {B*64*REP/lmed:.3e} "
+                      f"(min {B*64*REP/lmn:.3e})  max|diff| {np.abs(out-ref).max():.1e}", flush=True)
     L.box_t, g.UNROLL_ALL, g.CHUNK = orig_box, orig_unroll, orig_chunk
 
 if __name__ == "__main__":
