@@ -17,19 +17,6 @@ def scenes():
     return {"peer-grid": jr.worlds.from_grid(bench.rasterise_peer(), 0.05), "apartment": jr.worlds.make_generator("apartment").make(0)[0]}
 
 
-def sel_box_t(x0, y0, x1, y1, ox, oy, ix, iy, strict=False):
-    # near/far planes chosen by the ray's direction signs: selects + FMAs instead of min/max pairs
-    sx, sy = ix >= 0, iy >= 0
-    oxi, oyi = ox * ix, oy * iy
-    nx = jnp.where(sx, x0, x1) * ix - oxi
-    fx = jnp.where(sx, x1, x0) * ix - oxi
-    ny = jnp.where(sy, y0, y1) * iy - oyi
-    fy = jnp.where(sy, y1, y0) * iy - oyi
-    tnear = jnp.maximum(nx, ny)
-    tfar = jnp.minimum(fx, fy)
-    hit = (tnear <= tfar) & ((tfar > 0) if strict else (tfar >= 0))
-    return jnp.where(hit, jnp.maximum(tnear, 0.0), jnp.inf)
-
 REP = 32
 
 
@@ -43,13 +30,12 @@ def main():
     Bs = [int(b) for b in sys.argv[1:]] or [16384, 65536]
     ang = jr.sensors.uniform_angles(64)
     print("device", jax.devices()[0].device_kind, "jax", jax.__version__)
-    orig_box, orig_unroll, orig_chunk = g.box_t, g.UNROLL_ALL, g.CHUNK
+    orig_unroll, orig_chunk = g.UNROLL_ALL, g.CHUNK
+    orig_form = L._BOX_FORM
     variants = {
-        "current": lambda: None,
-        "select-fma": lambda: setattr(L, "box_t", sel_box_t),
-        "chunk8-loop": lambda: (setattr(g, "UNROLL_ALL", 0), setattr(g, "CHUNK", 8)),
-        "chunk16-loop": lambda: (setattr(g, "UNROLL_ALL", 0), setattr(g, "CHUNK", 16)),
-        "select-fma+chunk16": lambda: (setattr(L, "box_t", sel_box_t), setattr(g, "UNROLL_ALL", 0), setattr(g, "CHUNK", 16)),
+        "select (default)": lambda: None,
+        "minmax (previous)": lambda: setattr(L, "_BOX_FORM", "minmax"),
+        "select+chunk16-loop": lambda: (setattr(g, "UNROLL_ALL", 0), setattr(g, "CHUNK", 16)),
     }
     for name, w in scenes().items():
         for B in Bs:
@@ -59,7 +45,7 @@ def main():
                                       rng.uniform(-np.pi, np.pi, B)], -1), jnp.float32)
             ref = None
             for vname, setup in variants.items():
-                L.box_t, g.UNROLL_ALL, g.CHUNK = orig_box, orig_unroll, orig_chunk
+                L._BOX_FORM, g.UNROLL_ALL, g.CHUNK = orig_form, orig_unroll, orig_chunk
                 setup()
                 f = jax.jit(lambda p, w=w: L.lidar(w, p, ang, 8.0))
 
@@ -77,7 +63,7 @@ def main():
                 print(f"{name:10s} B={B:6d} {vname:20s} compile {tc:5.2f}s fusions {nf:3d} per call "
                       f"{B*64/med:.3e} rays/s (min {B*64/mn:.3e})  in a {REP}-scan loop {B*64*REP/lmed:.3e} "
                       f"(min {B*64*REP/lmn:.3e})  max|diff| {np.abs(out-ref).max():.1e}", flush=True)
-    L.box_t, g.UNROLL_ALL, g.CHUNK = orig_box, orig_unroll, orig_chunk
+    L._BOX_FORM, g.UNROLL_ALL, g.CHUNK = orig_form, orig_unroll, orig_chunk
 
 if __name__ == "__main__":
     main()
