@@ -257,6 +257,18 @@ def _other_colors(rng, k: int):
 # ----------------------------------------------------------------------------------------------------
 
 
+def _finish(objs, plan, num_candidates, num_targets, max_boxes, clearance_m, rng):
+    """Mark `num_targets` of the first `num_candidates` objects as red targets, colour the rest with
+    other colours, build the world and draw its start poses."""
+    tgt = set(rng.choice(num_candidates, num_targets, replace=False).tolist()) if num_targets else set()
+    cols = iter(_other_colors(rng, len(objs)))
+    for k in range(len(objs)):
+        objs.color[k] = TARGET_COLOR if k in tgt else next(cols)
+        objs.target[k] = k in tgt
+    world = objs.apply(plan.world(max_boxes))
+    return world, free_starts(world, clearance_m, 32, rng)
+
+
 @register_generator
 @dataclasses.dataclass(frozen=True)
 class Office(Generator):
@@ -372,13 +384,7 @@ class Office(Generator):
                 xy, base = _try_floor(rng, p, objs, reg, r, cr), 0.0
             if xy is not None:
                 objs.add(xy, r, h, base, (0, 0, 0))
-        tgt = set(rng.choice(n, self.num_targets, replace=False).tolist()) if self.num_targets else set()
-        cols = iter(_other_colors(rng, n))
-        for k in range(n):
-            objs.color[k] = TARGET_COLOR if k in tgt else next(cols)
-            objs.target[k] = k in tgt
-        world = objs.apply(p.world(self.max_boxes))
-        return world, free_starts(world, cr, 32, rng)
+        return _finish(objs, p, n, self.num_targets, self.max_boxes, cr, rng)
 
 
 @register_generator
@@ -570,14 +576,7 @@ class Apartment(Generator):
                 break
             else:
                 raise RuntimeError(f"apartment: could not place a {kind} object (seed {seed})")
-        nc = self.num_candidates
-        tgt = set(rng.choice(nc, self.num_targets, replace=False).tolist()) if self.num_targets else set()
-        cols = iter(_other_colors(rng, len(objs)))
-        for k in range(len(objs)):
-            objs.color[k] = TARGET_COLOR if k in tgt else next(cols)
-            objs.target[k] = k in tgt
-        world = objs.apply(p.world(self.max_boxes))
-        return world, free_starts(world, cr, 32, rng)
+        return _finish(objs, p, self.num_candidates, self.num_targets, self.max_boxes, cr, rng)
 
 
 @register_generator
