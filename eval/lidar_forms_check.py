@@ -1,3 +1,5 @@
+"""Checks the two slab-test formulations of the lidar against each other and against the float64
+numpy reference of tests/reference.py on B random poses of the peer scene. Run: python eval/lidar_forms_check.py [B]"""
 import sys, importlib, numpy as np, jax, jax.numpy as jnp
 sys.path.insert(0, "tests"); sys.path.insert(0, "eval")
 import jaxrobot as jr, bench
