@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import jax, jax.numpy as jnp
 import jaxrobot as jr
-from jaxrobot import _geometry as g
+from jaxrobot import _geometry as g  # noqa: E402
 import importlib
 L = importlib.import_module("jaxrobot.sensors.lidar")  # the module (the package re-exports the function)
 
@@ -31,10 +31,8 @@ def main():
     ang = jr.sensors.uniform_angles(64)
     print("device", jax.devices()[0].device_kind, "jax", jax.__version__)
     orig_unroll, orig_chunk = g.UNROLL_ALL, g.CHUNK
-    orig_form = L._BOX_FORM
     variants = {
         "select (default)": lambda: None,
-        "minmax (previous)": lambda: setattr(L, "_BOX_FORM", "minmax"),
         "select+chunk16-loop": lambda: (setattr(g, "UNROLL_ALL", 0), setattr(g, "CHUNK", 16)),
     }
     for name, w in scenes().items():
@@ -45,7 +43,7 @@ def main():
                                       rng.uniform(-np.pi, np.pi, B)], -1), jnp.float32)
             ref = None
             for vname, setup in variants.items():
-                L._BOX_FORM, g.UNROLL_ALL, g.CHUNK = orig_form, orig_unroll, orig_chunk
+                g.UNROLL_ALL, g.CHUNK = orig_unroll, orig_chunk
                 setup()
                 f = jax.jit(lambda p, w=w: L.lidar(w, p, ang, 8.0))
 
@@ -63,7 +61,7 @@ def main():
                 print(f"{name:10s} B={B:6d} {vname:20s} compile {tc:5.2f}s fusions {nf:3d} per call "
                       f"{B*64/med:.3e} rays/s (min {B*64/mn:.3e})  in a {REP}-scan loop {B*64*REP/lmed:.3e} "
                       f"(min {B*64*REP/lmn:.3e})  max|diff| {np.abs(out-ref).max():.1e}", flush=True)
-    L._BOX_FORM, g.UNROLL_ALL, g.CHUNK = orig_form, orig_unroll, orig_chunk
+    g.UNROLL_ALL, g.CHUNK = orig_unroll, orig_chunk
 
 if __name__ == "__main__":
     main()

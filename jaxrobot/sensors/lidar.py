@@ -13,11 +13,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._geometry import box_t, circle_t, running_min, safe_inv
+from .._geometry import _EPS, circle_t, running_min, safe_inv
 from ..worlds.types import World
 
-_BOX_FORM = "select"  # "select" (default) or "minmax": two formulations of the slab test, same result
-_GROW = 1e-5  # metres: boxes are cast 10 um larger than the cells (well inside the 1e-3 m accuracy)
+_GROW = 1e-5  # metres: slab widening for beams exactly parallel to an axis (see `lidar`)
 
 
 
@@ -84,22 +83,19 @@ def lidar(world: World, pose, angles, max_range, *, height=None, noise_std: floa
         boxes = jnp.where(bmask[:, None], world.boxes, jnp.float32(1e6))  # masked boxes moved far away
     else:
         boxes = world.boxes  # padding boxes already sit at FAR with zero size
-    if _BOX_FORM == "minmax":
-        grown = boxes + jnp.array([-_GROW, -_GROW, _GROW, _GROW])
-        t = running_min(lambda b: box_t(b[0], b[1], b[2], b[3], ox, oy, ix, iy), (grown,), grown.shape[0], t)
-    else:
-        # near / far planes chosen once per ray by the direction's signs (selects, not min/max pairs);
-        # boxes are cast _GROW larger so that a beam exactly along a cell's edge hits the closed cell,
-        # folded into per-ray constants so that no per-box work is spent on it
-        sx, sy = ix >= 0, iy >= 0
-        gx, gy = _GROW * jnp.abs(ix), _GROW * jnp.abs(iy)
+    # near / far planes chosen once per ray by the direction's signs (selects, not min/max pairs).
+    # A beam exactly parallel to an axis (|d| < _EPS, e.g. sin 0 = 0) that lies on a cell's edge must
+    # hit the closed cell: for such beams only, the slab on that axis is widened by _GROW metres.
+    sx, sy = ix >= 0, iy >= 0
+    gx = jnp.where(jnp.abs(dx) < _EPS, _GROW * jnp.abs(ix), 0.0)
+    gy = jnp.where(jnp.abs(dy) < _EPS, _GROW * jnp.abs(iy), 0.0)
 
-        def slab(b):
-            tn = jnp.maximum((jnp.where(sx, b[0], b[2]) - ox) * ix - gx, (jnp.where(sy, b[1], b[3]) - oy) * iy - gy)
-            tf = jnp.minimum((jnp.where(sx, b[2], b[0]) - ox) * ix + gx, (jnp.where(sy, b[3], b[1]) - oy) * iy + gy)
-            return jnp.where((tn <= tf) & (tf >= 0), tn, jnp.inf)  # tn < 0: origin inside, clamped below
+    def slab(b):
+        tn = jnp.maximum((jnp.where(sx, b[0], b[2]) - ox) * ix - gx, (jnp.where(sy, b[1], b[3]) - oy) * iy - gy)
+        tf = jnp.minimum((jnp.where(sx, b[2], b[0]) - ox) * ix + gx, (jnp.where(sy, b[3], b[1]) - oy) * iy + gy)
+        return jnp.where((tn <= tf) & (tf >= 0), tn, jnp.inf)  # tn < 0: origin inside, clamped below
 
-        t = jnp.maximum(running_min(slab, (boxes,), boxes.shape[0], t), 0.0)
+    t = jnp.maximum(running_min(slab, (boxes,), boxes.shape[0], t), 0.0)
     rad = jnp.where(omask, world.obj_radius, 0.0)  # radius 0 never hits
     t = running_min(lambda c, r: circle_t(c[0], c[1], r, ox, oy, dx, dy), (world.obj_xy, rad), rad.shape[0], t)
 
