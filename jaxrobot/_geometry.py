@@ -6,11 +6,11 @@ import jax.numpy as jnp
 
 CHUNK = 32  # primitives unrolled per loop iteration
 UNROLL_ALL = 96  # at most this many primitives are unrolled completely
-_EPS = 1e-9
+EPS = 1e-9  # |direction component| below which a ray counts as parallel to that axis
 
 
 def safe_inv(d):
-    d = jnp.where(jnp.abs(d) < _EPS, jnp.where(d < 0, -_EPS, _EPS), d)
+    d = jnp.where(jnp.abs(d) < EPS, jnp.where(d < 0, -EPS, EPS), d)
     return 1.0 / d
 
 

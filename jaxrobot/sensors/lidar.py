@@ -13,11 +13,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._geometry import _EPS, circle_t, running_min, safe_inv
+from .._geometry import EPS, circle_t, running_min, safe_inv
 from ..worlds.types import World
 
 _GROW = 1e-5  # metres: slab widening for beams exactly parallel to an axis (see `lidar`)
-
 
 
 def slayo_angles() -> jax.Array:
@@ -84,11 +83,11 @@ def lidar(world: World, pose, angles, max_range, *, height=None, noise_std: floa
     else:
         boxes = world.boxes  # padding boxes already sit at FAR with zero size
     # near / far planes chosen once per ray by the direction's signs (selects, not min/max pairs).
-    # A beam exactly parallel to an axis (|d| < _EPS, e.g. sin 0 = 0) that lies on a cell's edge must
+    # A beam exactly parallel to an axis (|d| < EPS, e.g. sin 0 = 0) that lies on a cell's edge must
     # hit the closed cell: for such beams only, the slab on that axis is widened by _GROW metres.
     sx, sy = ix >= 0, iy >= 0
-    gx = jnp.where(jnp.abs(dx) < _EPS, _GROW * jnp.abs(ix), 0.0)
-    gy = jnp.where(jnp.abs(dy) < _EPS, _GROW * jnp.abs(iy), 0.0)
+    gx = jnp.where(jnp.abs(dx) < EPS, _GROW * jnp.abs(ix), 0.0)
+    gy = jnp.where(jnp.abs(dy) < EPS, _GROW * jnp.abs(iy), 0.0)
 
     def slab(b):
         tn = jnp.maximum((jnp.where(sx, b[0], b[2]) - ox) * ix - gx, (jnp.where(sy, b[1], b[3]) - oy) * iy - gy)

@@ -11,6 +11,7 @@ import numpy as np
 
 from .bank import Generator, free_starts, register_generator
 from .grid import add_objects, from_grid
+from .types import DEFAULT_WALL_COLOR, DEFAULT_WALL_HEIGHT
 
 TARGET_COLOR = (220, 30, 30)
 
@@ -73,8 +74,8 @@ class TMaze(Generator):
 # ----------------------------------------------------------------------------------------------------
 # Shared host-side helpers (numpy / opencv) for the generators below.
 
-WALL_HEIGHT = 2.5  # metres
-WALL_COLOR = (200, 200, 200)
+WALL_HEIGHT = DEFAULT_WALL_HEIGHT  # metres
+WALL_COLOR = DEFAULT_WALL_COLOR
 REACH = 1.0  # metres: a target is reachable when a start-reachable robot centre lies within this of it
 # object colours other than the target red, RGB 0-255
 OBJECT_PALETTE = ((30, 110, 230), (40, 170, 60), (240, 200, 30), (240, 130, 20), (150, 60, 190),
