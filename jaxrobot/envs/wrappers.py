@@ -15,6 +15,12 @@ from .base import raw_key
 _RESET_SALT = 0x5EED
 
 
+def _reset(env: Env, rng, params):
+    """`env.reset(rng)`, or `env.reset(rng, params)` for envs with dynamic parameters (a pytree kept
+    in `pipeline_state.params`, e.g. reward weights that a sweep vmaps over)."""
+    return env.reset(rng) if params is None else env.reset(rng, params)
+
+
 class EpisodeWrapper(Wrapper):
     """Ends an episode after `episode_length` steps (info['truncated'] = 1 when cut by time).
 
@@ -27,8 +33,8 @@ class EpisodeWrapper(Wrapper):
             raise ValueError(f"episode_length must be >= 1, got {episode_length}")
         self.episode_length = int(episode_length)
 
-    def reset(self, rng) -> State:
-        s = self.env.reset(rng)
+    def reset(self, rng, params=None) -> State:
+        s = _reset(self.env, rng, params)
         s.info["truncated"] = jnp.zeros((), jnp.float32)
         return s
 
@@ -43,13 +49,14 @@ class AutoResetWrapper(Wrapper):
     """When a step ends an episode, replaces the state by `reset` with a fresh key: a new random
     world from the bank and a new start (not a cached first state). The returned `reward`, `done`
     and `metrics` are those of the finishing step; `obs` and `pipeline_state` are the new episode's.
-    Unbatched (apply before `VmapWrapper`). The env's pipeline_state must have a `key` field.
+    Unbatched (apply before `VmapWrapper`). The env's pipeline_state must have a `key` field; if it
+    has a `params` field (dynamic env parameters), the fresh episode keeps them.
     """
 
     def step(self, state: State, action) -> State:
         s = self.env.step(state, action)
         new_key = jax.random.fold_in(raw_key(s.pipeline_state.key), _RESET_SALT)
-        r = self.env.reset(new_key)
+        r = _reset(self.env, new_key, getattr(s.pipeline_state, "params", None))
         done = s.done > 0
 
         def pick(a, b):
@@ -71,10 +78,13 @@ class VmapWrapper(Wrapper):
         super().__init__(env)
         self.batch_size = batch_size
 
-    def reset(self, rng) -> State:
+    def reset(self, rng, params=None) -> State:
+        """`params`: the env's dynamic parameters, shared by the batch (broadcast), or None."""
         if self.batch_size is not None:
             rng = jax.random.split(rng, self.batch_size)
-        return jax.vmap(self.env.reset)(rng)
+        if params is None:
+            return jax.vmap(self.env.reset)(rng)
+        return jax.vmap(lambda k: self.env.reset(k, params))(rng)
 
     def step(self, state: State, action) -> State:
         return jax.vmap(self.env.step)(state, action)

@@ -1,0 +1,1 @@
+"""jaxrobot.agents (re-exports are added as modules land)."""

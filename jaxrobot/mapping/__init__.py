@@ -1,0 +1,1 @@
+"""jaxrobot.mapping (re-exports are added as modules land)."""

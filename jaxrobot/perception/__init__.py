@@ -1,0 +1,1 @@
+"""jaxrobot.perception (re-exports are added as modules land)."""

@@ -1,0 +1,1 @@
+"""jaxrobot.planning (re-exports are added as modules land)."""
