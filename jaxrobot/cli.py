@@ -1,4 +1,4 @@
-"""Command line: `jaxrobot render | world | envs`."""
+"""Command line: `jaxrobot train | eval | render | world | envs`."""
 from __future__ import annotations
 
 import argparse
@@ -111,10 +111,38 @@ def cmd_envs(args) -> int:
     return 0
 
 
+def cmd_train(args) -> int:
+    from .agents.runner import main_train
+
+    return main_train(args.config, args.out, args.set, args.resume)
+
+
+def cmd_eval(args) -> int:
+    from .agents.runner import RunError, eval_run
+
+    try:
+        eval_run(args.run, episodes=args.episodes, seed=args.seed)
+    except (RunError, ValueError) as e:
+        raise SystemExit(f"error: {e}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `jaxrobot` console script."""
     p = argparse.ArgumentParser(prog="jaxrobot", description="jaxrobot: batched robot search simulator")
     sub = p.add_subparsers(dest="cmd", required=True)
+    t = sub.add_parser("train", help="train PPO (default: TMazeSearch on the packaged slayo_tmaze.yaml)")
+    t.add_argument("--config", help="YAML training config (default: the packaged slayo_tmaze.yaml)")
+    t.add_argument("--out", help="run directory (new or empty; default runs/<timestamp>)")
+    t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config value, dotted keys (e.g. ppo.learning_rate=1e-3)")
+    t.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    t.set_defaults(fn=cmd_train)
+    ev = sub.add_parser("eval", help="evaluate a run's last checkpoint on fresh episodes")
+    ev.add_argument("--run", required=True, help="run directory written by `jaxrobot train`")
+    ev.add_argument("--episodes", type=int, help="number of fresh episodes (default: the run's eval_episodes)")
+    ev.add_argument("--seed", type=int, help="evaluation seed (default: the run's eval_seed + 1)")
+    ev.set_defaults(fn=cmd_eval)
     r = sub.add_parser("render", help="render a random-policy episode as GIF/MP4 + PNG")
     r.add_argument("--config", help="YAML config (default: the packaged render.yaml)")
     r.add_argument("--env")

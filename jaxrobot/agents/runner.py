@@ -1,0 +1,369 @@
+"""The training experience around `jaxrobot.agents.ppo`: a run directory with its config, a progress
+bar, `metrics.jsonl`, TensorBoard logs, orbax checkpoints, `--resume`, evaluation on fresh episodes
+(`eval.json`), learning-curve plots and a GIF of the trained policy.
+
+    DIR/config.yaml      the validated config of the run (what `--resume` and `jaxrobot eval` read)
+    DIR/metrics.jsonl    one JSON object per PPO iteration (env steps, wall seconds, losses, env metrics)
+    DIR/tb/              TensorBoard event files (tensorboardX)
+    DIR/checkpoints/     orbax checkpoints of the whole TrainState, numbered by iteration
+    DIR/eval.json        success_rate, mean_return, mean_episode_length, episode_length, env_steps,
+                         wall_s, env_steps_per_s (+ every env metric), on fresh episodes
+    DIR/curves.png       return, success and episode length against env steps
+    DIR/policy.gif       one fresh episode of the deterministic trained policy
+
+Training runs in chunks of `run.chunk_iterations` PPO iterations, each one compiled call; chunking
+does not change the result (the TrainState carries every key), so a run resumed from a checkpoint
+ends with the same parameters as an uninterrupted one with the same seed.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+import yaml
+
+from .config import ConfigError, TrainSpec, load, validate
+
+__all__ = ["train_run", "eval_run", "load_run", "RunError"]
+
+
+class RunError(RuntimeError):
+    """A run directory cannot be used (not empty, no checkpoint, corrupt checkpoint, ...)."""
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return None if not math.isfinite(float(x)) else float(x)
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    return x
+
+
+def _prepare_dir(out: str, resume: bool) -> None:
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise RunError(f"--out {out} exists and is not a directory")
+    os.makedirs(out, exist_ok=True)
+    if not resume and os.listdir(out):
+        raise RunError(f"--out {out} is not empty; pass --resume to continue the run there, or name a "
+                       "new or empty directory")
+
+
+def _checkpointer(out: str, max_to_keep: int):
+    import orbax.checkpoint as ocp
+
+    opts = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True)
+    return ocp.CheckpointManager(os.path.abspath(os.path.join(out, "checkpoints")), options=opts)
+
+
+def _save(mngr, state, meta: dict) -> None:
+    import orbax.checkpoint as ocp
+
+    step = int(meta["iteration"])
+    mngr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(state),
+                                            meta=ocp.args.JsonSave(_jsonable(meta))), force=True)
+
+
+def _restore(mngr, template, where: str):
+    """(state, meta) of the latest checkpoint, or None when there is none; RunError if unreadable."""
+    import jax
+    import orbax.checkpoint as ocp
+
+    step = mngr.latest_step()
+    if step is None:
+        return None
+    abstract = jax.tree_util.tree_map(ocp.utils.to_shape_dtype_struct, template)
+    try:
+        got = mngr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
+                                                         meta=ocp.args.JsonRestore()))
+    except Exception as e:  # orbax raises many kinds; all mean the same to a user
+        raise RunError(f"checkpoint {where}/checkpoints/{step} is unreadable or does not match this "
+                       f"config ({type(e).__name__}: {str(e)[:300]}); it was left untouched") from e
+    return got["state"], dict(got["meta"])
+
+
+def _progress(enabled: bool, total: int, done: int):
+    """A rich progress bar on stderr (a no-op object when disabled)."""
+    if not enabled:
+        class _Null:
+            def __enter__(self):
+                return self
+
+            def __exit__(self, *a):
+                return False
+
+            def update(self, *a, **k):
+                pass
+        return _Null(), None
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    prog = Progress(TextColumn("train"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[info]}"),
+                    TimeElapsedColumn(), console=Console(stderr=True), transient=False)
+    task = prog.add_task("train", total=total, completed=done, info="compiling")
+    return prog, task
+
+
+def _rows(metrics: dict, wall_s: float) -> list[dict]:
+    m = {k: np.asarray(v) for k, v in metrics.items()}
+    n = len(next(iter(m.values())))
+    rows = []
+    for i in range(n):
+        r = {k: _jsonable(v[i].item()) for k, v in m.items()}
+        r["wall_s"] = wall_s
+        rows.append(r)
+    return rows
+
+
+def _read_metrics(out: str) -> list[dict]:
+    path = os.path.join(out, "metrics.jsonl")
+    if not os.path.exists(path):
+        return []
+    rows = []
+    with open(path) as f:
+        for line in f:
+            line = line.strip()
+            if line:
+                try:
+                    rows.append(json.loads(line))
+                except json.JSONDecodeError:
+                    break  # a line cut by a kill: drop it and what follows
+    return rows
+
+
+def _write_metrics(out: str, rows: list[dict]) -> None:
+    tmp = os.path.join(out, "metrics.jsonl.tmp")
+    with open(tmp, "w") as f:
+        for r in rows:
+            f.write(json.dumps(r) + "\n")
+    os.replace(tmp, os.path.join(out, "metrics.jsonl"))
+
+
+def plot_curves(rows: list[dict], path: str, title: str = "") -> str:
+    """Learning curves (return, success rate, episode length against env steps) as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x = np.array([r.get("env_steps", i) for i, r in enumerate(rows)], float)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    for ax, key, lab in zip(axes, ("mean_return", "success_rate", "mean_episode_length"),
+                            ("episode return", "success rate", "episode length (steps)")):
+        y = np.array([np.nan if r.get(key) is None else r.get(key) for r in rows], float)
+        ax.plot(x, y, lw=1.2)
+        ax.set_xlabel("env steps")
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _policy_video(trainer, state, env, path: str, steps: int, seed: int) -> dict:
+    import jax
+
+    from .. import viz
+
+    pp = jax.device_get(state.policy_params)
+
+    def policy(obs, k):
+        return trainer.policy(pp, obs, k, deterministic=True)
+
+    frames, summary = viz.episode_frames(env, jax.random.PRNGKey(seed), steps, policy=policy, scale=50.0)
+    viz.save_video(frames, path, fps=15)
+    return summary
+
+
+def load_run(out: str) -> TrainSpec:
+    """The TrainSpec of an existing run directory (its config.yaml)."""
+    path = os.path.join(out, "config.yaml")
+    if not os.path.isfile(path):
+        raise RunError(f"{out} is not a run directory (no config.yaml)")
+    with open(path) as f:
+        try:
+            cfg = yaml.safe_load(f)
+        except yaml.YAMLError as e:
+            raise RunError(f"{path} is not valid YAML: {e}")
+    cfg = dict(cfg or {})
+    cfg.get("ppo", {}).pop("episode_length", None)  # written by the run; it is the env's limit
+    return validate(cfg)
+
+
+def _build(spec: TrainSpec):
+    import dataclasses
+
+    from .ppo import make_train
+
+    env = spec.make_env()
+    ppo = dataclasses.replace(spec.ppo, episode_length=int(env.config.episode_length))
+    return env, ppo, make_train(ppo, env)
+
+
+def train_run(spec: TrainSpec, out: str, resume: bool = False, log=print) -> dict:
+    """Train one PPO run described by `spec` into directory `out` (see module docstring).
+    Returns the contents of eval.json. With `resume`, continues from the latest checkpoint in `out`
+    (the config saved there wins; `spec` must then be that config)."""
+    import jax
+
+    if spec.sweep is not None:
+        from .sweep import sweep_run
+
+        return sweep_run(spec, out, resume=resume, log=log)
+    _prepare_dir(out, resume)
+    if resume and os.path.exists(os.path.join(out, "config.yaml")):
+        spec = load_run(out)
+    t_start = time.perf_counter()
+    env, ppo, trainer = _build(spec)
+    run = spec.run
+    with open(os.path.join(out, "config.yaml"), "w") as f:
+        yaml.safe_dump(_jsonable(spec.raw), f, sort_keys=False)
+    mngr = _checkpointer(out, run["max_checkpoints"])
+    state = trainer.init(jax.random.PRNGKey(run["seed"]))
+    prior_wall = 0.0
+    rows: list[dict] = []
+    if resume:
+        got = _restore(mngr, state, out)
+        if got is None:
+            log(f"resume: no checkpoint in {out}/checkpoints; starting from scratch")
+        else:
+            state, meta = got
+            prior_wall = float(meta.get("wall_s", 0.0))
+            done_it = int(meta["iteration"])
+            rows = [r for r in _read_metrics(out) if r.get("iteration", 0) <= done_it]
+            log(f"resume: continuing from iteration {done_it} of {ppo.num_iterations}")
+    _write_metrics(out, rows)
+    tb = None
+    if run["tensorboard"]:
+        from tensorboardX import SummaryWriter
+
+        tb = SummaryWriter(os.path.join(out, "tb"))
+    it = int(state.iteration)
+    chunks = 0
+    prog, task = _progress(run["progress"], ppo.num_iterations, it)
+    t_loop = time.perf_counter()
+    steps_at_loop = it * ppo.steps_per_iteration
+    with prog:
+        while it < ppo.num_iterations:
+            n = min(run["chunk_iterations"], ppo.num_iterations - it)
+            state, metrics = trainer.run(state, n)
+            metrics = jax.device_get(metrics)
+            it = int(state.iteration)
+            wall = prior_wall + time.perf_counter() - t_start
+            new = _rows(metrics, wall)
+            for j, r in enumerate(new):
+                r["iteration"] = it - n + j + 1
+            rows.extend(new)
+            with open(os.path.join(out, "metrics.jsonl"), "a") as f:
+                for r in new:
+                    f.write(json.dumps(r) + "\n")
+            if tb is not None:
+                for r in new:
+                    for k, v in r.items():
+                        if isinstance(v, (int, float)) and k not in ("iteration",):
+                            tb.add_scalar(k, v, int(r.get("env_steps", r["iteration"])))
+                tb.flush()
+            chunks += 1
+            sps = (it * ppo.steps_per_iteration - steps_at_loop) / max(time.perf_counter() - t_loop, 1e-9)
+            last = new[-1]
+            info = (f"{sps:,.0f} env steps/s  return {last.get('mean_return')}  "
+                    f"success {last.get('success_rate')}")
+            prog.update(task, completed=it, info=info)
+            final = it >= ppo.num_iterations
+            if final or (run["checkpoint_every"] and chunks % run["checkpoint_every"] == 0):
+                _save(mngr, state, {"iteration": it, "wall_s": wall, "env_steps": it * ppo.steps_per_iteration})
+            if run["stop_after_chunks"] and chunks >= run["stop_after_chunks"] and not final:
+                mngr.wait_until_finished()
+                log(f"stopped after {chunks} chunk(s) at iteration {it} (run.stop_after_chunks)")
+                return {"stopped_at_iteration": it}
+    mngr.wait_until_finished()
+    train_wall = prior_wall + time.perf_counter() - t_start
+    result = _evaluate(trainer, state, env, ppo, run, out, train_wall, t_start, prior_wall, rows, log)
+    if tb is not None:
+        tb.close()
+    return result
+
+
+def _evaluate(trainer, state, env, ppo, run, out, train_wall, t_start, prior_wall, rows, log) -> dict:
+    import jax
+
+    from .ppo import evaluate
+
+    ev = evaluate(trainer, state, jax.random.PRNGKey(run["eval_seed"]), num_episodes=run["eval_episodes"])
+    env_steps = int(state.iteration) * ppo.steps_per_iteration
+    wall = prior_wall + time.perf_counter() - t_start
+    result = {**ev, "env_steps": env_steps, "wall_s": wall, "train_wall_s": train_wall,
+              "env_steps_per_s": env_steps / max(train_wall, 1e-9)}
+    with open(os.path.join(out, "eval.json"), "w") as f:
+        json.dump(_jsonable(result), f, indent=2)
+    if run["plots"] and rows:
+        plot_curves(rows, os.path.join(out, "curves.png"), title=f"{type(env).__name__} PPO")
+    if run["video"]:
+        summ = _policy_video(trainer, state, env, os.path.join(out, "policy.gif"), run["video_steps"],
+                             run["eval_seed"])
+        result["video"] = {"file": "policy.gif", **summ}
+    log(f"eval on {run['eval_episodes']} fresh episodes: success_rate {result['success_rate']:.3f}, "
+        f"mean_return {result['mean_return']:.3f}, mean_episode_length {result['mean_episode_length']:.1f}; "
+        f"{env_steps} env steps in {wall:.1f} s ({result['env_steps_per_s']:,.0f} env steps/s)")
+    return result
+
+
+def eval_run(out: str, episodes: int | None = None, seed: int | None = None, log=print) -> dict:
+    """Evaluate the latest checkpoint of run directory `out` on fresh episodes; writes
+    DIR/eval_<seed>.json and returns its contents."""
+    import jax
+
+    from .ppo import evaluate
+
+    spec = load_run(out)
+    if spec.sweep is not None:
+        raise RunError(f"{out} is a sweep; its evaluation is in {out}/sweep_eval.json")
+    env, ppo, trainer = _build(spec)
+    mngr = _checkpointer(out, spec.run["max_checkpoints"])
+    got = _restore(mngr, trainer.init(jax.random.PRNGKey(spec.run["seed"])), out)
+    if got is None:
+        raise RunError(f"no checkpoint in {out}/checkpoints")
+    state, meta = got
+    episodes = int(episodes or spec.run["eval_episodes"])
+    if episodes < 1:
+        raise RunError(f"--episodes must be >= 1, got {episodes}")
+    seed = spec.run["eval_seed"] + 1 if seed is None else int(seed)
+    t0 = time.perf_counter()
+    ev = evaluate(trainer, state, jax.random.PRNGKey(seed), num_episodes=episodes)
+    result = {**ev, "iteration": int(meta["iteration"]), "env_steps": int(meta["env_steps"]),
+              "eval_wall_s": time.perf_counter() - t0, "seed": seed}
+    path = os.path.join(out, f"eval_{seed}.json")
+    with open(path, "w") as f:
+        json.dump(_jsonable(result), f, indent=2)
+    log(f"{out}: iteration {result['iteration']}, {episodes} fresh episodes: success_rate "
+        f"{result['success_rate']:.3f}, mean_return {result['mean_return']:.3f}, mean_episode_length "
+        f"{result['mean_episode_length']:.1f}; wrote {path}")
+    return result
+
+
+def main_train(config: str | None, out: str | None, sets: list[str], resume: bool) -> int:
+    """`jaxrobot train` (errors become one-line messages naming the problem)."""
+    try:
+        if resume and out and os.path.isfile(os.path.join(out, "config.yaml")):
+            if config is not None or sets:
+                raise ConfigError("--resume continues the run in --out with its saved config; "
+                                  "do not pass --config or --set with it")
+            spec = load_run(out)
+        else:
+            spec = load(config, sets)
+        out = out or time.strftime("runs/%Y%m%d-%H%M%S")
+        print(f"run directory: {out}", file=sys.stderr)
+        train_run(spec, out, resume=resume)
+    except (ConfigError, RunError) as e:
+        raise SystemExit(f"error: {e}")
+    return 0
