@@ -107,6 +107,18 @@ def _disc(res: float, radius: float):
     return (jnp.hypot(o[:, None], o[None, :]) <= radius + 1e-6 * res).astype(jnp.float32), p
 
 
+def _dilate_fft(masks, kernel, p: int):
+    """Binary dilation of (R, H, W) bool masks by a symmetric (2p+1)^2 0/1 kernel (outside the grid
+    is empty), as an FFT convolution: O(H W log) per mask whatever the kernel size. The convolved
+    values are integer counts, so the rounding error (<< 0.5) cannot flip the threshold."""
+    _, h, w = masks.shape
+    s = (h + 2 * p, w + 2 * p)  # full linear-convolution size: no circular wrap-around
+    fm = jnp.fft.rfft2(masks.astype(jnp.float32), s=s)
+    fk = jnp.fft.rfft2(kernel, s=s)
+    full = jnp.fft.irfft2(fm * fk[None], s=s)
+    return full[:, p:p + h, p:p + w] > 0.5
+
+
 def ring_cells(attention, res: float, dilate_m: float = 1.0, max_regions: int = 8):
     """Edge cells of each attention region's dilation.
 
@@ -126,10 +138,7 @@ def ring_cells(attention, res: float, dilate_m: float = 1.0, max_regions: int = 
     labels = label_components(attention, connectivity=8)
     _, _, rvalid, ids = component_boxes(labels, int(max_regions), return_ids=True)
     masks = (labels[None] == ids[:, None, None]) & rvalid[:, None, None]  # (R, H, W)
-    kernel, p = _disc(float(res), float(dilate_m))
-    x = jnp.pad(masks.astype(jnp.float32), ((0, 0), (p, p), (p, p)))[:, None]
-    dil = lax.conv_general_dilated(x, kernel[None, None], (1, 1), "VALID",
-                                   precision=lax.Precision.HIGHEST)[:, 0] > 0.5  # (R, H, W)
+    dil = _dilate_fft(masks, *_disc(float(res), float(dilate_m)))  # (R, H, W)
     pad = jnp.pad(dil, ((0, 0), (1, 1), (1, 1)))
     inner = pad[:, :-2, 1:-1] & pad[:, 2:, 1:-1] & pad[:, 1:-1, :-2] & pad[:, 1:-1, 2:]
     edge = jnp.any(dil & ~inner, axis=0)
