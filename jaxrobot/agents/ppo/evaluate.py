@@ -1,0 +1,94 @@
+"""Evaluation of a PPO policy on fresh episodes (one jitted program, no host round trip inside)."""
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ...envs.base import raw_key
+
+__all__ = ["evaluate", "evaluate_episodes"]
+
+
+def _episodes(trainer, state, key, num_episodes: int, batch_size: int, deterministic: bool):
+    """Per-episode arrays (num_episodes,) of fresh episodes of at most cfg.episode_length steps."""
+    cfg = trainer.cfg
+    n_chunks = math.ceil(num_episodes / batch_size)
+    env_params = state.hparams["env_params"] if isinstance(state.hparams, dict) else None
+    pp = state.policy_params
+    T = cfg.episode_length
+
+    def chunk(k):
+        k_reset, k_act = jax.random.split(k)
+        keys = trainer._shard_env(jax.random.split(k_reset, batch_size))
+        s = jax.vmap(lambda kk: trainer._reset1(kk, env_params))(keys)
+        s = trainer._shard_env(s)
+        zeros = jnp.zeros((batch_size,), jnp.float32)
+        mzero = {m: zeros for m in s.metrics}
+
+        def step(carry, kt):
+            s, alive, ret, length, msum, mfinal, success = carry
+            a = trainer.policy(pp, s.obs, kt, deterministic=deterministic)
+            s = trainer._shard_env(jax.vmap(trainer._episode_env.step)(s, a))
+            done = s.done.astype(jnp.float32)
+            ret = ret + alive * s.reward
+            length = length + alive
+            msum = {m: msum[m] + alive * s.metrics[m] for m in msum}
+            ended = alive * done
+            mfinal = {m: jnp.where(ended > 0, s.metrics[m], mfinal[m]) for m in mfinal}
+            if "success" in s.metrics:
+                success = jnp.maximum(success, alive * s.metrics["success"])
+            alive = alive * (1.0 - done)
+            return (s, alive, ret, length, msum, mfinal, success), None
+
+        init = (s, jnp.ones((batch_size,), jnp.float32), zeros, zeros, mzero, dict(mzero), zeros)
+        (_, _, ret, length, msum, mfinal, success), _ = jax.lax.scan(step, init, jax.random.split(k_act, T))
+        return {"return": ret, "length": length, "success": success, "sum": msum, "final": mfinal}
+
+    out = jax.lax.map(chunk, jax.random.split(key, n_chunks))
+    return jax.tree_util.tree_map(lambda x: x.reshape((-1,) + x.shape[2:])[:num_episodes], out)
+
+
+def evaluate_episodes(trainer, state, key, num_episodes: int = 4096, batch_size: int | None = None,
+                      deterministic: bool = True):
+    """Per-episode results as numpy arrays (num_episodes,): "return", "length" (steps), "success"
+    (0/1: the env's `success` metric was 1 at some step; 0 if the env has none), and dicts "sum"
+    (each env metric summed over the episode) and "final" (its value at the episode's last step).
+    Episodes start fresh (`env.reset` with the state's env_params), last at most
+    cfg.episode_length steps and run `batch_size` (default min(num_episodes, 4096)) at a time."""
+    if isinstance(num_episodes, bool) or not isinstance(num_episodes, (int, np.integer)) or num_episodes < 1:
+        raise ValueError(f"evaluate: num_episodes must be an integer >= 1, got {num_episodes!r}")
+    if batch_size is None:
+        batch_size = min(int(num_episodes), 4096)
+        nd = len(trainer.devices)
+        batch_size = max(nd, (batch_size + nd - 1) // nd * nd)
+    if batch_size < 1 or batch_size % len(trainer.devices):
+        raise ValueError(f"evaluate: batch_size must be a positive multiple of the {len(trainer.devices)} "
+                         f"devices, got {batch_size}")
+    sig = (int(num_episodes), int(batch_size), bool(deterministic))
+    fn = trainer._eval_cache.get(sig)
+    if fn is None:
+        fn = jax.jit(lambda st, k: _episodes(trainer, st, k, *sig))
+        trainer._eval_cache[sig] = fn
+    return jax.tree_util.tree_map(np.asarray, fn(state, raw_key(key)))
+
+
+def evaluate(trainer, state, key, num_episodes: int = 4096, batch_size: int | None = None,
+             deterministic: bool = True) -> dict:
+    """Mean results of `num_episodes` fresh episodes of the (by default deterministic) policy of
+    `state` (a TrainState of `trainer`). Returns floats: success_rate, mean_return,
+    mean_episode_length (steps), episode_length (the limit, steps), and for every env metric m
+    `m` (its mean per-episode sum) and `final_m` (its mean value at the last step)."""
+    ep = evaluate_episodes(trainer, state, key, num_episodes, batch_size, deterministic)
+    res = {"success_rate": float(ep["success"].mean()), "mean_return": float(ep["return"].mean()),
+           "mean_episode_length": float(ep["length"].mean()),
+           "episode_length": float(trainer.cfg.episode_length), "num_episodes": float(num_episodes)}
+    for m, v in ep["sum"].items():
+        res[m] = float(v.mean())
+    for m, v in ep["final"].items():
+        res[f"final_{m}"] = float(v.mean())
+    # the per-episode success flag wins over the summed metric of the same name
+    res["success_rate"] = float(ep["success"].mean())
+    return res

@@ -1,0 +1,450 @@
+"""End-to-end jitted PPO: rollout (lax.scan) + GAE + minibatch SGD in one compiled program.
+
+    trainer = make_train(PPOConfig(...), env)           # env: unbatched Brax-style jaxrobot env
+    state = trainer.init(key, hparams=None)             # TrainState (arrays only)
+    state, metrics = trainer.run(state, 10)             # jitted, donates `state`; metrics (10,) each
+    state, metrics = trainer.train(key, hparams)        # init + cfg.num_iterations, one program
+    jax.vmap(trainer.train)(keys, hparams)              # seeds x settings sweep in one program
+
+Episodes: the trainer wraps the env with `jaxrobot.envs.wrappers.EpisodeWrapper` and auto-resets
+done envs itself, exactly as `AutoResetWrapper` does (same fresh key `fold_in(key, salt)`, a new
+world and start), but keeps the episode's final observation so that a time-limit truncation is
+bootstrapped with V(final obs) (see `losses.gae`; `bootstrap_on_truncation=False` treats it as a
+termination and skips that extra critic pass).
+
+Dynamic hyperparameters (`hparams`, a dict; missing entries fall back to the config): learning_rate,
+ent_coef, clip_eps, vf_coef, gamma, gae_lambda, max_grad_norm (floats) and env_params (any pytree
+passed to `env.reset(key, env_params)`, or None). They live in `TrainState.hparams`, so a vmapped
+sweep carries one setting per run.
+
+Several devices: `make_train(cfg, env, devices)` (default: `jax.local_devices()`) builds a
+`jax.sharding.Mesh` with one axis "env". Every env-batched array of the TrainState (env states,
+running episode returns) is sharded over it with `NamedSharding(mesh, P("env"))`; parameters,
+optimiser and normaliser states are replicated. jit's SPMD partitioner then runs each device's envs
+locally and inserts the all-reduces of the gradient / normaliser means. Minibatches are drawn
+"block-locally": the rollout is split in `shuffle_blocks` blocks of envs (default: one per
+device), one permutation is applied inside every block and each minibatch takes an equal slice of
+every block, so shuffling moves no data between devices. With `shuffle_blocks` fixed, 1 and N
+devices compute the same algorithm (up to float reduction order).
+
+Multi-host: call `jax.distributed.initialize()` on every host first (before any other JAX call),
+then pass `devices=jax.devices()` (all hosts' devices); `num_envs` is the global batch and must be
+divisible by the global device count. Every process runs the same program (`init`/`run`/`train`);
+the state and metrics are global `jax.Array`s (read replicated metrics on any process; use
+`jax.experimental.multihost_utils.process_allgather` for sharded leaves).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+
+from ...envs.base import raw_key
+from ...envs.wrappers import _RESET_SALT, EpisodeWrapper
+from . import networks as nets
+from .losses import gae, next_values, ppo_loss_terms
+
+__all__ = ["PPOConfig", "TrainState", "Trainer", "make_train", "HPARAM_NAMES"]
+
+HPARAM_NAMES = ("learning_rate", "ent_coef", "clip_eps", "vf_coef", "gamma", "gae_lambda", "max_grad_norm")
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    """Static PPO options (shapes, loop counts, network layout) and defaults of the dynamic ones.
+
+    Batch per iteration: num_envs * rollout_length env steps, split in num_minibatches minibatches,
+    update_epochs passes. Units: learning_rate per gradient step; gamma per env step.
+    """
+
+    num_envs: int = 256
+    rollout_length: int = 64
+    num_minibatches: int = 4
+    update_epochs: int = 4
+    learning_rate: float = 3e-4
+    lr_schedule: str = "constant"  # "constant" | "linear" (to 0 over num_iterations)
+    optimizer: str = "adam"  # "adam" | "rmsprop"
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_eps: float = 0.2
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5  # global-norm clip; <= 0 disables
+    hidden_sizes: tuple = (64, 64)
+    activation: str = "tanh"
+    normalize_obs: bool = True
+    num_iterations: int = 100
+    episode_length: int = 500
+    distribution: str = "tanh"  # "tanh" | "clip" (see networks module docstring)
+    init_log_std: float = 0.0
+    clip_value_loss: bool = False
+    normalize_advantage: bool = True
+    bootstrap_on_truncation: bool = True
+    obs_clip: float = 10.0
+    adam_eps: float = 1e-5
+    shuffle_blocks: int = 0  # 0: one block per device (see module docstring)
+
+    def __post_init__(self):
+        object.__setattr__(self, "hidden_sizes", tuple(int(h) for h in self.hidden_sizes))
+        for name in ("num_envs", "rollout_length", "num_minibatches", "update_epochs", "num_iterations",
+                     "episode_length"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"PPOConfig: {name} must be an integer >= 1, got {v!r}")
+        if self.shuffle_blocks < 0:
+            raise ValueError(f"PPOConfig: shuffle_blocks must be >= 0, got {self.shuffle_blocks}")
+        if any(h < 1 for h in self.hidden_sizes):
+            raise ValueError(f"PPOConfig: hidden_sizes must be positive, got {self.hidden_sizes}")
+        if self.lr_schedule not in ("constant", "linear"):
+            raise ValueError(f"PPOConfig: lr_schedule must be 'constant' or 'linear', got {self.lr_schedule!r}")
+        if self.optimizer not in ("adam", "rmsprop"):
+            raise ValueError(f"PPOConfig: optimizer must be 'adam' or 'rmsprop', got {self.optimizer!r}")
+        if self.activation not in nets.ACTIVATIONS:
+            raise ValueError(f"PPOConfig: activation must be one of {sorted(nets.ACTIVATIONS)}, got {self.activation!r}")
+        if self.distribution not in nets.DISTRIBUTIONS:
+            raise ValueError(f"PPOConfig: distribution must be one of {nets.DISTRIBUTIONS}, got {self.distribution!r}")
+        if not self.learning_rate > 0:
+            raise ValueError(f"PPOConfig: learning_rate must be > 0, got {self.learning_rate}")
+        if not (0 <= self.gamma <= 1 and 0 <= self.gae_lambda <= 1):
+            raise ValueError("PPOConfig: gamma and gae_lambda must be in [0, 1]")
+        for name in ("clip_eps", "obs_clip", "adam_eps"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"PPOConfig: {name} must be > 0, got {getattr(self, name)}")
+        for name in ("ent_coef", "vf_coef"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"PPOConfig: {name} must be >= 0, got {getattr(self, name)}")
+
+    @property
+    def steps_per_iteration(self) -> int:
+        """Env steps per iteration (num_envs * rollout_length)."""
+        return self.num_envs * self.rollout_length
+
+
+@struct.dataclass
+class TrainState:
+    """Everything a PPO run carries (arrays only, a pytree; save it to resume).
+
+    params {"actor", "critic"}; opt_state (optax); normalizer (NormalizerState); env_state (batched
+    Brax State, leading axis num_envs); episode_return / episode_length (num_envs,) of the running
+    episodes; key (2,) uint32; iteration () int32 (iterations done); hparams (dynamic settings).
+    """
+
+    params: Any
+    opt_state: Any
+    normalizer: nets.NormalizerState
+    env_state: Any
+    episode_return: jax.Array
+    episode_length: jax.Array
+    key: jax.Array
+    iteration: jax.Array
+    hparams: Any
+
+    @property
+    def policy_params(self):
+        """What `Trainer.policy` needs: {"normalizer": NormalizerState, "actor": actor params}."""
+        return {"normalizer": self.normalizer, "actor": self.params["actor"]}
+
+
+def _obs_vector(obs):
+    return obs["vector"] if isinstance(obs, dict) else obs
+
+
+def _where_batch(mask, a, b):
+    return jnp.where(mask.reshape(mask.shape + (1,) * (a.ndim - mask.ndim)), a, b)
+
+
+class Trainer:
+    """PPO on one env (see module docstring). Build with `make_train`."""
+
+    def __init__(self, cfg: PPOConfig, env, devices: Sequence[Any] | None = None):
+        if not isinstance(cfg, PPOConfig):
+            raise TypeError(f"make_train: cfg must be a PPOConfig, got {type(cfg).__name__}")
+        for attr in ("reset", "step", "observation_size", "action_size"):
+            if not hasattr(env, attr):
+                raise TypeError(f"make_train: env has no {attr!r}; pass an unbatched Brax-style env")
+        self.cfg = cfg
+        self.env = env
+        self.devices = list(jax.local_devices() if devices is None else devices)
+        if not self.devices:
+            raise ValueError("make_train: devices is empty")
+        nd = len(self.devices)
+        if cfg.num_envs % nd:
+            raise ValueError(f"PPOConfig: num_envs={cfg.num_envs} must be divisible by the {nd} devices")
+        self.blocks = cfg.shuffle_blocks or nd
+        if cfg.num_envs % self.blocks or ((cfg.num_envs // self.blocks) * cfg.rollout_length) % cfg.num_minibatches:
+            raise ValueError(f"PPOConfig: (num_envs / shuffle_blocks) * rollout_length = "
+                             f"({cfg.num_envs} / {self.blocks}) * {cfg.rollout_length} must be divisible by "
+                             f"num_minibatches={cfg.num_minibatches}")
+        self.mesh = Mesh(np.asarray(self.devices), ("env",)) if nd > 1 else None
+        self.action_size = int(env.action_size)
+        self._episode_env = EpisodeWrapper(env, cfg.episode_length)
+        self.actor = nets.Actor(self.action_size, cfg.hidden_sizes, cfg.activation, cfg.init_log_std)
+        self.critic = nets.Critic(cfg.hidden_sizes, cfg.activation)
+        if cfg.optimizer == "adam":
+            self._opt = optax.scale_by_adam(eps=cfg.adam_eps)
+        else:
+            self._opt = optax.scale_by_rms(decay=0.99, eps=cfg.adam_eps)
+        self._run_jit = jax.jit(self._run, static_argnums=1, donate_argnums=0)
+        self._init_jit = jax.jit(self._init)
+        self._train_jit = jax.jit(self._train)
+        self._eval_cache: dict = {}
+
+    # ------------------------------------------------------------------ sharding helpers
+    def _shard_env(self, tree, axis: int = 0):
+        """Constrain every leaf of an env-batched tree to be sharded over devices on `axis`."""
+        if self.mesh is None:
+            return tree
+        spec = P(*([None] * axis + ["env"]))
+        s = NamedSharding(self.mesh, spec)
+        return jax.tree_util.tree_map(lambda x: jax.lax.with_sharding_constraint(x, s), tree)
+
+    def _replicate(self, tree):
+        if self.mesh is None:
+            return tree
+        s = NamedSharding(self.mesh, P())
+        return jax.tree_util.tree_map(lambda x: jax.lax.with_sharding_constraint(x, s), tree)
+
+    def _constrain_state(self, ts: TrainState) -> TrainState:
+        if self.mesh is None:
+            return ts
+        return ts.replace(params=self._replicate(ts.params), opt_state=self._replicate(ts.opt_state),
+                          normalizer=self._replicate(ts.normalizer), env_state=self._shard_env(ts.env_state),
+                          episode_return=self._shard_env(ts.episode_return),
+                          episode_length=self._shard_env(ts.episode_length))
+
+    # ------------------------------------------------------------------ env with auto-reset
+    def _reset1(self, key, env_params):
+        return self._episode_env.reset(key, env_params)
+
+    def _step1(self, state, action):
+        """One unbatched step with AutoResetWrapper's semantics; also returns the final obs."""
+        s = self._episode_env.step(state, action)
+        new_key = jax.random.fold_in(raw_key(s.pipeline_state.key), _RESET_SALT)
+        r = self._reset1(new_key, getattr(s.pipeline_state, "params", None))
+        done = s.done > 0
+        pick = lambda a, b: jnp.where(done, a, b)
+        info = dict(s.info)
+        for k in r.info:
+            if k != "truncated":
+                info[k] = pick(r.info[k], s.info[k])
+        out = s.replace(pipeline_state=jax.tree_util.tree_map(pick, r.pipeline_state, s.pipeline_state),
+                        obs=jax.tree_util.tree_map(pick, r.obs, s.obs), info=info)
+        return out, s.obs
+
+    # ------------------------------------------------------------------ hparams
+    def _hparams(self, hparams):
+        hp = dict(hparams or {})
+        bad = sorted(set(hp) - set(HPARAM_NAMES) - {"env_params"})
+        if bad:
+            raise ValueError(f"PPO: unknown hparams {bad}; known: {sorted(HPARAM_NAMES + ('env_params',))}")
+        out = {k: jnp.asarray(hp.get(k, getattr(self.cfg, k)), jnp.float32) for k in HPARAM_NAMES}
+        out["env_params"] = hp.get("env_params", None)
+        return out
+
+    # ------------------------------------------------------------------ init
+    def init(self, key, hparams=None) -> TrainState:
+        """A fresh TrainState: networks initialised, `num_envs` envs reset (with
+        hparams["env_params"] if given), normaliser primed with the reset observations."""
+        return self._init_jit(raw_key(key), hparams)
+
+    def _init(self, key, hparams) -> TrainState:
+        cfg = self.cfg
+        hp = self._hparams(hparams)
+        key = raw_key(key)
+        key, k_env, k_actor, k_critic = jax.random.split(key, 4)
+        env_keys = self._shard_env(jax.random.split(k_env, cfg.num_envs))
+        env_params = hp["env_params"]
+        if env_params is None:
+            env_state = jax.vmap(lambda k: self._reset1(k, None))(env_keys)
+        else:
+            env_state = jax.vmap(lambda k: self._reset1(k, env_params))(env_keys)
+        env_state = self._shard_env(env_state)
+        obs0 = jax.tree_util.tree_map(lambda x: x[0], env_state.obs)
+        params = {"actor": self.actor.init(k_actor, obs0), "critic": self.critic.init(k_critic, obs0)}
+        norm = nets.normalizer_init(_obs_vector(obs0).shape[-1])
+        if cfg.normalize_obs:
+            norm = nets.normalizer_update(norm, _obs_vector(env_state.obs))
+        zeros = jnp.zeros((cfg.num_envs,), jnp.float32)
+        ts = TrainState(params=params, opt_state=self._opt.init(params), normalizer=norm, env_state=env_state,
+                        episode_return=zeros, episode_length=zeros, key=key,
+                        iteration=jnp.zeros((), jnp.int32), hparams=hp)
+        return self._constrain_state(ts)
+
+    # ------------------------------------------------------------------ policy
+    def _dist(self, actor_params, norm, obs):
+        nobs = nets.normalize(norm, obs, self.cfg.obs_clip, self.cfg.normalize_obs)
+        return self.actor.apply(actor_params, nobs), nobs
+
+    def policy(self, policy_params, obs, key=None, deterministic: bool = True):
+        """Action (..., A) in [-1, 1] for obs (..., D) (or a dict obs). `policy_params` is
+        `TrainState.policy_params`; `deterministic` uses the Gaussian mean, else samples with `key`."""
+        (mean, log_std), _ = self._dist(policy_params["actor"], policy_params["normalizer"], obs)
+        if deterministic:
+            return nets.squash(mean, self.cfg.distribution)
+        if key is None:
+            raise ValueError("PPO policy: a key is needed when deterministic=False")
+        u = mean + jnp.exp(log_std) * jax.random.normal(raw_key(key), mean.shape)
+        return nets.squash(u, self.cfg.distribution)
+
+    # ------------------------------------------------------------------ one iteration
+    def _rollout(self, ts: TrainState, key):
+        cfg = self.cfg
+        norm, params = ts.normalizer, ts.params
+        step_keys = jax.random.split(key, cfg.rollout_length)
+
+        def one(carry, k):
+            env_state, ep_ret, ep_len = carry
+            obs = env_state.obs
+            (mean, log_std), nobs = self._dist(params["actor"], norm, obs)
+            u = mean + jnp.exp(log_std) * jax.random.normal(k, mean.shape)
+            logp = nets.gaussian_log_prob(u, mean, log_std)
+            value = self.critic.apply(params["critic"], nobs)
+            nxt, final_obs = jax.vmap(self._step1)(env_state, nets.squash(u, cfg.distribution))
+            nxt = self._shard_env(nxt)
+            truncated = nxt.info["truncated"].astype(jnp.float32)
+            done = nxt.done.astype(jnp.float32)
+            if cfg.bootstrap_on_truncation:
+                final_value = self.critic.apply(
+                    params["critic"], nets.normalize(norm, final_obs, cfg.obs_clip, cfg.normalize_obs))
+            else:
+                final_value = jnp.zeros_like(value)
+            reward = nxt.reward.astype(jnp.float32)
+            ret, length = ep_ret + reward, ep_len + 1.0
+            tr = {"obs": obs, "u": u, "logp": logp, "value": value, "reward": reward, "done": done,
+                  "truncated": truncated, "final_value": final_value, "ep_return": ret, "ep_length": length,
+                  "metrics": {k: v.astype(jnp.float32) for k, v in nxt.metrics.items()}}
+            carry = (nxt, ret * (1.0 - done), length * (1.0 - done))
+            return carry, tr
+
+        (env_state, ep_ret, ep_len), traj = jax.lax.scan(
+            one, (ts.env_state, ts.episode_return, ts.episode_length), step_keys)
+        last_value = self.critic.apply(params["critic"], nets.normalize(norm, env_state.obs, cfg.obs_clip,
+                                                                        cfg.normalize_obs))
+        return env_state, ep_ret, ep_len, traj, last_value
+
+    def _minibatches(self, key, tree):
+        """(T, B, ...) leaves -> (M, N/M, ...) with block-local shuffling (see module docstring)."""
+        cfg = self.cfg
+        nb, m = self.blocks, cfg.num_minibatches
+        local = (cfg.num_envs // nb) * cfg.rollout_length
+        perm = jax.random.permutation(key, local)
+
+        def f(x):
+            rest = x.shape[2:]
+            x = jnp.swapaxes(x, 0, 1)  # (B, T, ...)
+            x = x.reshape((nb, local) + rest)
+            x = jnp.take(x, perm, axis=1)
+            x = x.reshape((nb, m, local // m) + rest)
+            x = jnp.swapaxes(x, 0, 1).reshape((m, nb * (local // m)) + rest)
+            return self._shard_env(x, axis=1)
+
+        return jax.tree_util.tree_map(f, tree)
+
+    def _loss(self, params, norm, mb, hp):
+        cfg = self.cfg
+        (mean, log_std), nobs = self._dist(params["actor"], norm, mb["obs"])
+        logp = nets.gaussian_log_prob(mb["u"], mean, log_std)
+        values = self.critic.apply(params["critic"], nobs)
+        return ppo_loss_terms(logp, mb["logp"], mb["adv"], values, mb["value"], mb["target"],
+                              nets.gaussian_entropy(log_std), hp["clip_eps"], hp["vf_coef"], hp["ent_coef"],
+                              cfg.clip_value_loss, cfg.normalize_advantage)
+
+    def _iteration(self, ts: TrainState, _=None):
+        cfg = self.cfg
+        hp = ts.hparams
+        key, k_roll, k_sgd = jax.random.split(ts.key, 3)
+        env_state, ep_ret, ep_len, traj, last_value = self._rollout(ts, k_roll)
+
+        nv = next_values(traj["value"], last_value, traj["truncated"], traj["final_value"])
+        terminated = traj["done"] * (1.0 - traj["truncated"])
+        adv, target = gae(traj["reward"], traj["value"], nv, terminated, traj["done"], hp["gamma"],
+                          hp["gae_lambda"])
+        data = {"obs": traj["obs"], "u": traj["u"], "logp": traj["logp"], "value": traj["value"], "adv": adv,
+                "target": target}
+
+        n_updates = cfg.update_epochs * cfg.num_minibatches
+        total_updates = cfg.num_iterations * n_updates
+        grad_fn = jax.value_and_grad(self._loss, has_aux=True)
+
+        def sgd_step(carry, mb):
+            params, opt_state, count = carry
+            (_, aux), grads = grad_fn(params, ts.normalizer, mb, hp)
+            gnorm = optax.global_norm(grads)
+            clip = jnp.where(hp["max_grad_norm"] > 0,
+                             jnp.minimum(1.0, hp["max_grad_norm"] / jnp.maximum(gnorm, 1e-12)), 1.0)
+            grads = jax.tree_util.tree_map(lambda g: g * clip, grads)
+            updates, opt_state = self._opt.update(grads, opt_state, params)
+            lr = hp["learning_rate"]
+            if cfg.lr_schedule == "linear":
+                lr = lr * jnp.maximum(1.0 - count.astype(jnp.float32) / total_updates, 0.0)
+            params = jax.tree_util.tree_map(lambda p, u: p - lr * u, params, updates)
+            aux = dict(aux, grad_norm=gnorm, learning_rate=lr)
+            return (self._replicate(params), self._replicate(opt_state), count + 1), aux
+
+        def epoch(carry, k):
+            return jax.lax.scan(sgd_step, carry, self._minibatches(k, data))
+
+        count0 = ts.iteration * n_updates
+        (params, opt_state, _), aux = jax.lax.scan(epoch, (ts.params, ts.opt_state, count0),
+                                                   jax.random.split(k_sgd, cfg.update_epochs))
+        norm = ts.normalizer
+        if cfg.normalize_obs:
+            norm = nets.normalizer_update(norm, _obs_vector(traj["obs"]))
+
+        # metrics of this iteration
+        done = traj["done"]
+        n_ep = jnp.sum(done)
+        safe = jnp.maximum(n_ep, 1.0)
+        nan = jnp.float32(jnp.nan)
+        mean_done = lambda x: jnp.where(n_ep > 0, jnp.sum(done * x) / safe, nan)
+        metrics = {k: jnp.mean(v) for k, v in aux.items()}
+        metrics.update({
+            "episodes": n_ep,
+            "mean_return": mean_done(traj["ep_return"]),
+            "mean_episode_length": mean_done(traj["ep_length"]),
+            "truncated_fraction": jnp.where(n_ep > 0, jnp.sum(traj["truncated"]) / safe, nan),
+            "mean_reward": jnp.mean(traj["reward"]),
+            "value_mean": jnp.mean(traj["value"]),
+            "env_steps": (ts.iteration + 1).astype(jnp.float32) * float(cfg.steps_per_iteration),
+        })
+        if "success" in traj["metrics"]:
+            metrics["success_rate"] = mean_done(traj["metrics"]["success"])
+        for k, v in traj["metrics"].items():
+            metrics[f"env/{k}"] = jnp.mean(v)
+        out = ts.replace(params=params, opt_state=opt_state, normalizer=norm, env_state=env_state,
+                         episode_return=ep_ret, episode_length=ep_len, key=key, iteration=ts.iteration + 1)
+        return self._constrain_state(out), metrics
+
+    # ------------------------------------------------------------------ loops
+    def _run(self, ts: TrainState, num_iterations: int):
+        ts = self._constrain_state(ts)
+        return jax.lax.scan(self._iteration, ts, None, length=num_iterations)
+
+    def run(self, state: TrainState, num_iterations: int):
+        """`num_iterations` PPO iterations in one jitted call (compiled once per value; `state` is
+        donated: do not reuse it). Returns (state, metrics dict of (num_iterations,) float32)."""
+        if isinstance(num_iterations, bool) or not isinstance(num_iterations, (int, np.integer)) \
+                or num_iterations < 1:
+            raise ValueError(f"PPO run: num_iterations must be an integer >= 1, got {num_iterations!r}")
+        return self._run_jit(state, int(num_iterations))
+
+    def _train(self, key, hparams):
+        return self._run(self._init(key, hparams), self.cfg.num_iterations)
+
+    def train(self, key, hparams=None):
+        """init + cfg.num_iterations iterations as ONE compiled program; vmappable over (key,
+        hparams) for sweeps. Returns (TrainState, metrics dict of (num_iterations,) arrays)."""
+        return self._train_jit(raw_key(key), hparams)
+
+
+def make_train(cfg: PPOConfig, env, devices: Sequence[Any] | None = None) -> Trainer:
+    """A `Trainer` for the unbatched env (see module docstring). devices: None -> all local devices;
+    with several, the env batch is sharded over a Mesh axis "env"."""
+    return Trainer(cfg, env, devices)

@@ -1,0 +1,310 @@
+"""PPO: GAE / loss / distribution / normaliser against float64 numpy references, trainer semantics
+(chunked runs, compile-once, vmapped sweeps, auto-reset), learning on a tiny env, TMazeSearch."""
+import math
+import os
+import sys
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+from scipy import stats
+
+sys.path.insert(0, os.path.dirname(__file__))
+from _tiny_env import PointGoal, PointGoalConfig  # noqa: E402
+
+import jaxrobot as jr  # noqa: E402
+from jaxrobot.agents.ppo import PPOConfig, evaluate, make_train  # noqa: E402
+from jaxrobot.agents.ppo import networks as nets  # noqa: E402
+from jaxrobot.agents.ppo.losses import gae, next_values, ppo_loss_terms  # noqa: E402
+from jaxrobot.envs.wrappers import wrap  # noqa: E402
+
+
+# ------------------------------------------------------------------ numpy references (float64 loops)
+def _gae_ref(r, v, last_v, final_v, done, trunc, gamma, lam):
+    T, B = r.shape
+    adv = np.zeros((T, B))
+    for b in range(B):
+        running = 0.0
+        for t in reversed(range(T)):
+            if done[t, b] and not trunc[t, b]:  # terminal: no future value
+                delta = r[t, b] - v[t, b]
+                running = delta
+            elif trunc[t, b]:  # time limit: bootstrap from the final obs, do not cross the boundary
+                delta = r[t, b] + gamma * final_v[t, b] - v[t, b]
+                running = delta
+            else:
+                nxt = v[t + 1, b] if t + 1 < T else last_v[b]
+                delta = r[t, b] + gamma * nxt - v[t, b]
+                running = delta + gamma * lam * running
+            adv[t, b] = running
+    return adv, adv + v
+
+
+@jax.jit
+def _gae_jit(r, v, lv, fv, term, done, trunc, gamma, lam):
+    return gae(r, v, next_values(v, lv, trunc, fv), term, done, gamma, lam)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000), st.floats(0.5, 1.0), st.floats(0.0, 1.0))
+def test_gae_matches_loop_reference_with_terminations_and_truncations(seed, gamma, lam):
+    rng = np.random.default_rng(seed)
+    T, B = 7, 3
+    r, v, fv = rng.normal(size=(T, B)), rng.normal(size=(T, B)), rng.normal(size=(T, B))
+    lv = rng.normal(size=B)
+    done = rng.random((T, B)) < 0.3
+    trunc = done & (rng.random((T, B)) < 0.5)
+    f32 = lambda x: jnp.asarray(x, jnp.float32)
+    adv, tgt = _gae_jit(f32(r), f32(v), f32(lv), f32(fv), f32(done & ~trunc), f32(done), f32(trunc), gamma, lam)
+    ref_adv, ref_tgt = _gae_ref(r, v, lv, fv, done, trunc, gamma, lam)
+    np.testing.assert_allclose(np.asarray(adv), ref_adv, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(np.asarray(tgt), ref_tgt, rtol=1e-4, atol=1e-4)
+
+
+def test_gae_hand_computed_example():
+    # T=3, one env: step 1 terminates; gamma=0.5, lam=1
+    r = np.array([[1.0], [2.0], [3.0]])
+    v = np.array([[0.5], [1.0], [2.0]])
+    done = np.array([[0.0], [1.0], [0.0]])
+    adv, _ = gae(jnp.asarray(r, jnp.float32), jnp.asarray(v, jnp.float32),
+                 next_values(jnp.asarray(v, jnp.float32), jnp.array([4.0]), jnp.zeros((3, 1)), jnp.zeros((3, 1))),
+                 jnp.asarray(done, jnp.float32), jnp.asarray(done, jnp.float32), 0.5, 1.0)
+    a2 = 3 + 0.5 * 4 - 2  # 3
+    a1 = 2 - 1  # terminal: 1
+    a0 = (1 + 0.5 * 1.0 - 0.5) + 0.5 * a1  # 1.5
+    np.testing.assert_allclose(np.asarray(adv)[:, 0], [a0, a1, a2], rtol=1e-6)
+
+
+def _ppo_ref(logp, logp_old, adv, v, v_old, tgt, ent, eps, vf, ec, clip_value, norm_adv):
+    n = len(logp)
+    a = adv.copy()
+    if norm_adv:
+        a = (a - a.mean()) / (a.std() + 1e-8)
+    pl = vl = kl = cf = 0.0
+    for i in range(n):
+        ratio = math.exp(logp[i] - logp_old[i])
+        pl += -min(ratio * a[i], min(max(ratio, 1 - eps), 1 + eps) * a[i])
+        e = (v[i] - tgt[i]) ** 2
+        if clip_value:
+            vc = v_old[i] + min(max(v[i] - v_old[i], -eps), eps)
+            e = max(e, (vc - tgt[i]) ** 2)
+        vl += 0.5 * e
+        kl += (ratio - 1) - (logp[i] - logp_old[i])
+        cf += abs(ratio - 1) > eps
+    pl, vl, kl, cf = pl / n, vl / n, kl / n, cf / n
+    return pl + vf * vl - ec * ent.mean(), pl, vl, kl, cf
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 10_000), st.booleans(), st.booleans())
+def test_ppo_loss_matches_loop_reference(seed, clip_value, norm_adv):
+    rng = np.random.default_rng(seed)
+    n = 17
+    logp_old = rng.normal(size=n)
+    logp = logp_old + rng.normal(scale=0.3, size=n)
+    adv, v, v_old, tgt, ent = (rng.normal(size=n) for _ in range(5))
+    f = lambda x: jnp.asarray(x, jnp.float32)
+    total, aux = ppo_loss_terms(f(logp), f(logp_old), f(adv), f(v), f(v_old), f(tgt), f(ent), 0.2, 0.5, 0.01,
+                                clip_value, norm_adv)
+    ref = _ppo_ref(logp, logp_old, adv, v, v_old, tgt, ent, 0.2, 0.5, 0.01, clip_value, norm_adv)
+    got = (total, aux["policy_loss"], aux["value_loss"], aux["approx_kl"], aux["clip_fraction"])
+    np.testing.assert_allclose([float(x) for x in got], ref, rtol=1e-4, atol=1e-5)
+    assert float(aux["approx_kl"]) >= 0
+
+
+def test_log_probs_and_entropy_match_scipy():
+    rng = np.random.default_rng(0)
+    mean, log_std = rng.normal(size=(5, 3)), rng.normal(scale=0.5, size=(5, 3))
+    u = rng.normal(size=(5, 3)) * 1.5
+    f = lambda x: jnp.asarray(x, jnp.float32)
+    ref_u = stats.norm.logpdf(u, mean, np.exp(log_std)).sum(-1)
+    np.testing.assert_allclose(np.asarray(nets.gaussian_log_prob(f(u), f(mean), f(log_std))), ref_u, rtol=1e-5)
+    ent = stats.norm(mean, np.exp(log_std)).entropy().sum(-1)
+    np.testing.assert_allclose(np.asarray(nets.gaussian_entropy(f(log_std))), ent, rtol=1e-5)
+    # tanh: density of a = tanh(u) by change of variables
+    a = np.tanh(u)
+    ref_a = ref_u - np.log(1 - a ** 2).sum(-1)
+    np.testing.assert_allclose(np.asarray(nets.log_prob(f(a), f(mean), f(log_std), "tanh")), ref_a, rtol=1e-3,
+                               atol=1e-3)
+    # and it is a density on (-1, 1): a 1-D numerical integral is 1
+    grid = np.linspace(-1 + 1e-6, 1 - 1e-6, 200_001)
+    dens = np.exp(np.asarray(nets.log_prob(jnp.asarray(grid[:, None]), jnp.array([[0.3]]), jnp.array([[-0.2]]),
+                                           "tanh"), np.float64))
+    assert abs(np.trapezoid(dens, grid) - 1.0) < 1e-3
+    np.testing.assert_array_equal(np.asarray(nets.squash(jnp.array([-2.0, 0.5, 3.0]), "clip")), [-1, 0.5, 1])
+    with pytest.raises(ValueError, match="distribution"):
+        nets.squash(jnp.zeros(2), "beta")
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 10_000), st.lists(st.sampled_from([1, 5, 40]), min_size=1, max_size=5))
+def test_normalizer_merge_equals_moments_of_all_samples(seed, sizes):
+    rng = np.random.default_rng(seed)
+    batches = [rng.normal(loc=3.0, scale=2.0, size=(n, 3)) for n in sizes]
+    s = nets.normalizer_init(3)
+    for b in batches:
+        s = nets.normalizer_update(s, jnp.asarray(b, jnp.float32))
+    allx = np.concatenate(batches)
+    np.testing.assert_allclose(np.asarray(s.mean), allx.mean(0), rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(np.asarray(s.var), allx.var(0), rtol=1e-3, atol=1e-4)
+    assert float(s.count) == len(allx)
+    z = np.asarray(nets.normalize(s, jnp.asarray(allx, jnp.float32)))
+    np.testing.assert_allclose(z.mean(0), 0, atol=1e-3)
+
+
+def test_cnn_actor_critic_on_dict_obs():
+    obs = {"vector": jnp.ones((4,)), "image": jnp.zeros((16, 16, 3))}
+    actor, critic = nets.Actor(2, (32,)), nets.Critic((32,))
+    pa, pc = jax.jit(actor.init)(jax.random.PRNGKey(0), obs), jax.jit(critic.init)(jax.random.PRNGKey(1), obs)
+    convs = [k for k in jax.tree_util.tree_leaves_with_path(pa) if "Conv" in jax.tree_util.keystr(k[0])]
+    kernels = [x.shape for p, x in convs if "kernel" in jax.tree_util.keystr(p)]
+    assert kernels == [(3, 3, 3, 16), (3, 3, 16, 32), (3, 3, 32, 32)]
+    batch = jax.tree_util.tree_map(lambda x: jnp.stack([x, x + 1.0]), obs)
+    (mean, log_std), v = jax.jit(lambda b: (actor.apply(pa, b), critic.apply(pc, b)))(batch)
+    assert mean.shape == (2, 2) and log_std.shape == (2, 2)
+    assert v.shape == (2,) and not np.allclose(v[0], v[1])
+
+
+def test_config_validation_names_the_problem():
+    with pytest.raises(ValueError, match="num_envs"):
+        PPOConfig(num_envs=0)
+    with pytest.raises(ValueError, match="lr_schedule"):
+        PPOConfig(lr_schedule="cosine")
+    with pytest.raises(ValueError, match="optimizer"):
+        PPOConfig(optimizer="sgd")
+    with pytest.raises(ValueError, match="divisible"):
+        make_train(PPOConfig(num_envs=6, rollout_length=1, num_minibatches=4), PointGoal())
+    assert PPOConfig(hidden_sizes=[8, 8]).hidden_sizes == (8, 8)
+    with pytest.raises(ValueError, match="unknown hparams"):
+        make_train(PPOConfig(num_envs=4, rollout_length=4, num_minibatches=2), PointGoal())._hparams({"lr": 1.0})
+
+
+# ------------------------------------------------------------------ trainer semantics
+SMALL = PPOConfig(num_envs=8, rollout_length=8, num_minibatches=2, update_epochs=2, hidden_sizes=(16,),
+                  num_iterations=4, episode_length=6, lr_schedule="linear", learning_rate=3e-3)
+TR = make_train(SMALL, PointGoal())
+# count traces of the trainer's run loop from the start (chex): one per distinct length
+TR._run_jit = jax.jit(chex.assert_max_traces(TR._run, n=1), static_argnums=1, donate_argnums=0)
+
+
+def _leaves(tree):
+    return [np.asarray(x) for x in jax.tree_util.tree_leaves(tree)]
+
+
+def test_autoreset_matches_lead_wrapper_and_keeps_final_obs():
+    env = TR.env
+    w = wrap(env, SMALL.episode_length)
+    s = w.reset(jax.random.split(jax.random.PRNGKey(3), 8))
+    step = jax.jit(jax.vmap(TR._step1))
+    wstep = jax.jit(w.step)
+    inner = jax.jit(jax.vmap(TR._episode_env.step))
+    a = jnp.full((8, 2), 0.3)
+    saw_trunc = False
+    for _ in range(8):
+        mine, final_obs = step(s, a)
+        ref = wstep(s, a)
+        for x, y in zip(_leaves(mine), _leaves(ref)):
+            np.testing.assert_array_equal(x, y)
+        np.testing.assert_array_equal(np.asarray(final_obs), np.asarray(inner(s, a).obs))
+        done = np.asarray(mine.done) > 0
+        saw_trunc |= bool(np.asarray(mine.info["truncated"]).any())
+        if done.any():  # the new episode's obs replaced the final one
+            assert not np.allclose(np.asarray(final_obs)[done], np.asarray(mine.obs)[done])
+        s = ref
+    assert saw_trunc
+
+
+def test_chunked_runs_equal_one_program_and_run_compiles_once():
+    key = jax.random.PRNGKey(0)
+    s4, m4 = TR.train(key)  # init + 4 iterations in one program
+    s_a, m_a = TR.run(TR.init(key), 2)
+    s_b, m_b = TR.run(s_a, 2)  # same length: no new trace (chex would raise)
+    for x, y in zip(_leaves(s4.params) + _leaves(s4.env_state) + _leaves(s4.opt_state),
+                    _leaves(s_b.params) + _leaves(s_b.env_state) + _leaves(s_b.opt_state)):
+        np.testing.assert_allclose(x, y, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(m4["policy_loss"], np.concatenate([m_a["policy_loss"], m_b["policy_loss"]]),
+                               rtol=1e-5, atol=1e-6)
+    assert int(s_b.iteration) == 4 and float(m4["env_steps"][-1]) == 4 * 64
+    # linear schedule: the learning rate decreases over the updates of the 4 iterations
+    lr = np.asarray(m4["learning_rate"])
+    assert np.all(np.diff(lr) < 0) and lr[0] < 3e-3
+    st_ = s_b
+    for _ in range(2):
+        st_, _ = TR.run(st_, 2)
+    assert TR._run_jit._cache_size() == 1
+    assert st_.key.dtype == jnp.uint32 and int(st_.iteration) == 8
+
+
+def test_vmapped_sweep_equals_individual_runs_including_env_params():
+    seeds = jnp.array([0, 0, 1, 1])
+    lrs = jnp.array([1e-3, 3e-3, 1e-3, 3e-3], jnp.float32)
+    bonus = jnp.array([1.0, 2.0, 1.0, 2.0], jnp.float32)
+    keys = jax.vmap(jax.random.PRNGKey)(seeds)
+    hp = {"learning_rate": lrs, "env_params": {"goal_bonus": bonus, "progress_scale": jnp.ones(4)}}
+    vs, vm = jax.jit(jax.vmap(TR.train))(keys, hp)
+    for i in range(4):
+        hpi = {"learning_rate": lrs[i], "env_params": {"goal_bonus": bonus[i], "progress_scale": jnp.float32(1)}}
+        s, m = TR.train(keys[i], hpi)
+        for x, y in zip(_leaves(s.params), _leaves(jax.tree_util.tree_map(lambda z: z[i], vs.params))):
+            np.testing.assert_allclose(x, y, rtol=2e-4, atol=2e-5)
+        np.testing.assert_allclose(np.asarray(m["mean_reward"]), np.asarray(vm["mean_reward"][i]), rtol=1e-4,
+                                   atol=1e-5)
+        assert float(s.env_state.pipeline_state.params["goal_bonus"][0]) == float(bonus[i])
+    # different settings really give different runs
+    assert not np.allclose(_leaves(vs.params)[0][0], _leaves(vs.params)[0][1])
+
+
+def test_training_improves_return_on_tiny_env():
+    cfg = PPOConfig(num_envs=32, rollout_length=32, num_minibatches=4, update_epochs=4, learning_rate=2e-3,
+                    num_iterations=20, episode_length=40, hidden_sizes=(32, 32))
+    tr = make_train(cfg, PointGoal())
+    s0 = tr.init(jax.random.PRNGKey(0))
+    before = evaluate(tr, s0, jax.random.PRNGKey(5), num_episodes=128)
+    s, m = tr.run(s0, 20)
+    after = evaluate(tr, s, jax.random.PRNGKey(5), num_episodes=128)
+    ret = np.asarray(m["mean_return"])
+    assert np.nanmean(ret[-5:]) > np.nanmean(ret[1:4]) + 2.0, ret
+    # deterministic policy on fresh episodes: mean progress ~ initial distance / step once learned
+    assert after["mean_return"] > before["mean_return"] + 3.0, (before, after)
+    assert after["final_distance"] < 0.5 * before["final_distance"]
+    assert after["mean_episode_length"] <= cfg.episode_length
+    for k in ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction", "grad_norm", "env_steps",
+              "success_rate", "env/success", "env/distance", "mean_episode_length"):
+        assert m[k].shape == (20,), k
+    assert np.all(np.asarray(m["approx_kl"]) >= 0)
+    # the policy: (A,) in [-1, 1], deterministic equals squashed mean
+    obs = s.env_state.obs[0]
+    act = tr.policy(s.policy_params, obs, jax.random.PRNGKey(0), deterministic=True)
+    assert act.shape == (2,) and np.all(np.abs(np.asarray(act)) <= 1)
+    sampled = tr.policy(s.policy_params, obs, jax.random.PRNGKey(0), deterministic=False)
+    assert not np.allclose(np.asarray(act), np.asarray(sampled))
+
+
+def test_image_observations_train_one_iteration():
+    cfg = PPOConfig(num_envs=2, rollout_length=2, num_minibatches=1, update_epochs=1, hidden_sizes=(8,),
+                    num_iterations=1, episode_length=8)
+    tr = make_train(cfg, PointGoal(PointGoalConfig(image=True)))
+    s, m = tr.train(jax.random.PRNGKey(0))
+    assert "CNNEncoder_0" in jax.tree_util.keystr(jax.tree_util.tree_leaves_with_path(s.params["actor"])[0][0]) \
+        or any("CNNEncoder" in jax.tree_util.keystr(p) for p, _ in jax.tree_util.tree_leaves_with_path(s.params))
+    assert np.isfinite(float(m["policy_loss"][0])) and float(m["grad_norm"][0]) > 0
+    assert s.normalizer.mean.shape == (4,)
+
+
+def test_integration_tmaze_search_few_iterations():
+    env = jr.make("TMazeSearch")
+    cfg = PPOConfig(num_envs=8, rollout_length=8, num_minibatches=2, update_epochs=1, hidden_sizes=(32,),
+                    num_iterations=2, episode_length=16)
+    tr = make_train(cfg, env)
+    s, m = tr.train(jax.random.PRNGKey(0))
+    assert int(s.iteration) == 2 and float(m["env_steps"][-1]) == 2 * 64
+    for k in ("env/r_step", "env/r_hit", "env/target_distance", "policy_loss"):
+        assert np.all(np.isfinite(np.asarray(m[k]))), k
+    np.testing.assert_allclose(np.asarray(m["env/r_step"]), -env.config.step_penalty, rtol=1e-6)
+    assert float(m["episodes"].sum()) >= 8  # episodes of 16 steps end within 2 * 8 steps
+    res = evaluate(tr, s, jax.random.PRNGKey(1), num_episodes=8)
+    assert 0 <= res["success_rate"] <= 1 and res["mean_episode_length"] <= 16
+    np.testing.assert_allclose(res["r_step"], -env.config.step_penalty * res["mean_episode_length"], rtol=1e-5)
