@@ -93,8 +93,20 @@ def apply_sets(cfg: dict, sets: list[str]) -> dict:
     return cfg
 
 
+def _number_text(value):
+    """PyYAML reads `1e-3` (no dot) as a string; accept such numeric strings for number fields."""
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
 def _typed(value, default, where: str):
     """`value` converted to the type of `default`, or a ConfigError naming `where`."""
+    if isinstance(default, (int, float)) and not isinstance(default, bool):
+        value = _number_text(value)
     if isinstance(default, bool):
         if not isinstance(value, bool):
             raise ConfigError(f"{where} must be true or false, got {value!r}")

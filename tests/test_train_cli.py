@@ -1,0 +1,161 @@
+"""`jaxrobot train` / `jaxrobot eval`: config schema errors, the run directory, eval.json, resume
+after a kill, corrupt checkpoints, and sweeps."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from jaxrobot.agents import config as C
+from jaxrobot.agents import runner
+
+TINY = ["env.episode_length=40", "ppo.num_envs=16", "ppo.rollout_length=8", "ppo.num_minibatches=2",
+        "ppo.update_epochs=1", "ppo.hidden_sizes=[16,16]", "run.eval_episodes=16", "run.video=false",
+        "run.tensorboard=false", "run.progress=false", "run.plots=false"]
+
+
+# ---------------------------------------------------------------------------------------- schema
+def test_packaged_default_validates():
+    spec = C.load(None)
+    assert spec.env_name == "TMazeSearch"
+    assert spec.ppo.num_envs >= 1 and spec.sweep is None
+
+
+@pytest.mark.parametrize("sets, needle", [
+    (["bogus.x=1"], "unknown section"),
+    (["ppo.learning_rat=1e-3"], "learning_rat"),
+    (["run.sed=3"], "sed"),
+    (["env.episode_lenght=10"], "episode_lenght"),
+    (["env.name=NoSuchEnv"], "NoSuchEnv"),
+    (["ppo.num_envs=abc"], "num_envs"),
+    (["ppo.num_envs=0"], "num_envs"),
+    (["ppo.learning_rate=-1"], "learning_rate"),
+    (["ppo.optimizer=sgd"], "optimizer"),
+    (["run.eval_episodes=0"], "eval_episodes"),
+    (["run.video=3"], "run.video"),
+    (["env.lidar_max_range=-2"], "lidar_max_range"),
+    (["ppo.episode_length=10"], "env.episode_length"),
+])
+def test_bad_config_errors_name_the_key(sets, needle):
+    with pytest.raises(C.ConfigError, match=needle):
+        C.load(None, sets)
+
+
+def test_set_parses_dotted_yaml_values():
+    spec = C.load(None, ["ppo.learning_rate=1e-3", "ppo.hidden_sizes=[8, 4]", "env.episode_length=77",
+                         "run.video=false"])
+    assert spec.ppo.learning_rate == pytest.approx(1e-3)
+    assert spec.ppo.hidden_sizes == (8, 4)
+    assert spec.env_overrides["episode_length"] == 77 and spec.run["video"] is False
+    with pytest.raises(C.ConfigError, match="key=value"):
+        C.apply_sets({}, ["novalue"])
+
+
+def test_missing_and_broken_config_files(tmp_path):
+    with pytest.raises(C.ConfigError, match="not found"):
+        C.load(str(tmp_path / "nope.yaml"))
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("ppo: [unclosed\n")
+    with pytest.raises(C.ConfigError, match="not valid YAML"):
+        C.load(str(bad))
+
+
+# ---------------------------------------------------------------------------------------- runs
+def _final_params(out):
+    import jax
+
+    spec = runner.load_run(str(out))
+    env, ppo, trainer = runner._build(spec)
+    mngr = runner._checkpointer(str(out), 2)
+    state, meta = runner._restore(mngr, trainer.init(jax.random.PRNGKey(0)), str(out))
+    return meta, jax.tree_util.tree_leaves(jax.device_get(state.params))
+
+
+def test_train_writes_run_dir_and_resume_matches_uninterrupted(tmp_path):
+    sets = TINY + ["ppo.num_iterations=4", "run.chunk_iterations=1"]
+    a = tmp_path / "a"
+    os.makedirs(a)  # an existing empty directory is accepted
+    res = runner.train_run(C.load(None, sets), str(a), log=lambda *x: None)
+    for k in ("success_rate", "mean_return", "mean_episode_length", "episode_length", "env_steps", "wall_s",
+              "env_steps_per_s"):
+        assert k in res
+    on_disk = json.loads((a / "eval.json").read_text())
+    assert on_disk["env_steps"] == 4 * 16 * 8 and on_disk["episode_length"] == 40
+    rows = [json.loads(x) for x in (a / "metrics.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in rows] == [1, 2, 3, 4]
+    # interrupted after 2 chunks, then resumed
+    b = tmp_path / "b"
+    out = runner.train_run(C.load(None, sets + ["run.stop_after_chunks=2"]), str(b), log=lambda *x: None)
+    assert out == {"stopped_at_iteration": 2}
+    assert not (b / "eval.json").exists()
+    runner.train_run(runner.load_run(str(b)), str(b), resume=True, log=lambda *x: None)
+    ma, pa = _final_params(a)
+    mb, pb = _final_params(b)
+    assert ma["iteration"] == mb["iteration"] == 4
+    for x, y in zip(pa, pb):
+        np.testing.assert_array_equal(x, y)
+    rows_b = [json.loads(x) for x in (b / "metrics.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in rows_b] == [1, 2, 3, 4]
+    # a non-empty --out without --resume is refused; nothing is touched
+    with pytest.raises(runner.RunError, match="not empty"):
+        runner.train_run(C.load(None, sets), str(a), log=lambda *x: None)
+    assert (a / "eval.json").exists()
+    # jaxrobot eval --run DIR on fresh episodes
+    ev = runner.eval_run(str(a), episodes=8, seed=3, log=lambda *x: None)
+    assert ev["iteration"] == 4 and 0 <= ev["success_rate"] <= 1 and (a / "eval_3.json").exists()
+
+
+def test_corrupt_checkpoint_is_a_clear_error(tmp_path):
+    d = tmp_path / "c"
+    runner.train_run(C.load(None, TINY + ["ppo.num_iterations=1"]), str(d), log=lambda *x: None)
+    ck = d / "checkpoints"
+    steps = [p for p in ck.iterdir() if p.name.isdigit()]
+    assert steps
+    for p in steps[0].rglob("*"):
+        if p.is_file() and p.stat().st_size > 0 and "meta" not in str(p):
+            p.write_bytes(b"garbage")
+    with pytest.raises(runner.RunError, match="unreadable"):
+        runner.eval_run(str(d), episodes=4, log=lambda *x: None)
+    assert steps[0].exists()  # left untouched
+
+
+def test_cli_kill_and_resume_subprocess(tmp_path):
+    """A real SIGKILL in the middle of `jaxrobot train`, then `--resume`, from another directory."""
+    out = tmp_path / "run"
+    args = [sys.executable, "-m", "jaxrobot.cli", "train", "--out", str(out)]
+    sets = sum((["--set", s] for s in TINY + ["ppo.num_iterations=30", "run.chunk_iterations=1"]), [])
+    env = dict(os.environ, PYTHONWARNINGS="ignore")
+    p = subprocess.Popen(args + sets, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    t0 = time.time()
+    while time.time() - t0 < 240:
+        ck = out / "checkpoints"
+        if ck.exists() and any(x.name.isdigit() and int(x.name) >= 2 for x in ck.iterdir()):
+            break
+        if p.poll() is not None:
+            break
+        time.sleep(0.2)
+    killed = p.poll() is None
+    if killed:
+        p.send_signal(signal.SIGKILL)
+    p.wait()
+    assert killed, "training finished before it could be killed; make the run longer"
+    assert not (out / "eval.json").exists()
+    r = subprocess.run(args + ["--resume"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    ev = json.loads((out / "eval.json").read_text())
+    assert ev["env_steps"] == 30 * 16 * 8
+    rows = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in rows] == list(range(1, 31))
+
+
+def test_cli_errors_exit_cleanly(tmp_path):
+    from jaxrobot import cli
+
+    with pytest.raises(SystemExit, match="learning_rat"):
+        cli.main(["train", "--out", str(tmp_path / "x"), "--set", "ppo.learning_rat=1"])
+    with pytest.raises(SystemExit, match="not a run directory"):
+        cli.main(["eval", "--run", str(tmp_path)])
