@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 import reference as ref
 from jaxrobot.mapping.semantic import (SeamCamera, SeamParams, box_far_limit, detection_cones, init_seam,
                                        log_odds_update, register_detections, register_on_plane,
-                                       register_surfaces, seam_update, surface_votes)
+                                       register_surfaces, seam_camera_from, seam_update, surface_votes)
 
 RES = 0.1
 H = W = 80  # 8 m x 8 m
@@ -304,3 +304,12 @@ def test_vmap_and_errors():
         surface_votes(jnp.zeros((4, 2)), jnp.zeros(4, bool), jnp.zeros(4, bool), (H, W), RES)
     with pytest.raises(ValueError, match="shape"):
         init_seam((0, 3))
+
+
+def test_seam_camera_from_sensor_camera_convention():
+    from types import SimpleNamespace
+    cam = SimpleNamespace(width=160, height=120, hfov=1.0, z=0.6, pitch=-0.1, yaw=0.2, max_depth=6.0)
+    sc = seam_camera_from(cam, near=0.4)
+    assert sc.pitch == pytest.approx(0.1) and sc.far == 6.0 and sc.near == 0.4 and sc.yaw == 0.2
+    # one focal length: tan(vfov / 2) / tan(hfov / 2) = height / width
+    assert math.tan(sc.vfov / 2) / math.tan(sc.hfov / 2) == pytest.approx(120 / 160)

@@ -40,7 +40,7 @@ from flax import struct
 
 __all__ = ["SeamCamera", "SeamParams", "SeamMaps", "init_seam", "detection_cones", "surface_votes",
            "log_odds_update", "register_detections", "register_surfaces", "register_on_plane",
-           "seam_update", "box_far_limit"]
+           "seam_update", "box_far_limit", "seam_camera_from"]
 
 
 @struct.dataclass
@@ -59,6 +59,17 @@ class SeamCamera:
     # covers (static: it fixes the number of visibility steps)
     object_size: float = 0.2  # physical width of the searched object, metres
     min_pixels: float = 3.0  # smallest box width (pixels) at which the detector is reliable
+
+
+def seam_camera_from(camera, **limits) -> SeamCamera:
+    """SeamCamera for a `jaxrobot.sensors.camera.Camera`-like config (fields width, height, hfov, z,
+    pitch with negative = looking down, yaw; one focal length for both axes): vfov =
+    2 atan(tan(hfov / 2) height / width), pitch negated, `far` = its max_depth unless given. `limits`
+    sets the detector fields (near, far, object_size, min_pixels, forward)."""
+    vfov = 2.0 * math.atan(math.tan(camera.hfov / 2) * camera.height / camera.width)
+    limits.setdefault("far", float(getattr(camera, "max_depth", 5.0)))
+    return SeamCamera(hfov=camera.hfov, vfov=vfov, width=float(camera.width), yaw=camera.yaw, z=camera.z,
+                      pitch=-camera.pitch, **limits)
 
 
 @struct.dataclass
