@@ -266,3 +266,55 @@ def test_property_mirror(sc):
     c1 = np.asarray(seg_j(jnp.asarray(d1, jnp.float32), CAMH, SegConfig()).classes)
     c2 = np.asarray(seg_j(jnp.asarray(d2, jnp.float32), CAMH, SegConfig()).classes)
     np.testing.assert_array_equal(c1[:, ::-1], c2)
+
+
+# ---------------------------------------------------------------------------------------------
+# end to end on a rendered world (truth from the camera's label image)
+
+def test_rendered_world_end_to_end():
+    cam_mod = pytest.importorskip("jaxrobot.sensors.camera")
+    from jaxrobot.worlds.grid import add_objects, from_grid
+
+    res = 0.05
+    occ = np.zeros((80, 100), bool)  # 5 m x 4 m room
+    occ[:2] = occ[-2:] = True
+    occ[:, :2] = occ[:, -2:] = True
+    heights = np.where(occ, 2.5, 0.0)
+    table = (3.0, 0.6, 3.8, 1.2)  # x0, y0, x1, y1 metres, a 0.7 m block
+    occ[12:24, 60:76] = True
+    heights[12:24, 60:76] = 0.7
+    world = from_grid(occ, res, heights=heights, max_boxes=12)
+    world = add_objects(world, [[2.6, 2.3], [3.4, 0.9], [3.6, 3.2]], [0.15, 0.07, 0.12], [0.5, 0.25, 0.4],
+                        [[200, 40, 40], [40, 200, 40], [40, 40, 200]], base=[0.0, 0.7, 0.0])
+    cam = cam_mod.Camera(width=W, height=H, hfov=math.radians(90.0), z=1.5, pitch=-0.6, max_depth=8.0)
+    pose = jnp.array([0.6, 2.0, 0.0])
+    frame = cam_mod.render(world, pose, cam)
+    depth, label = np.asarray(frame.depth), np.asarray(frame.label)
+    seg = jax.tree_util.tree_map(np.asarray, seg_j(frame.depth, cam, SegConfig()))
+    cls = seg.classes
+    z = seg.points[..., 2]
+    # world xy of each pixel (the gravity frame is at the robot, heading +x here)
+    wx = 0.6 + seg.points[..., 0]
+    wy = 2.0 + seg.points[..., 1]
+    assert np.all((cls == INVALID) == (depth == 0))
+    assert np.all(cls[label == 0] == NOT_SALIENT), "floor"
+    walls = (label == 1) & ((wx < 0.1 + 1e-3) | (wx > 4.9 - 1e-3) | (wy < 0.1 + 1e-3) | (wy > 3.9 - 1e-3))
+    assert walls.sum() > 1000
+    assert np.all(cls[walls] == NOT_SALIENT), "walls"
+    top = (label == 1) & (np.abs(z - 0.7) < 1e-3)
+    assert top.sum() > 30 and np.all(cls[top] == NOT_SALIENT), "table top"
+    for k, base in ((0, 0.0), (1, 0.7), (2, 0.0)):
+        m = label == 2 + k
+        assert m.any()
+        touches = m[0].any() or m[-1].any() or m[:, 0].any() or m[:, -1].any()
+        m = m & (z > base + 0.05 + 1e-4)
+        assert m.sum() > 10
+        want = UNDETERMINED if touches else SALIENT
+        assert np.all(cls[m] == want), f"object {k}"
+    salient_objects = {int(k) for k in np.unique(label[cls == SALIENT])}
+    assert {2, 3} <= salient_objects
+    # SegBoxes: each salient object has a box holding all its salient pixels
+    for k in (0, 1):
+        r, c = np.nonzero((label == 2 + k) & (cls == SALIENT))
+        assert any(ok and b[0] <= r.min() and b[1] <= c.min() and b[2] > r.max() and b[3] > c.max() and kk == SALIENT
+                   for b, kk, ok in zip(seg.boxes, seg.box_class, seg.box_valid))

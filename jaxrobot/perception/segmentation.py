@@ -18,8 +18,10 @@ Method (all static shapes, jit / vmap):
     wall candidates, pixels with a near-vertical normal above the floor are support candidates;
     connected components of candidates (close neighbours, agreeing normals) that are planar and big
     become walls (bounding-box diagonal >= wall_min_diag) or supports (horizontal extent >=
-    support_min_extent); pixels within `plane_tol` of such a plane and touching it are absorbed
-    into it for a few steps (the rims of thin slabs, corner pixels);
+    support_min_extent); pixels within `plane_tol` of a neighbouring wall / support pixel's plane
+    are absorbed for `absorb_iters` steps (the rims of thin slabs, corner pixels), and pixels within
+    `plane_tol` of the plane of one of the `max_planes` largest walls / supports and inside its
+    bounding box join it (slivers of wall seen between objects);
  5. the remaining valid pixels are clustered by 3D connectivity; the extent of a cluster is
     max(hypot(dx, dy), dz) of its gravity-aligned bounding box.
 Connected components use `jaxrobot.perception._cc.label_components` on a (2H-1, 2W-1) grid whose odd
@@ -69,6 +71,7 @@ class SegConfig:
     absorb_iters: int = struct.field(pytree_node=False, default=3)  # pixel steps of absorption into planes
     max_boxes: int = struct.field(pytree_node=False, default=16)  # static number of SegBox slots
     min_box_pixels: int = struct.field(pytree_node=False, default=1)  # smaller clusters get no SegBox
+    max_planes: int = struct.field(pytree_node=False, default=8)  # largest walls / supports extended
     cc_iters: int | None = struct.field(pytree_node=False, default=None)  # None: components to convergence
 
     def __post_init__(self):
@@ -92,6 +95,8 @@ class SegConfig:
             raise ValueError(f"SegConfig: connect_px must be >= 0, got {v}")
         if self.border_px < 0 or self.absorb_iters < 0 or self.min_box_pixels < 0:
             raise ValueError("SegConfig: border_px, absorb_iters and min_box_pixels must be >= 0")
+        if self.max_planes < 1:
+            raise ValueError(f"SegConfig: max_planes must be >= 1, got {self.max_planes}")
         if self.max_boxes < 1:
             raise ValueError(f"SegConfig: max_boxes must be >= 1, got {self.max_boxes}")
         if self.cc_iters is not None and self.cc_iters < 0:
@@ -275,8 +280,8 @@ def _segment_one(depth, cam, cfg: SegConfig) -> Segmentation:
     wn = nsum / jnp.where(nrm > 0, nrm, 1.0)[..., None]  # mean horizontal normal of the component
     proj = jnp.sum(wn * p[..., :2], -1)
     off = _seg(wl, jnp.where(wc, proj, 0.0)[..., None], "sum")[..., 0] / jnp.maximum(cnt, 1.0)
-    lo, hi, resid = _minmax(wl, p, jnp.abs(proj - off)[..., None])
-    diag = jnp.linalg.norm(hi - lo, axis=-1)
+    lo_w, hi_w, resid = _minmax(wl, p, jnp.abs(proj - off)[..., None])
+    diag = jnp.linalg.norm(hi_w - lo_w, axis=-1)
     wall = wc & (nrm > 0) & (diag >= cfg.wall_min_diag) & (resid[..., 0] <= cfg.plane_tol)
 
     # supports: horizontal planes above the floor that are flat and wide
@@ -291,13 +296,31 @@ def _segment_one(depth, cam, cfg: SegConfig) -> Segmentation:
     sz = hi[..., 2]  # the top of the plane
     support = sc & (ext_h >= cfg.support_min_extent) & (hi[..., 2] - lo[..., 2] <= cfg.plane_tol)
 
+    # pixels on the plane of one of the largest walls / supports and inside its bounding box (grown
+    # by plane_tol) join it: slivers of wall seen between objects, parts of a table top cut off
+    free = valid & ~floor
+    planar = wall | support
+    k_pl = cfg.max_planes
+    on_plane = jnp.zeros((h, w), bool)
+    for lab_pl, is_pl, dist in ((wl, wall, jnp.abs(proj - off)), (sl, support, jnp.abs(z - sz))):
+        _, _, pv, pid = component_boxes(jnp.where(is_pl, lab_pl, 0), k_pl, return_ids=True)
+        root = jnp.maximum(pid - 1, 0)
+        if lab_pl is wl:
+            pn = wn.reshape(-1, 2)[root]  # (K, 2)
+            po = off.reshape(-1)[root]
+            d_k = jnp.abs(jnp.einsum("hwi,ki->hwk", p[..., :2], pn) - po)
+            lo_k, hi_k = lo_w.reshape(-1, 3)[root], hi_w.reshape(-1, 3)[root]
+        else:
+            d_k = jnp.abs(z[..., None] - sz.reshape(-1)[root])
+            lo_k, hi_k = lo.reshape(-1, 3)[root], hi.reshape(-1, 3)[root]
+        inside = jnp.all((p[..., None, :] >= lo_k - cfg.plane_tol) & (p[..., None, :] <= hi_k + cfg.plane_tol), -1)
+        on_plane = on_plane | jnp.any(pv & inside & (d_k <= cfg.plane_tol), -1)
+
     # absorb pixels within plane_tol of an adjacent wall / support plane (rims of slabs, corners);
     # the plane of a pixel is n . (x, y, z) = o
     pl_n = jnp.where(wall[..., None], jnp.concatenate([wn, jnp.zeros((h, w, 1))], -1),
                      jnp.where(support[..., None], jnp.array([0.0, 0.0, 1.0]), 0.0))
     pl_o = jnp.where(wall, off, jnp.where(support, sz, 0.0))
-    planar = wall | support
-    free = valid & ~floor
     edges = (jnp.concatenate([right, jnp.zeros((h, 1), bool)], 1),  # edge to (r, c+1)
              jnp.concatenate([jnp.zeros((h, 1), bool), right], 1),  # edge to (r, c-1)
              jnp.concatenate([down, jnp.zeros((1, w), bool)], 0),  # edge to (r+1, c)
@@ -319,6 +342,7 @@ def _segment_one(depth, cam, cfg: SegConfig) -> Segmentation:
 
     if cfg.absorb_iters:
         planar, _, _ = jax.lax.fori_loop(0, cfg.absorb_iters, absorb, (planar, pl_n, pl_o))
+    planar = planar | (free & on_plane)
 
     # clusters of the rest
     rest = free & ~planar
