@@ -66,7 +66,7 @@ def test_box_mean_matches_cv2_blur(radius):
     np.testing.assert_allclose(np.asarray(box_mean(jnp.asarray(img), radius)), ref, atol=1e-3)
 
 
-@pytest.mark.parametrize("space,radius,shift", [("lab", 2, 3), ("rgb", 1, 5)])
+@pytest.mark.parametrize("space,radius,shift", [("lab", 2, 3), ("rgb", 1, 5), ("rgb", 0, 30)])
 def test_features_match_reference(space, radius, shift):
     rng = np.random.default_rng(7)
     rgb = rng.integers(0, 256, (H, W, 3)).astype(np.uint8)

@@ -98,9 +98,11 @@ def feature_params(width: int, radius: int | None = None, shift: int | None = No
 def _shift(m, dr: int, dc: int):
     """m[clip(r + dr), clip(c + dc)] for an (H, W, C) map (replicate border), by static slicing."""
     h, w = m.shape[:2]
-    rows = jnp.clip(jnp.arange(h) + dr, 0, h - 1)
-    cols = jnp.clip(jnp.arange(w) + dc, 0, w - 1)
-    return m[rows][:, cols]
+    ar, ac = min(abs(dr), h), min(abs(dc), w)
+    p = jnp.pad(m, ((ar, ar), (ac, ac), (0, 0)), mode="edge")
+    r0 = ar + max(min(dr, h), -h)
+    c0 = ac + max(min(dc, w), -w)
+    return jax.lax.slice(p, (r0, c0, 0), (r0 + h, c0 + w, m.shape[2]))
 
 
 def rgb_features(rgb, radius: int | None = None, shift: int | None = None, space: str = "lab") -> jax.Array:
