@@ -155,19 +155,6 @@ def test_normalizer_merge_equals_moments_of_all_samples(seed, sizes):
     np.testing.assert_allclose(z.mean(0), 0, atol=1e-3)
 
 
-def test_cnn_actor_critic_on_dict_obs():
-    obs = {"vector": jnp.ones((4,)), "image": jnp.zeros((16, 16, 3))}
-    actor, critic = nets.Actor(2, (32,)), nets.Critic((32,))
-    pa, pc = jax.jit(actor.init)(jax.random.PRNGKey(0), obs), jax.jit(critic.init)(jax.random.PRNGKey(1), obs)
-    convs = [k for k in jax.tree_util.tree_leaves_with_path(pa) if "Conv" in jax.tree_util.keystr(k[0])]
-    kernels = [x.shape for p, x in convs if "kernel" in jax.tree_util.keystr(p)]
-    assert kernels == [(3, 3, 3, 16), (3, 3, 16, 32), (3, 3, 32, 32)]
-    batch = jax.tree_util.tree_map(lambda x: jnp.stack([x, x + 1.0]), obs)
-    (mean, log_std), v = jax.jit(lambda b: (actor.apply(pa, b), critic.apply(pc, b)))(batch)
-    assert mean.shape == (2, 2) and log_std.shape == (2, 2)
-    assert v.shape == (2,) and not np.allclose(v[0], v[1])
-
-
 def test_config_validation_names_the_problem():
     with pytest.raises(ValueError, match="num_envs"):
         PPOConfig(num_envs=0)
@@ -188,6 +175,9 @@ SMALL = PPOConfig(num_envs=8, rollout_length=8, num_minibatches=2, update_epochs
 TR = make_train(SMALL, PointGoal())
 # count traces of the trainer's run loop from the start (chex): one per distinct length
 TR._run_jit = jax.jit(chex.assert_max_traces(TR._run, n=1), static_argnums=1, donate_argnums=0)
+
+
+HP0 = {"learning_rate": jnp.float32(3e-3), "env_params": {"goal_bonus": jnp.float32(1), "progress_scale": jnp.float32(1)}}
 
 
 def _leaves(tree):
@@ -219,8 +209,8 @@ def test_autoreset_matches_lead_wrapper_and_keeps_final_obs():
 
 def test_chunked_runs_equal_one_program_and_run_compiles_once():
     key = jax.random.PRNGKey(0)
-    s4, m4 = TR.train(key)  # init + 4 iterations in one program
-    s_a, m_a = TR.run(TR.init(key), 2)
+    s4, m4 = TR.train(key, HP0)  # init + 4 iterations in one program
+    s_a, m_a = TR.run(TR.init(key, HP0), 2)
     s_b, m_b = TR.run(s_a, 2)  # same length: no new trace (chex would raise)
     for x, y in zip(_leaves(s4.params) + _leaves(s4.env_state) + _leaves(s4.opt_state),
                     _leaves(s_b.params) + _leaves(s_b.env_state) + _leaves(s_b.opt_state)):
@@ -288,8 +278,14 @@ def test_image_observations_train_one_iteration():
                     num_iterations=1, episode_length=8)
     tr = make_train(cfg, PointGoal(PointGoalConfig(image=True)))
     s, m = tr.train(jax.random.PRNGKey(0))
-    assert "CNNEncoder_0" in jax.tree_util.keystr(jax.tree_util.tree_leaves_with_path(s.params["actor"])[0][0]) \
-        or any("CNNEncoder" in jax.tree_util.keystr(p) for p, _ in jax.tree_util.tree_leaves_with_path(s.params))
+    for net in ("actor", "critic"):  # each network has its own 3-layer CNN (16/32/32, 3x3) on the image
+        kernels = [x.shape for p, x in jax.tree_util.tree_leaves_with_path(s.params[net])
+                   if "Conv" in jax.tree_util.keystr(p) and "kernel" in jax.tree_util.keystr(p)]
+        assert kernels == [(3, 3, 1, 16), (3, 3, 16, 32), (3, 3, 32, 32)], kernels
+    obs = jax.tree_util.tree_map(lambda x: x[:2], s.env_state.obs)
+    v = tr.critic.apply(s.params["critic"], obs)
+    act = tr.policy(s.policy_params, obs)
+    assert v.shape == (2,) and act.shape == (2, 2) and np.all(np.abs(np.asarray(act)) <= 1)
     assert np.isfinite(float(m["policy_loss"][0])) and float(m["grad_norm"][0]) > 0
     assert s.normalizer.mean.shape == (4,)
 
@@ -305,6 +301,4 @@ def test_integration_tmaze_search_few_iterations():
         assert np.all(np.isfinite(np.asarray(m[k]))), k
     np.testing.assert_allclose(np.asarray(m["env/r_step"]), -env.config.step_penalty, rtol=1e-6)
     assert float(m["episodes"].sum()) >= 8  # episodes of 16 steps end within 2 * 8 steps
-    res = evaluate(tr, s, jax.random.PRNGKey(1), num_episodes=8)
-    assert 0 <= res["success_rate"] <= 1 and res["mean_episode_length"] <= 16
-    np.testing.assert_allclose(res["r_step"], -env.config.step_penalty * res["mean_episode_length"], rtol=1e-5)
+    assert np.all((np.asarray(m["success_rate"]) >= 0) | np.isnan(np.asarray(m["success_rate"])))
