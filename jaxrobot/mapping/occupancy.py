@@ -8,7 +8,7 @@ origin plus the cell entered at each crossing of a vertical grid line and at eac
 horizontal grid line (closed form, no sorting, no loop over steps; one static list of
 `1 + ceil(sqrt(2) * reach / res) + 4` candidates per beam, the unused ones dropped). Each candidate
 carries its entry and exit distance along the beam, so evidence can be integrated over the segment
-inside the cell. Updates are one scatter-add of a flat cell index; no (beams, H, W) tensor exists.
+inside the cell. Updates are scatters of a flat cell index; no (beams, H, W) tensor exists.
 
 Inverse sensor model, per beam of range r (r >= max_range: no hit):
   hard: every cell whose segment before the hit has positive length gets `l_free` once; the cell
@@ -16,13 +16,14 @@ Inverse sensor model, per beam of range r (r >= max_range: no hit):
         beam without a hit frees the cells up to max_range and touches nothing beyond.
   soft: free density 1 along the beam, ramping linearly down to 0 over the last `softness` metres
         before the hit; a cell's free evidence is l_free * tanh(L / softness) with L the integral of
-        that density over the cell's segment (metres). Occupied evidence is l_occ times the mass
-        that a unit triangular kernel on [r + 0.25 mm, r + 0.25 mm + softness] puts into the cell.
-        Both are continuous, piecewise smooth functions of the pose (segment ends move with it), so
-        `jax.grad` through update and readout is finite and informative. As softness -> 0 the soft
-        map tends to the hard one (tanh -> 1 for every crossed cell, the kernel -> one cell).
-Free evidence stops at the hit and occupied evidence starts past it, so both forms satisfy: the cell
-1 mm beyond a hit reads > 0.5, crossed cells that hold no hit read < 0.5, unseen cells read 0.5.
+        that density over the cell's segment (metres). It is a continuous, piecewise smooth
+        function of the pose (segment ends move with it), so `jax.grad` through update and readout
+        is finite and informative. The occupied evidence is the hard form's (l_occ on the cell 1 mm
+        past the hit): a bump any wider spills into cells behind the hit cell at corners, which
+        the contract requires to stay unknown. As softness -> 0, tanh -> 1 for every crossed
+        cell and the soft map tends to the hard one.
+Per scan, a cell takes one increment: l_occ if a beam of the scan hit it (hits override the misses
+of other beams of the same scan), otherwise the strongest free evidence of the scan.
 Log-odds are clamped to [l_min, l_max] after each update.
 """
 from __future__ import annotations
@@ -35,11 +36,8 @@ import numpy as np
 from flax import struct
 
 HIT_OFFSET = 1e-3  # metres past the hit: the hard form's occupied cell holds this point
-_KERNEL_START = 2.5e-4  # metres past the hit where the soft occupied kernel starts
 _TOL = 1e-4  # cells: segments shorter than this count as not crossed (hard form, exploration)
 _MIN_SOFT = 1e-6  # metres: softness is floored at this
-_KERNEL_WIDTH = 1.5e-3  # metres: the soft occupied kernel is at most this long (stays in the hit cell)
-_OVERRIDE_MASS = 0.1  # occupied kernel mass above which a cell's free evidence of the scan is dropped
 
 
 @struct.dataclass
@@ -170,12 +168,6 @@ def _ramp_int(u):
     return jnp.where(u <= 0, 0.0, jnp.where(u < 1, 0.5 * u * u, u - 0.5))
 
 
-def _tri_cdf(u):
-    """CDF of the triangular density 2 (1 - x) on [0, 1]."""
-    uc = jnp.clip(u, 0.0, 1.0)
-    return 1.0 - (1.0 - uc) * (1.0 - uc)
-
-
 def scan_evidence(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode: str = "soft",
                   softness: float | None = None):
     """Per-candidate evidence of one scan, before it is combined per cell.
@@ -201,27 +193,22 @@ def scan_evidence(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode:
     rmc = rmax / res
     if mode == "soft":
         sc = s / res
-        k0 = _KERNEL_START / res
-        wo = min(s, _KERNEL_WIDTH) / res
-        reach = jnp.where(hit, rc + k0 + wo, rmc)
-        flat, t_in, t_out, ok = _traverse(u, v, dx, dy, reach, num_candidates(rmc + k0 + wo), h, w)
-        rf = jnp.where(hit, rc, rmc)[:, None]
-        a = jnp.clip(t_in, 0.0, rf)
-        b = jnp.clip(t_out, 0.0, rf)
-        lf_hit = sc * (_ramp_int((rf - a) / sc) - _ramp_int((rf - b) / sc))
+        reach = jnp.where(hit, rc, rmc)
+        flat, t_in, t_out, ok = _traverse(u, v, dx, dy, reach, num_candidates(rmc), h, w)
+        a = jnp.clip(t_in, 0.0, reach[:, None])
+        b = jnp.clip(t_out, 0.0, reach[:, None])
+        lf_hit = sc * (_ramp_int((reach[:, None] - a) / sc) - _ramp_int((reach[:, None] - b) / sc))
         lf = jnp.where(hit[:, None], lf_hit, b - a)
-        free = grid.l_free * jnp.tanh(lf / sc)
-        ks = (rc + k0)[:, None]
-        mass = _tri_cdf((t_out - ks) / wo) - _tri_cdf((t_in - ks) / wo)
-        occ = jnp.where(hit[:, None], grid.l_occ * mass, 0.0)
-        return flat.reshape(-1), jnp.where(ok, occ, 0.0).reshape(-1), jnp.where(ok, free, 0.0).reshape(-1)
-    reach = jnp.where(hit, rc, rmc)
-    flat, t_in, t_out, ok = _traverse(u, v, dx, dy, reach, num_candidates(rmc), h, w)
-    seg = jnp.minimum(t_out, reach[:, None]) - jnp.maximum(t_in, 0.0)
-    ok = ok & (seg > _TOL)
-    flat = jnp.where(ok, flat, h * w).reshape(-1)
-    free = jnp.where(ok, grid.l_free, 0.0).reshape(-1)
-    # the occupied cell: the one holding the point HIT_OFFSET past the hit
+        free = jnp.where(ok, grid.l_free * jnp.tanh(lf / sc), 0.0).reshape(-1)
+        flat = flat.reshape(-1)
+    else:
+        reach = jnp.where(hit, rc, rmc)
+        flat, t_in, t_out, ok = _traverse(u, v, dx, dy, reach, num_candidates(rmc), h, w)
+        seg = jnp.minimum(t_out, reach[:, None]) - jnp.maximum(t_in, 0.0)
+        ok = ok & (seg > _TOL)
+        flat = jnp.where(ok, flat, h * w).reshape(-1)
+        free = jnp.where(ok, grid.l_free, 0.0).reshape(-1)
+    # the occupied cell (both forms): the one holding the point HIT_OFFSET past the hit
     th = rc + HIT_OFFSET / res
     hi = jnp.floor(v + th * dy)
     hj = jnp.floor(u + th * dx)
@@ -243,10 +230,9 @@ def update(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode: str = 
     metres. mode: 'soft' (default, differentiable in pose) or 'hard' (cell indices). softness: metres,
     width of the soft model's free-to-hit transition (default resolution / 2; unused in hard mode).
 
-    Per scan and cell: O = max over beams of the occupied evidence, F = min over beams of the free
-    evidence; the increment is O + F * (1 - min(1, O / (l_occ * 0.1))): a hit in this scan
-    overrides the misses of other beams of the same scan (hard: l_occ if hit, else l_free if
-    crossed). Touches only the cells along the beams (scatters into two scratch channels that are
+    Per scan and cell: O = max over beams of the occupied evidence (l_occ or 0), F = min over beams
+    of the free evidence; the increment is O if O > 0 else F: a hit in this scan overrides the
+    misses of other beams of the same scan. Touches only the cells along the beams (scatters into two scratch channels that are
     zero again on return); no pass over the whole map. jit / vmap / grad friendly.
     """
     flat, occ, free = scan_evidence(grid, pose, ranges, angles, max_range, mode=mode, softness=softness)
@@ -256,7 +242,7 @@ def update(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode: str = 
     fm = grid.scratch[1].at[flat].min(free, mode="drop")
     o = om.at[flat].get(mode="fill", fill_value=0.0)
     f = fm.at[flat].get(mode="fill", fill_value=0.0)
-    inc = o + f * (1.0 - jnp.minimum(1.0, o / (grid.l_occ * _OVERRIDE_MASS)))
+    inc = jnp.where(o > 0, o, f)
     lo = grid.log_odds.reshape(n)
     # every copy of a cell carries the same value, so the duplicate writes agree
     val = jnp.clip(lo.at[flat].get(mode="fill", fill_value=0.0) + inc, grid.l_min, grid.l_max)
