@@ -38,7 +38,7 @@ from jaxrobot.sensors.camera import Camera, render  # noqa: E402
 
 REPS = 16
 CAM = Camera(width=64, height=48, hfov=math.radians(60), z=1.0, pitch=math.radians(-15), max_depth=8.0)
-MAXP = {"apartment": 12, "office": 16, "peer": 16}
+MAXP = {"apartment": (12, 4), "office": (24, 8), "peer": (16, 8)}  # (box slots, object slots)
 
 
 def scenes():
@@ -103,7 +103,7 @@ def main():
             world = worlds[s]
             P = jnp.asarray(free_poses(world, b))
             for v in args.variants:
-                cam = CAM if v == "full" else dataclasses.replace(CAM, max_primitives=MAXP[s])
+                cam = CAM if v == "full" else dataclasses.replace(CAM, max_primitives=MAXP[s][0], max_objects=MAXP[s][1])
 
                 def step(Pi, world=world, cam=cam):
                     fr = render(world, Pi, cam)
@@ -111,7 +111,7 @@ def main():
                 extra = ""
                 if v == "cull":
                     over = jax.jit(lambda P, world=world, cam=cam: render(world, P, cam).overflow)(P)
-                    extra = f"  overflow {float(np.mean(np.asarray(over))):.3%} (max_primitives={cam.max_primitives})"
+                    extra = f"  overflow {float(np.mean(np.asarray(over))):.3%} (max_primitives={cam.max_primitives}, max_objects={cam.max_objects})"
                 measure(f"ours/{v}/{s}", loop_fn(step, b), P, b, extra)
         if peer is not None:
             P = jnp.asarray(free_poses(worlds["peer"], b))

@@ -233,7 +233,7 @@ def test_culled_render_equals_full_render():
     rng, occ, hts, cols, objs = scene(5, n_obj=6)
     world = make_world(occ, hts, cols, objs)
     cam = CAMS[0]
-    culled = dataclasses.replace(cam, max_primitives=4)
+    culled = dataclasses.replace(cam, max_primitives=4, max_objects=2)
     nvalid = int(np.asarray(world.box_valid).sum())
     n_over = n_exact = 0
     for _ in range(3):
@@ -243,7 +243,7 @@ def test_culled_render_equals_full_render():
         assert nb.max() < nvalid  # culling removes something
         small = render_j(world, poses, culled)
         over = np.asarray(small.overflow)
-        np.testing.assert_array_equal(over, (nb > 4) | (no > 4))
+        np.testing.assert_array_equal(over, (nb > 4) | (no > 2))
         for i in range(NP):
             if not over[i]:  # no overflow: bit-identical to the unculled render
                 np.testing.assert_array_equal(np.asarray(small.depth[i]), np.asarray(full.depth[i]))
@@ -251,7 +251,7 @@ def test_culled_render_equals_full_render():
                 np.testing.assert_array_equal(np.asarray(small.rgb[i]), np.asarray(full.rgb[i]))
         n_over += int(over.sum())
         n_exact += int((~over).sum())
-    assert n_exact >= 2
+    assert n_exact >= 2 and n_over >= 1
 
 
 def test_hand_built_wall_and_floor_are_analytic():
@@ -394,7 +394,7 @@ def test_noise_options():
 @pytest.mark.parametrize("kw, msg", [
     (dict(width=0), "width"), (dict(height=-3), "height"), (dict(width=3.5), "width"), (dict(hfov=0.0), "hfov"),
     (dict(hfov=4.0), "hfov"), (dict(z=0.0), "z"), (dict(pitch=2.0), "pitch"), (dict(max_depth=-1.0), "max_depth"),
-    (dict(depth_dropout=1.0), "depth_dropout"), (dict(depth_noise_std=-0.1), "noise"), (dict(max_primitives=0), "max_primitives"),
+    (dict(depth_dropout=1.0), "depth_dropout"), (dict(depth_noise_std=-0.1), "noise"), (dict(max_primitives=0), "max_primitives"), (dict(max_objects=-1), "max_objects"),
     (dict(z=float("nan")), "finite"),
 ])
 def test_camera_validation(kw, msg):
@@ -422,7 +422,9 @@ def test_property_yaw_equals_heading_and_label_depth_consistency(x, y, th, yaw):
     np.testing.assert_allclose(np.asarray(a.depth[0]), np.asarray(a.depth[2]), atol=2e-3)
     d, lab = np.asarray(a.depth), np.asarray(a.label)
     assert np.all(d[lab == -1] == 0)  # nothing in range reads 0
-    assert np.all(lab[d == 0] <= 1)  # 0 otherwise only inside / touching a solid cell
+    for di, li in zip(d, lab):  # 0 otherwise only inside / touching a solid cell, or inside an object
+        z = di == 0
+        assert np.all(li[z] <= 1) or (z.all() and np.all(li == li.flat[0]))
     assert np.all(d >= 0) and np.all(d <= CAMS[0].max_depth)
 
 

@@ -58,8 +58,9 @@ class Camera:
     depth_noise_std: Gaussian z-depth noise in metres; depth_dropout: probability in [0, 1) that a
     pixel's depth reads 0 (label kept); rgb_noise_std: Gaussian RGB noise in 0-255 units. Noise is
     applied only when `render` gets a key.
-    max_primitives: None (no culling) or the number of box slots and of object slots kept per robot
-    after view culling (see the module docstring).
+    max_primitives: None (no culling) or the number of box slots kept per robot after view culling
+    (see the module docstring); max_objects: object slots kept (default: max_primitives; only used
+    with culling on).
     """
 
     width: int
@@ -73,6 +74,7 @@ class Camera:
     depth_dropout: float = 0.0
     rgb_noise_std: float = 0.0
     max_primitives: int | None = None
+    max_objects: int | None = None
 
     def __post_init__(self):
         for name in ("width", "height"):
@@ -97,6 +99,9 @@ class Camera:
         mp = self.max_primitives
         if mp is not None and (isinstance(mp, bool) or not isinstance(mp, (int, np.integer)) or mp < 1):
             raise ValueError(f"Camera: max_primitives must be None or an integer >= 1, got {mp!r}")
+        mo = self.max_objects
+        if mo is not None and (isinstance(mo, bool) or not isinstance(mo, (int, np.integer)) or mo < 1):
+            raise ValueError(f"Camera: max_objects must be None or an integer >= 1, got {mo!r}")
 
     @property
     def focal(self) -> float:
@@ -217,9 +222,9 @@ def _prims(world: World, ox, oy, z, phi, cam: Camera):
             bvis = bvis & (cmin <= 1e-4)
             ovis = ovis & (nx * CX + ny * CY <= r + 1e-4)
 
-    def compact(vis, dist, arrs, pad_vals):
+    def compact(vis, dist, arrs, pad_vals, cap):
         n = vis.shape[0]
-        p = min(cam.max_primitives, n)
+        p = min(cap, n)
         score = jnp.where(vis, -dist, -jnp.inf)
         top, idx = jax.lax.top_k(score, min(p + 1, n))
         ok = top[:p] > -jnp.inf
@@ -228,8 +233,8 @@ def _prims(world: World, ox, oy, z, phi, cam: Camera):
         over = (top[p] > -jnp.inf) if p < n else jnp.asarray(False)
         return out, over
 
-    boxes, ob = compact(bvis, bdist, boxes, (FAR, FAR, FAR, FAR, 0.0, 0))
-    objs, oo = compact(ovis, odist, objs, (FAR, FAR, jnp.inf, 0.0, 0.0, 0))
+    boxes, ob = compact(bvis, bdist, boxes, (FAR, FAR, FAR, FAR, 0.0, 0), cam.max_primitives)
+    objs, oo = compact(ovis, odist, objs, (FAR, FAR, jnp.inf, 0.0, 0.0, 0), cam.max_objects or cam.max_primitives)
     return boxes, objs, ob | oo
 
 
@@ -421,7 +426,7 @@ def visible_counts(world: World, pose, cam: Camera):
 
     pose: (..., 3). Set `Camera.max_primitives` to at least the larger count over the poses you
     care about for an exact culled render (or watch `Frame.overflow`)."""
-    big = dataclasses.replace(cam, max_primitives=max(world.boxes.shape[0], world.obj_xy.shape[0], 1),
+    big = dataclasses.replace(cam, max_primitives=max(world.boxes.shape[0], 1), max_objects=max(world.obj_xy.shape[0], 1),
                               depth_noise_std=0.0, depth_dropout=0.0, rgb_noise_std=0.0)
     pose = jnp.asarray(pose, jnp.float32)
     lead = pose.shape[:-1]
