@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from types import SimpleNamespace
 
 import jax
@@ -18,7 +19,7 @@ from jaxrobot.perception.segmentation import (INVALID, NOT_SALIENT, SALIENT, UND
 W, H = 128, 96
 CAM = SimpleNamespace(width=W, height=H, hfov=math.radians(90.0), z=1.5, pitch=-0.6)
 seg_j = jax.jit(segment_depth, static_argnums=1)
-PROP = settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+PROP = settings(max_examples=int(os.environ.get("JR_HYPOTHESIS_EXAMPLES", 8)), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 class _Cam(SimpleNamespace):
@@ -232,13 +233,13 @@ def test_property_invariants(sc):
     assert np.all((cls == INVALID) == (depth == 0))
     assert np.all((cl > 0) == ((cls == SALIENT) | (cls == UNDETERMINED)))
     cfg = SegConfig()
-    for b, k, n, ext, ok in zip(seg.boxes, seg.box_class, seg.box_pixels, seg.box_extent, seg.box_valid):
+    for b, k, n, ext, lab, ok in zip(seg.boxes, seg.box_class, seg.box_pixels, seg.box_extent, seg.box_ids,
+                                     seg.box_valid):
         if not ok:
             continue
         r0, c0, r1, c1 = b
-        cid = cl[r0:r1, c0:c1]
-        lab = np.bincount(cid[cid > 0]).argmax()
         m = cl == lab
+        assert lab == 1 + np.flatnonzero(m.ravel())[0]  # id = 1 + row-major index of its first pixel
         assert m.sum() == n
         assert ndimage.label(m)[1] == 1  # one 4-connected piece
         sl = ndimage.find_objects(m.astype(int))[0]

@@ -114,6 +114,7 @@ class Segmentation:
     box_class: jax.Array  # (K,) int32 SALIENT or UNDETERMINED (INVALID for empty slots)
     box_extent: jax.Array  # (K,) float32 metric extent of each box's cluster, metres
     box_pixels: jax.Array  # (K,) int32 pixel count of each box's cluster
+    box_ids: jax.Array  # (K,) int32 cluster id of each box (its mask: clusters == box_ids[k]); 0 if invalid
     box_valid: jax.Array  # (K,) bool
 
 
@@ -367,7 +368,7 @@ def _segment_one(depth, cam, cfg: SegConfig) -> Segmentation:
     boxes = jnp.where(bvalid[:, None], boxes, 0)
     return Segmentation(classes=classes, clusters=cl, points=p, boxes=boxes, box_class=bclass,
                         box_extent=bext.astype(jnp.float32), box_pixels=jnp.where(bvalid, sizes, 0),
-                        box_valid=bvalid)
+                        box_ids=jnp.where(bvalid, ids, 0).astype(jnp.int32), box_valid=bvalid)
 
 
 def segment_depth(depth, cam, config: SegConfig | None = None) -> Segmentation:
@@ -379,7 +380,7 @@ def segment_depth(depth, cam, config: SegConfig | None = None) -> Segmentation:
     config: `SegConfig` (a pytree; its floats may be traced). Returns a `Segmentation` with the same leading dims: classes
     (..., H, W) int32, clusters (..., H, W) int32, points (..., H, W, 3) metres, and boxes
     (..., K, 4) int32 [r0, c0, r1, c1] half-open pixels with box_class / box_extent (metres) /
-    box_pixels / box_valid (..., K), K = config.max_boxes, largest clusters first.
+    box_pixels / box_ids / box_valid (..., K), K = config.max_boxes, largest clusters first.
     Works under jit and vmap.
     """
     cfg = SegConfig() if config is None else config
