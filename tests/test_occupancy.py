@@ -209,7 +209,21 @@ def test_errors():
     with pytest.raises(ValueError, match="ranges and angles"):
         occ.update(g, jnp.zeros(3), jnp.ones(4), jnp.zeros(5), 2.0)
     with pytest.raises(ValueError, match="max_range"):
-        jax.jit(lambda m: occ.update(g, jnp.zeros(3), jnp.ones(4), jnp.zeros(4), m))(2.0)
+        occ.update(g, jnp.zeros(3), jnp.ones(4), jnp.zeros(4), -1.0)
+
+
+def test_plain_jit_with_traced_max_range(office):
+    """jax.jit(update) traces max_range: same map as the static form."""
+    world, starts = office
+    p = jnp.asarray(starts[1], jnp.float32)
+    r = lidar(world, p, ANG, RMAX)
+    g0 = occ.init(world.shape, world.resolution)
+    a = jax.jit(occ.update)(g0, p, r, ANG, RMAX)
+    b = upd(g0, p, r, ANG, max_range=RMAX)
+    np.testing.assert_allclose(np.asarray(a.log_odds), np.asarray(b.log_odds), atol=1e-6)
+    from jaxrobot.mapping import slam
+    ph = jax.jit(slam.match_scan)(b, r, ANG, p + jnp.array([0.03, -0.02, 0.02]), RMAX)
+    assert np.hypot(*(np.asarray(ph[:2]) - np.asarray(p[:2]))) < 0.01
 
 
 @settings(max_examples=20, deadline=None)

@@ -81,7 +81,7 @@ def update(state: ExplorationState, pose, ranges, angles, max_range) -> tuple[Ex
     """Add one mapping-lidar scan; returns (new state, R_exp () float32 (Eq. 2)).
 
     pose: (3,) metres / radians; ranges, angles: (N,) metres / radians relative to the heading
-    (range >= max_range: no hit); max_range: static float, metres. Only the observed cells are
+    (range >= max_range: no hit); max_range: metres (a Python float is cheapest). Only the observed cells are
     read and written; jit / vmap friendly.
     """
     h, w = state.counts.shape

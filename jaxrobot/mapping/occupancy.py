@@ -82,13 +82,17 @@ def occupancy_probability(grid: OccupancyGrid) -> jax.Array:
     return jax.nn.sigmoid(grid.log_odds)
 
 
-def _static_range(max_range, who: str) -> float:
-    if isinstance(max_range, jax.core.Tracer):
-        raise ValueError(f"{who}: max_range must be a static Python float (it fixes the candidate count)")
+def _range_and_bound(max_range, who: str, shape, res: float):
+    """(max_range as given (float or traced scalar), static candidate reach in cells). A traced
+    max_range works too: the candidate list then spans the grid's diagonal (+2 cells), which covers
+    every beam that starts inside the grid."""
+    if isinstance(max_range, jax.core.Tracer) or not np.isscalar(max_range) and not np.ndim(max_range) == 0:
+        diag = math.hypot(shape[0], shape[1]) + 2.0
+        return jnp.asarray(max_range, jnp.float32), diag
     m = float(max_range)
     if not m > 0 or not math.isfinite(m):
         raise ValueError(f"{who}: max_range must be a finite number > 0 metres, got {max_range}")
-    return m
+    return m, m / res
 
 
 def _check_scan(pose, ranges, angles, who: str):
@@ -178,13 +182,13 @@ def scan_evidence(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode:
     """
     who = "mapping.update"
     pose, ranges, angles = _check_scan(pose, ranges, angles, who)
-    rmax = _static_range(max_range, who)
     if mode not in ("soft", "hard"):
         raise ValueError(f"{who}: mode must be 'soft' or 'hard', got {mode!r}")
     if softness is not None and not float(softness) >= 0:
         raise ValueError(f"{who}: softness must be >= 0 metres, got {softness}")
     res = grid.resolution
     h, w = grid.shape
+    rmax, bound = _range_and_bound(max_range, who, (h, w), res)
     s = max(float(0.5 * res if softness is None else softness), _MIN_SOFT)
     u, v, dx, dy = _beam_frame(pose, angles, res)
     r = jnp.clip(jnp.where(jnp.isfinite(ranges), ranges, rmax), 0.0, rmax)
@@ -194,7 +198,7 @@ def scan_evidence(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode:
     if mode == "soft":
         sc = s / res
         reach = jnp.where(hit, rc, rmc)
-        flat, t_in, t_out, ok = _traverse(u, v, dx, dy, reach, num_candidates(rmc), h, w)
+        flat, t_in, t_out, ok = _traverse(u, v, dx, dy, reach, num_candidates(bound), h, w)
         a = jnp.clip(t_in, 0.0, reach[:, None])
         b = jnp.clip(t_out, 0.0, reach[:, None])
         lf_hit = sc * (_ramp_int((reach[:, None] - a) / sc) - _ramp_int((reach[:, None] - b) / sc))
@@ -203,7 +207,7 @@ def scan_evidence(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode:
         flat = flat.reshape(-1)
     else:
         reach = jnp.where(hit, rc, rmc)
-        flat, t_in, t_out, ok = _traverse(u, v, dx, dy, reach, num_candidates(rmc), h, w)
+        flat, t_in, t_out, ok = _traverse(u, v, dx, dy, reach, num_candidates(bound), h, w)
         seg = jnp.minimum(t_out, reach[:, None]) - jnp.maximum(t_in, 0.0)
         ok = ok & (seg > _TOL)
         flat = jnp.where(ok, flat, h * w).reshape(-1)
@@ -226,8 +230,8 @@ def update(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode: str = 
     """Fuse one lidar scan into the grid: per touched cell one log-odds increment, then clamp.
 
     pose: (3,) (x, y, theta) metres / radians of the lidar. ranges: (N,) metres (>= max_range or
-    non-finite: no hit). angles: (N,) radians relative to the heading. max_range: static float,
-    metres. mode: 'soft' (default, differentiable in pose) or 'hard' (cell indices). softness: metres,
+    non-finite: no hit). angles: (N,) radians relative to the heading. max_range: metres (a Python
+    float fixes the static work per beam; a traced value costs a grid-diagonal's worth per beam). mode: 'soft' (default, differentiable in pose) or 'hard' (cell indices). softness: metres,
     width of the soft model's free-to-hit transition (default resolution / 2; unused in hard mode).
 
     Per scan and cell: O = max over beams of the occupied evidence (l_occ or 0), F = min over beams
@@ -260,14 +264,14 @@ def observed_cells(pose, ranges, angles, max_range, shape, resolution: float):
     """
     who = "observed_cells"
     pose, ranges, angles = _check_scan(pose, ranges, angles, who)
-    rmax = _static_range(max_range, who)
     h, w = int(shape[0]), int(shape[1])
     res = float(resolution)
+    rmax, bound = _range_and_bound(max_range, who, (h, w), res)
     u, v, dx, dy = _beam_frame(pose, angles, res)
     r = jnp.clip(jnp.where(jnp.isfinite(ranges), ranges, rmax), 0.0, rmax)
     hit = r < rmax
     reach = jnp.where(hit, (r + HIT_OFFSET) / res, rmax / res)
-    flat, t_in, t_out, ok = _traverse(u, v, dx, dy, reach, num_candidates((rmax + HIT_OFFSET) / res), h, w)
+    flat, t_in, t_out, ok = _traverse(u, v, dx, dy, reach, num_candidates(bound + HIT_OFFSET / res), h, w)
     seg = jnp.minimum(t_out, reach[:, None]) - jnp.maximum(t_in, 0.0)
     ok = ok & (seg > 0.5 * _TOL)
     return jnp.where(ok, flat, h * w).reshape(-1)
