@@ -1,10 +1,14 @@
 """jaxrobot: a JAX-vectorised simulator of mobile robots that search for objects.
 
 Subpackages: `jr.worlds` (World pytree, generators, floor plans), `jr.robot` (differential drive),
-`jr.sensors` (exact lidar), `jr.envs` (Brax-compatible tasks, registry, wrappers), `jr.viz`.
+`jr.sensors` (exact lidar and depth camera), `jr.perception` (detector, saliency, segmentation,
+colour cues), `jr.mapping` (occupancy, SLAM, exploration, frontiers, SeAM layers), `jr.planning`
+(wavefront, path following, viewpoints), `jr.rewards` (SLAYO terms), `jr.envs` (Brax-compatible
+tasks, registry, wrappers), `jr.agents` (PPO, Brax shim, sweeps), `jr.viz`.
 """
-from . import worlds, robot, sensors, envs, viz
+from . import worlds, robot, sensors, perception, mapping, planning, rewards, envs, agents, viz
 from .envs import make, registered
 
 __version__ = "0.1.0"
-__all__ = ["worlds", "robot", "sensors", "envs", "viz", "make", "registered"]
+__all__ = ["worlds", "robot", "sensors", "perception", "mapping", "planning", "rewards", "envs", "agents", "viz",
+           "make", "registered"]

@@ -22,7 +22,7 @@ def test_reset_and_step_have_identical_structure_shapes_dtypes_no_weak_types():
     s1 = ENV.step(s0, jnp.array([0.5, 0.2]))
     assert _sig(s0) == _sig(s1)
     assert not any(w for _, _, w in _sig(s0)[1]), "weak-typed leaves in the state"
-    assert s0.obs.shape == (ENV.observation_size,) and ENV.observation_size == 18
+    assert s0.obs.shape == (ENV.observation_size,) and ENV.observation_size == 22
     assert ENV.action_size == 2
     assert isinstance(s0.metrics, dict) and isinstance(s0.info, dict)
     assert not (set(s0.info) & BRAX_KEYS)
@@ -98,7 +98,9 @@ def test_reaching_the_target_gives_success_done_and_hit_reward():
     s = _state_near_target(ENV, gap=0.04)
     s1 = ENV.step(s, jnp.array([1.0, 0.0]))  # 0.05 m forward: stops at contact
     assert float(s1.metrics["success"]) == 1.0 and float(s1.done) == 1.0
-    assert abs(float(s1.reward) - (ENV.config.hit_reward - ENV.config.step_penalty)) < 1e-6
+    assert float(s1.metrics["r_hit"]) == ENV.config.hit_reward
+    terms = sum(float(s1.metrics[k]) for k in ("r_exp", "r_yolo", "r_hit", "r_step"))
+    assert abs(float(s1.reward) - terms) < 1e-6
     gap = float(s1.metrics["target_distance"])
     assert 0 <= gap <= ENV.config.contact_tolerance  # touching, never overlapping
 
@@ -107,7 +109,9 @@ def test_no_success_when_driving_away_or_far():
     s = _state_near_target(ENV, gap=0.3)
     s1 = ENV.step(s, jnp.array([1.0, 0.0]))  # 0.05 m: still 0.25 m away
     assert float(s1.metrics["success"]) == 0.0 and float(s1.done) == 0.0
-    assert abs(float(s1.reward) + ENV.config.step_penalty) < 1e-7
+    assert float(s1.metrics["r_hit"]) == 0.0 and abs(float(s1.metrics["r_step"]) + ENV.config.step_penalty) < 1e-9
+    terms = sum(float(s1.metrics[k]) for k in ("r_exp", "r_yolo", "r_hit", "r_step"))
+    assert abs(float(s1.reward) - terms) < 1e-7
     s2 = ENV.step(_state_near_target(ENV, gap=0.04), jnp.array([-1.0, 0.0]))
     assert float(s2.metrics["success"]) == 0.0
 

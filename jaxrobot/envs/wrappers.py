@@ -53,6 +53,9 @@ class AutoResetWrapper(Wrapper):
     has a `params` field (dynamic env parameters), the fresh episode keeps them.
     """
 
+    def reset(self, rng, params=None) -> State:
+        return _reset(self.env, rng, params)
+
     def step(self, state: State, action) -> State:
         s = self.env.step(state, action)
         new_key = jax.random.fold_in(raw_key(s.pipeline_state.key), _RESET_SALT)
