@@ -1,4 +1,5 @@
-# jaxrobot train: SLAYO-RL's T-maze search (TMazeSearch), sized for a 2-core CPU.
+# jaxrobot train: SLAYO-RL's T-maze search (TMazeSearch with jr.make's defaults: odometry pose, geometric
+# detector, R_exp + R_yolo + R_hit with the paper's weights), sized for a 2-core CPU.
 # Sections: env (keywords of jr.make), ppo (PPOConfig fields), run (see jaxrobot/agents/config.py).
 env:
   name: TMazeSearch
@@ -12,7 +13,7 @@ ppo:
   gae_lambda: 0.95
   ent_coef: 0.0
   hidden_sizes: [64, 64]
-  num_iterations: 200
+  num_iterations: 150
 run:
   seed: 0
   chunk_iterations: 10

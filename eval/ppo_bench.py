@@ -22,8 +22,17 @@ def main():
     ap.add_argument("--minibatches", type=int, default=4)
     ap.add_argument("--epochs", type=int, default=4)
     ap.add_argument("--env", default="TMazeSearch")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="env override, YAML value (e.g. obs_images=[depth] for the CNN path)")
     a = ap.parse_args()
-    env = jr.make(a.env)
+    import yaml
+
+    over = {}
+    for kv in a.set:
+        k, v = kv.split("=", 1)
+        v = yaml.safe_load(v)
+        over[k] = tuple(v) if isinstance(v, list) else v
+    env = jr.make(a.env, **over)
     for b in a.batch:
         cfg = PPOConfig(num_envs=b, rollout_length=a.rollout, num_minibatches=a.minibatches,
                         update_epochs=a.epochs, num_iterations=1000, episode_length=500)
@@ -41,7 +50,7 @@ def main():
         steps = a.iters * cfg.steps_per_iteration
         print(f"batch={b} env_steps_per_s={steps / dt:.4g} compile_s={max(first - dt, 0.0):.2f} "
               f"iter_s={dt / a.iters:.4f} rollout={a.rollout} devices={len(tr.devices)} "
-              f"backend={jax.default_backend()}", flush=True)
+              f"backend={jax.default_backend()} env={a.env} {over or ''}", flush=True)
 
 
 if __name__ == "__main__":

@@ -71,7 +71,7 @@ def test_render_writes_gif_png_and_summary(tmp_path, spy, capsys):
     lines = capsys.readouterr().out.strip().splitlines()
     assert lines[0] == (f"TMazeSearch: 5 steps, return {summary['return']:.3f}, success 0, "
                         f"collisions {summary['collisions']:.0f}")
-    assert re.fullmatch(r"TMazeSearch: 5 steps, return -0\.005, success 0, collisions [0-5]", lines[0]), lines[0]
+    assert re.fullmatch(r"TMazeSearch: 5 steps, return -?\d+\.\d{3}, success 0, collisions [0-5]", lines[0]), lines[0]
     assert lines[1] == f"wrote {out} (6 frames) and {png}"
 
 

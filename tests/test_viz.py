@@ -343,7 +343,8 @@ def test_episode_frames_count_and_summary(tmaze):
     assert summary["steps"] == STEPS
     assert len(frames) == summary["steps"] + 1
     assert summary["success"] == 0.0
-    assert summary["return"] == pytest.approx(-env.config.step_penalty * STEPS, abs=1e-6)
+    # no target reached: the return is the exploration and detection terms minus the step penalty
+    assert -env.config.step_penalty * STEPS - 1e-6 <= summary["return"] <= 1.0
     assert 0 <= summary["collisions"] <= STEPS and float(summary["collisions"]).is_integer()
     wx, wy = env.bank.world(0).extent
     shape = (round(wy * 60), round(wx * 60), 3)

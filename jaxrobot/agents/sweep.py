@@ -181,6 +181,7 @@ def _curve(rows, names, n_seeds, key):
 
 def _smooth(a, w=5):
     """Moving average along the last axis that ignores NaNs (iterations without finished episodes)."""
+    w = max(1, min(w, a.shape[-1]))
     k = np.ones(w)
     v = np.where(np.isfinite(a), a, 0.0)
     c = np.where(np.isfinite(a), 1.0, 0.0)

@@ -67,12 +67,12 @@ class TMazeSearchConfig:
     lidar_noise_std: float = 0.0  # metres
     lidar_dropout: float = 0.0  # probability
     # mapping lidar (SLAM + exploration map): field of view close to the camera's, as in the paper
-    map_beams: int = 16
+    map_beams: int = 4
     map_fov: float = 1.2  # radians (~69 deg); 2*pi for a full scan
     map_max_range: float = 4.0  # metres
     map_resolution: float = 0.1  # metres per cell of the SLAM / exploration maps
     exp_increment: int = 64  # exploration-map increment per observation (saturates at 255)
-    pose_source: str = "slam"  # "slam" | "odometry" | "true"
+    pose_source: str = "odometry"  # "slam" | "odometry" | "true" (the CPU default; see docs/slayo.md)
     slam_beams: int = 32  # SLAM lidar (its own scan; the exploration map uses the mapping lidar)
     slam_fov: float = 6.283185307179586  # radians (full turn)
     slam_levels: tuple = (2, 1)  # scan-matching pyramid (max-pool factors, coarse to fine)
@@ -96,7 +96,7 @@ class TMazeSearchConfig:
     w_yolo: float = 1.0
     hit_reward: float = 10.0
     step_penalty: float = 0.001
-    episode_length: int = 500  # steps, used by `jaxrobot.envs.wrap` and the trainer
+    episode_length: int = 300  # steps (30 s), used by `jaxrobot.envs.wrap` and the trainer
 
     def __post_init__(self):
         for name in ("robot_radius", "max_speed", "max_turn", "dt", "lidar_max_range", "map_fov",

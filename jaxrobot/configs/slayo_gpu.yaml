@@ -1,0 +1,22 @@
+# jaxrobot train on one GPU: TMazeSearch (full SLAYO state: SLAM pose, detector box, R_exp + R_yolo + R_hit)
+# at a large batch. `jaxrobot train --config configs/slayo_gpu.yaml`
+env:
+  name: TMazeSearch
+  pose_source: slam
+ppo:
+  num_envs: 16384
+  rollout_length: 32
+  num_minibatches: 8
+  update_epochs: 4
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  ent_coef: 0.0
+  hidden_sizes: [64, 64]
+  num_iterations: 60
+run:
+  seed: 0
+  chunk_iterations: 5
+  checkpoint_every: 0
+  eval_episodes: 4096
+  video: false
