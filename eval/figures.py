@@ -102,24 +102,39 @@ def seam_figure(out):
     world, starts = jr.worlds.make_generator("apartment").make(2)
     res = world.resolution
     H, W = world.shape
-    k = int(np.flatnonzero(np.asarray(world.obj_valid))[0])
+    # an object standing on the floor in the open (not on a shelf against a wall)
+    ks = [int(i) for i in np.flatnonzero(np.asarray(world.obj_valid)) if float(world.obj_base[i]) == 0.0]
+    k = ks[0] if ks else int(np.flatnonzero(np.asarray(world.obj_valid))[0])
     oxy = np.asarray(world.obj_xy[k], np.float64)
     cam = jr.sensors.Camera(width=64, height=48, hfov=math.radians(60), z=1.0, pitch=math.radians(-15), max_depth=6.0)
     scam = jr.mapping.seam_camera_from(cam)
     occ = jnp.asarray(jr.planning.obstacle_grid(world).astype(np.float32))
     layer = jr.mapping.init_seam((H, W)).colour
-    free_xy = [np.asarray(s[:2]) for s in np.asarray(starts)]
+    # candidate viewpoints: free cells (robot radius + margin) 1-3 m from the object, from which the
+    # object is detected; keep four with well-separated bearings
+    free = ~np.asarray(jr.planning.inflate(jr.planning.obstacle_grid(world), res, 0.3))
+    ii, jj = np.nonzero(free)
+    cxy = np.stack([(jj + 0.5) * res, (ii + 0.5) * res], -1)
+    d = np.hypot(*(cxy - oxy).T)
+    cand = cxy[(d > 1.0) & (d < 3.0)]
+    rng = np.random.default_rng(0)
+    cand = cand[rng.permutation(len(cand))[:400]]
+    poses = np.array([[x, y, math.atan2(oxy[1] - y, oxy[0] - x)] for x, y in cand], np.float32)
+    boxes = np.asarray(jax.jit(jax.vmap(lambda q: jr.perception.detect(world, q, cam, 2 + k)))(jnp.asarray(poses)))
+    seen = np.any(boxes != 0, -1)
     views = []
-    for s in free_xy:
-        d = oxy - s
-        if 0.8 < np.hypot(*d) < 4.0:
-            views.append(np.array([s[0], s[1], math.atan2(d[1], d[0])], np.float32))
+    for pose in poses[seen]:
+        b = math.atan2(pose[1] - oxy[1], pose[0] - oxy[0])
+        if all(abs((b - math.atan2(v[1] - oxy[1], v[0] - oxy[0]) + math.pi) % (2 * math.pi) - math.pi) > 0.6
+               for v in views):
+            views.append(pose)
         if len(views) == 4:
             break
     snaps = {}
     for i, pose in enumerate(views):
         box = jr.perception.detect(world, jnp.asarray(pose), cam, 2 + k)
-        layer = jr.mapping.register_detections(layer, occ, jnp.asarray(pose), box[None], jnp.ones((1,), bool), scam, res)
+        valid = jnp.any(box != 0)[None]
+        layer = jr.mapping.register_detections(layer, occ, jnp.asarray(pose), box[None], valid, scam, res)
         snaps[f"colour layer after {i + 1} view(s)"] = np.asarray(layer)
     if not snaps:
         print("seam_cones.png: no usable views")
