@@ -171,5 +171,11 @@ def test_image_observations_are_cnn_ready():
     np.testing.assert_allclose(img[..., 0], np.asarray(frame.depth) / env.config.camera_max_depth, atol=1e-6)
     np.testing.assert_array_equal(img[..., 1] > 0, np.asarray(frame.label) == 2 + k)
     assert s1.obs["vector"].shape == (22,)
+    env_s = jr.make("TMazeSearch", obs_images=("rgb", "saliency"))
+    s2 = env_s.step(s, jnp.zeros(2))
+    img2 = np.asarray(s2.obs["image"])
+    assert img2.shape == (48, 64, 4)
+    np.testing.assert_allclose(img2[..., :3], np.asarray(frame.rgb) / 255.0, atol=1e-6)
+    np.testing.assert_allclose(img2[..., 3], np.asarray(jr.perception.saliency(frame.rgb, width=64)), atol=1e-5)
     with pytest.raises(ValueError, match="obs_images"):
         jr.make("TMazeSearch", obs_images=("thermal",))

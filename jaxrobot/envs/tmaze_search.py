@@ -9,7 +9,8 @@ Observation (22,) float32, in this order (the paper's state):
   `slayo` lidar (13 beams, see `jaxrobot.sensors.slayo_angles`), range / max_range in [0, 1]     13
   linear speed achieved in the last step (m/s)                                                  1
   change of heading in the last step (radians)                                                  1
-With `obs_images` set (e.g. ("depth",)), the observation is a dict {"vector": (22,), "image":
+With `obs_images` set (any of "depth", "rgb", "label" (target mask), "saliency"; e.g. ("depth",)),
+the observation is a dict {"vector": (22,), "image":
 (height, width, C)} with the camera's channels stacked (CNN-ready, float32 in [0, 1]).
 Action (2,): (linear, angular) in [-1, 1], scaled to the robot's max speed and turn rate.
 
@@ -35,6 +36,7 @@ from ..mapping import exploration as ex
 from ..mapping import occupancy as mp
 from ..mapping import slam as sl
 from ..perception.detector import box_from_labels, detect_geometric
+from ..perception.saliency import saliency
 from ..sensors.camera import Camera, render
 from ..sensors.lidar import lidar, slayo_angles
 from ..worlds.bank import WorldBank, make_generator
@@ -43,7 +45,8 @@ from .base import JaxRobotEnv, State, raw_key
 
 POSE_SOURCES = ("slam", "odometry", "true")
 DETECTORS = ("geometric", "render")
-IMAGE_CHANNELS = {"depth": 1, "rgb": 3, "label": 1}  # label: 1 where the target is, else 0
+# label: 1 where the target is, else 0; saliency: Curious George's spectral-residual map in [0, 1]
+IMAGE_CHANNELS = {"depth": 1, "rgb": 3, "label": 1, "saliency": 1}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -260,6 +263,8 @@ class TMazeSearch(JaxRobotEnv):
                 chans.append((frame.depth / c.camera_max_depth)[..., None])
             elif ch == "rgb":
                 chans.append(frame.rgb.astype(jnp.float32) / 255.0)
+            elif ch == "saliency":
+                chans.append(saliency(frame.rgb, width=c.camera_width)[..., None])
             else:
                 tl = 2 + jnp.arange(world.num_objects, dtype=jnp.int32)
                 tl = jnp.where(world.obj_target & world.obj_valid, tl, -2)
