@@ -68,7 +68,7 @@ def test_observation_layout_and_incremental_exploration():
         ps = s.pipeline_state
         assert o.shape == (22,)
         np.testing.assert_array_equal(o[:4], np.asarray(ps.box))
-        np.testing.assert_allclose(o[4:7], np.asarray(ps.slam.pose), atol=1e-6)
+        np.testing.assert_allclose(o[4:7], np.asarray(ps.robot.odom_pose), atol=1e-6)  # CPU default
         np.testing.assert_allclose(o[7:20], np.asarray(ps.ranges) / ENV.config.lidar_max_range, atol=1e-6)
         assert np.all((o[7:20] >= 0) & (o[7:20] <= 1 + 1e-6))
     # R_exp (Eq. 2) summed over the episode equals Map_exp (Eq. 1) of the final map minus the first
@@ -102,13 +102,14 @@ def test_dynamic_weights_are_vmappable_and_kept_by_auto_reset():
 
 
 def test_slam_pose_beats_odometry_over_a_drive():
-    env = jr.make("TMazeSearch", odom_noise_v=0.1, odom_noise_w=0.1, odom_noise_drift=0.1)
+    env = jr.make("TMazeSearch", pose_source="slam", odom_noise_v=0.1, odom_noise_w=0.1, odom_noise_drift=0.1)
     traj = _rollout(env, 150, key=3)
     slam = np.array([float(s.metrics["pose_error"]) for s in traj])
     odo = np.array([np.linalg.norm(np.asarray(s.pipeline_state.robot.odom_pose[:2] - s.pipeline_state.robot.pose[:2]))
                     for s in traj])
     assert slam.max() < 0.3, slam.max()
     assert slam[-30:].mean() < odo[-30:].mean(), (slam[-30:].mean(), odo[-30:].mean())
+    np.testing.assert_allclose(np.asarray(traj[-1].obs[4:7]), np.asarray(traj[-1].pipeline_state.slam.pose), atol=1e-6)
     true = jr.make("TMazeSearch", pose_source="true")
     s = _rollout(true, 5)[-1]
     np.testing.assert_allclose(np.asarray(s.obs[4:7]), np.asarray(s.pipeline_state.robot.pose), atol=1e-6)

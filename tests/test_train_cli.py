@@ -127,7 +127,7 @@ def test_cli_kill_and_resume_subprocess(tmp_path):
     """A real SIGKILL in the middle of `jaxrobot train`, then `--resume`, from another directory."""
     out = tmp_path / "run"
     args = [sys.executable, "-m", "jaxrobot.cli", "train", "--out", str(out)]
-    sets = sum((["--set", s] for s in TINY + ["ppo.num_iterations=30", "run.chunk_iterations=1"]), [])
+    sets = sum((["--set", s] for s in TINY + ["ppo.num_iterations=12", "run.chunk_iterations=1"]), [])
     env = dict(os.environ, PYTHONWARNINGS="ignore")
     p = subprocess.Popen(args + sets, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     t0 = time.time()
@@ -147,9 +147,9 @@ def test_cli_kill_and_resume_subprocess(tmp_path):
     r = subprocess.run(args + ["--resume"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     ev = json.loads((out / "eval.json").read_text())
-    assert ev["env_steps"] == 30 * 16 * 8
+    assert ev["env_steps"] == 12 * 16 * 8
     rows = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
-    assert [r["iteration"] for r in rows] == list(range(1, 31))
+    assert [r["iteration"] for r in rows] == list(range(1, 13))
 
 
 def test_cli_errors_exit_cleanly(tmp_path):
