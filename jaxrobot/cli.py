@@ -4,7 +4,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from importlib import resources
 
 import yaml
 
@@ -13,21 +12,12 @@ RENDER_KEYS = {"env", "steps", "seed", "out", "scale", "fps", "overrides"}
 
 def load_config(path: str | None, name: str) -> dict:
     """A YAML config (default: the packaged `jaxrobot/configs/<name>.yaml`); errors name the file."""
-    if path is None:
-        text = resources.files("jaxrobot").joinpath("configs", f"{name}.yaml").read_text()
-        path = f"<packaged {name}.yaml>"
-    else:
-        if not os.path.exists(path):
-            raise SystemExit(f"error: config file not found: {path}")
-        with open(path) as f:
-            text = f.read()
+    from .agents.config import ConfigError, read_config
+
     try:
-        cfg = yaml.safe_load(text) or {}
-    except yaml.YAMLError as e:
-        raise SystemExit(f"error: config {path} is not valid YAML: {e}")
-    if not isinstance(cfg, dict):
-        raise SystemExit(f"error: config {path} must be a mapping of keys to values")
-    return cfg
+        return read_config(path, name)[0]
+    except ConfigError as e:
+        raise SystemExit(f"error: {e}")
 
 
 def _parse_set(items: list[str]) -> dict:
