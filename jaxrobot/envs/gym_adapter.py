@@ -110,9 +110,8 @@ class GymEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"]}
 
     def __init__(self, env, episode_length: int | None = None, seed: int = 0, render_mode: str | None = None):
-        self._vec = VectorEnv(env, 1, episode_length, seed)
-        self.observation_space = self._vec.single_observation_space
-        self.action_space = self._vec.single_action_space
+        self.observation_space = _space(jax.eval_shape(env.reset, jax.random.PRNGKey(0)).obs)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(env.action_size,), dtype=np.float32)
         self.render_mode = render_mode
         self._ep = EpisodeWrapper(env, int(episode_length or env.config.episode_length))
         self._reset1 = jax.jit(self._ep.reset)

@@ -235,8 +235,7 @@ class TMazeSearch(JaxRobotEnv):
         if c.det_miss_rate > 0:
             box = jnp.where(jax.random.uniform(k_miss) < c.det_miss_rate, 0.0, box)
         if c.det_false_positive_rate > 0:
-            tcol = world.obj_color[t_idx].astype(jnp.float32)
-            tcol = jnp.where(jnp.any(world.obj_target), world.obj_color[jnp.argmax(world.obj_target)].astype(jnp.float32), tcol)
+            tcol = world.obj_color[jnp.argmax(world.obj_target)].astype(jnp.float32)  # the target's colour
             dist = jnp.sqrt(jnp.sum((world.obj_color.astype(jnp.float32) - tcol) ** 2, -1))
             look = visible & ~world.obj_target & (dist <= c.det_similar_colour)
             logits = jnp.where(look, 0.0, -jnp.inf)
