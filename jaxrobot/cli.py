@@ -1,4 +1,4 @@
-"""Command line: `jaxrobot train | eval | render | world | envs`."""
+"""Command line: `jaxrobot train | eval | experiment | render | world | envs`."""
 from __future__ import annotations
 
 import argparse
@@ -117,6 +117,16 @@ def cmd_eval(args) -> int:
     return 0
 
 
+def cmd_experiment(args) -> int:
+    from .agents.config import ConfigError
+    from .experiments import run
+
+    try:
+        return run(args.name, args.config, args.out, args.set)
+    except ConfigError as e:
+        raise SystemExit(f"error: {e}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `jaxrobot` console script."""
     p = argparse.ArgumentParser(prog="jaxrobot", description="jaxrobot: batched robot search simulator")
@@ -133,6 +143,12 @@ def main(argv: list[str] | None = None) -> int:
     ev.add_argument("--episodes", type=int, help="number of fresh episodes (default: the run's eval_episodes)")
     ev.add_argument("--seed", type=int, help="evaluation seed (default: the run's eval_seed + 1)")
     ev.set_defaults(fn=cmd_eval)
+    x = sub.add_parser("experiment", help="run one of the papers' experiments (rliac, informed-search, curious-george)")
+    x.add_argument("name", help="rliac | informed-search | curious-george")
+    x.add_argument("--config", help="YAML config (default: the experiment's CPU defaults)")
+    x.add_argument("--out", help="output directory (new or empty; default runs/<name>-<timestamp>)")
+    x.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config value")
+    x.set_defaults(fn=cmd_experiment)
     r = sub.add_parser("render", help="render a random-policy episode as GIF/MP4 + PNG")
     r.add_argument("--config", help="YAML config (default: the packaged render.yaml)")
     r.add_argument("--env")
