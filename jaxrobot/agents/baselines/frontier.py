@@ -1,0 +1,342 @@
+"""Frontier exploration (Yamauchi 1997), as Curious George's exploration planner (Meger et al. 2008,
+section IV-B): choose a frontier of the occupancy map, follow the grid path towards it, re-plan.
+
+Everything is a pure function of arrays with static shapes (works under `jit` and `vmap`):
+- `planning_grid`: the occupancy probability map coarsened by an integer factor (planning cost
+  grows with the number of cells; a coarse cell is occupied if any fine cell is, unknown if more
+  than half its fine cells are unknown, else free).
+- `free_space`: traversable cells = known free and not within the robot radius of a known obstacle.
+- `robot_field`: one `wavefront` whose source is the robot's cell: path length (metres) from the
+  robot to every cell. Every decision (which frontier, which viewpoint) and the steering use this
+  single field per step.
+- `choose_frontier`: the frontier whose nearest cell is closest along the grid path (Yamauchi's
+  rule), among those of at least `min_size` cells, with hysteresis towards the current goal.
+- `path_aim` / `steer`: the grid path from the goal back down the robot field, the farthest path
+  cell within `lookahead` metres, and a turn-then-drive command towards it.
+
+The behaviour (`init`, `policy`) re-plans every step (re-choosing the frontier, keeping the previous
+goal unless another frontier is cheaper by more than `hysteresis` metres), keeps the camera pan at
+`FrontierConfig.pan` and never triggers a view itself (`FrontierConfig.view_period` > 0 makes it take a
+view every that many seconds: the frontier-only baseline of the Curious George experiment).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+from jax import lax
+
+from ...mapping.frontiers import Frontiers, frontiers
+from ...planning.wavefront import SQRT2, inflate, wavefront
+
+__all__ = ["Percept", "percept", "FrontierConfig", "FrontierMemory", "planning_grid", "free_space", "robot_field",
+           "choose_frontier", "path_aim", "steer", "make_action", "init", "policy"]
+
+INF = float("inf")
+
+
+# ------------------------------------------------------------------------------------------------
+# what a behaviour sees
+
+
+@struct.dataclass
+class Percept:
+    """What the Curious George behaviours read from the env state each step (no ground truth).
+
+    pose (3,) float32 (x, y metres, theta radians): the robot's pose estimate. prob (H, W) float32
+    occupancy probability of the robot's map (0.5 = unknown), cell (i, j) at ((j+.5) res, (i+.5) res).
+    counts (H, W) int32: how many steps each map cell was seen by the camera (0 = never).
+    pan () float32 radians: the camera's yaw relative to the heading. t () float32 seconds.
+    depth (h, w) float32 z-depth metres and rgb (h, w, 3) uint8: the last camera frame (may be
+    (1, 1) dummies for behaviours that do not look at images). res: metres per map cell (static).
+    """
+
+    pose: jax.Array
+    prob: jax.Array
+    counts: jax.Array
+    pan: jax.Array
+    t: jax.Array
+    depth: jax.Array
+    rgb: jax.Array
+    res: float = struct.field(pytree_node=False, default=0.1)
+
+
+def percept(env_state) -> Percept:
+    """The `Percept` of an env state: a `Percept` is returned as is; an `ObjectSearch` state
+    (`jaxrobot.envs.object_search`, its `pipeline_state` or the env `State`) is read field by field."""
+    if isinstance(env_state, Percept):
+        return env_state
+    ps = getattr(env_state, "pipeline_state", env_state)
+    from ...envs import object_search as _os  # local: the env module imports the mapping stack
+
+    return _os.percept_fields(ps) if hasattr(_os, "percept_fields") else _from_object_search(ps)
+
+
+def _from_object_search(ps) -> Percept:
+    """Read an ObjectSearch pipeline state (fields documented in `jaxrobot/envs/object_search.py`)."""
+    grid = ps.grid
+    prob = jax.nn.sigmoid(grid.log_odds)
+    frame = ps.frame
+    return Percept(pose=ps.pose, prob=prob, counts=ps.coverage.counts, pan=ps.pan, t=ps.t,
+                   depth=frame.depth, rgb=frame.rgb, res=grid.resolution)
+
+
+# ------------------------------------------------------------------------------------------------
+# pure planning functions
+
+
+def planning_grid(prob, res: float, factor: int = 1):
+    """Coarsen an occupancy probability map by an integer `factor` (static) for planning.
+
+    prob: (H, W) float in [0, 1] (0.5 = unknown). A coarse cell (block of factor x factor fine cells;
+    the last rows / columns that do not fill a block are dropped) is 1.0 (occupied) if any fine cell
+    has p > 0.5, else 0.5 (unknown) if more than half its fine cells are unknown, else 0.0 (free).
+    Returns ((H // factor, W // factor) float32, coarse resolution res * factor metres).
+    factor 1 returns the map thresholded the same way per cell.
+    """
+    prob = jnp.asarray(prob, jnp.float32)
+    if prob.ndim != 2:
+        raise ValueError(f"planning_grid: prob must be (H, W), got shape {prob.shape}")
+    f = int(factor)
+    if f < 1:
+        raise ValueError(f"planning_grid: factor must be an integer >= 1, got {factor}")
+    h, w = prob.shape[0] // f, prob.shape[1] // f
+    if h < 1 or w < 1:
+        raise ValueError(f"planning_grid: factor {f} is larger than the map {prob.shape}")
+    b = prob[: h * f, : w * f].reshape(h, f, w, f)
+    occ = jnp.any(b > 0.5, axis=(1, 3))
+    unk = jnp.mean((b == 0.5).astype(jnp.float32), axis=(1, 3)) > 0.5
+    return jnp.where(occ, 1.0, jnp.where(unk, 0.5, 0.0)).astype(jnp.float32), float(res) * f
+
+
+def free_space(prob, res: float, radius: float) -> jax.Array:
+    """(H, W) bool traversable cells: known free (p < 0.5) and not within `radius` metres of a known
+    obstacle (p > 0.5) or of the map's edge (`inflate`)."""
+    prob = jnp.asarray(prob, jnp.float32)
+    return (prob < 0.5) & ~inflate(prob > 0.5, res, radius)
+
+
+def _cell_of(xy, res: float, shape):
+    h, w = shape
+    i = jnp.clip(jnp.floor(xy[1] / res), 0, h - 1).astype(jnp.int32)
+    j = jnp.clip(jnp.floor(xy[0] / res), 0, w - 1).astype(jnp.int32)
+    return i, j
+
+
+def robot_field(free, pose, res: float, occupied=None, max_iters: int | None = None) -> jax.Array:
+    """Path length (metres) from the robot to every cell through `free` (H, W) bool cells.
+
+    pose: (3,) metres / radians. The sources (distance 0) are the robot's cell and those of its 8
+    neighbours that are not `occupied` (H, W) bool (None: those that are `free`), so a robot standing
+    inside an obstacle's inflation margin still gets a field;
+    distances are therefore from the robot's 3 x 3 block (an error of at most 1.5 cells).
+    Returns (H, W) float32, inf where unreachable (8-connected `wavefront`, no corner cutting;
+    max_iters caps the relaxation sweeps)."""
+    free = jnp.asarray(free, bool)
+    h, w = free.shape
+    pose = jnp.asarray(pose, jnp.float32)
+    i, j = _cell_of(pose[:2], res, (h, w))
+    ii = jnp.arange(h)[:, None]
+    jj = jnp.arange(w)[None, :]
+    block = (jnp.abs(ii - i) <= 1) & (jnp.abs(jj - j) <= 1)
+    ok = free if occupied is None else ~jnp.asarray(occupied, bool)
+    src = (block & ok) | ((ii == i) & (jj == j))
+    return wavefront(free | src, src, res, max_iters=max_iters)
+
+
+def choose_frontier(fr: Frontiers, dist, min_size: int = 2, current=None, hysteresis: float = 0.0):
+    """Which frontier to explore next (Yamauchi: the nearest one along the grid path).
+
+    fr: `Frontiers` of the map (K slots). dist: (H, W) metres from the robot (`robot_field`).
+    A frontier's cost is its cheapest cell's dist; candidates are valid slots with size >= min_size
+    and finite cost. current: optional (2,) int32 (row, col) goal cell of the previous decision
+    (row < 0 = none); if it still lies on a candidate frontier it is kept unless another frontier is
+    cheaper by more than `hysteresis` metres.
+    Returns (slot () int32, -1 if none; goal cell (2,) int32 (row, col) = the chosen frontier's
+    cheapest cell, (-1, -1) if none; cost (K,) float32 metres, inf for non-candidates).
+    """
+    dist = jnp.asarray(dist, jnp.float32)
+    if dist.shape != fr.labels.shape:
+        raise ValueError(f"choose_frontier: dist {dist.shape} must match the frontier labels {fr.labels.shape}")
+    k = fr.size.shape[0]
+    h, w = dist.shape
+    lab = fr.labels.reshape(-1)
+    dv = jnp.where(lab > 0, dist.reshape(-1), INF)
+    cost = jax.ops.segment_min(dv, lab, num_segments=k + 1)[1:]
+    cand = fr.valid & (fr.size >= min_size) & jnp.isfinite(cost)
+    cost = jnp.where(cand, cost, INF)
+    best = jnp.argmin(cost).astype(jnp.int32)
+    if current is not None:
+        cur = jnp.asarray(current, jnp.int32)
+        inside = (cur[0] >= 0) & (cur[0] < h) & (cur[1] >= 0) & (cur[1] < w)
+        cflat = jnp.clip(cur[0], 0, h - 1) * w + jnp.clip(cur[1], 0, w - 1)
+        cslot = lab[cflat] - 1
+        keep = inside & (cslot >= 0) & cand[jnp.maximum(cslot, 0)]
+        keep = keep & (cost[jnp.maximum(cslot, 0)] <= cost[best] + hysteresis)
+        best = jnp.where(keep, cslot, best)
+    any_c = jnp.any(cand)
+    slot = jnp.where(any_c, best, -1)
+    # the chosen frontier's cheapest cell (the kept goal cell itself when keeping)
+    on = (lab == slot + 1) & any_c
+    flat = jnp.argmin(jnp.where(on, dv, INF))
+    goal = jnp.stack([flat // w, flat % w]).astype(jnp.int32)
+    if current is not None:
+        goal = jnp.where(keep & any_c, cur, goal)
+    goal = jnp.where(any_c, goal, -1)
+    return slot, goal, cost
+
+
+_OFFS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
+
+
+def path_aim(dist, goal, pose, res: float, lookahead: float = 0.5, max_len: int = 256):
+    """Where to drive now on the way to `goal` (2,) int32 (row, col) along the robot field `dist`.
+
+    The path is traced from the goal cell down `dist` (the 8-neighbour of least dist + move cost, no
+    diagonal past an unreachable cell) for up to `max_len` cells, i.e. backwards towards the robot.
+    The aim point is the centre of the first path cell whose dist <= lookahead metres (the farthest
+    point of the path within the lookahead); the goal itself when it is that close.
+    Returns (aim (2,) float32 x, y metres, remaining path length () float32 metres = dist at the
+    goal (inf when unreachable or goal row < 0))."""
+    dist = jnp.asarray(dist, jnp.float32)
+    h, w = dist.shape
+    goal = jnp.asarray(goal, jnp.int32)
+
+    def val(i, j):
+        inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
+        return jnp.where(inside, dist[jnp.clip(i, 0, h - 1), jnp.clip(j, 0, w - 1)], INF)
+
+    offs = jnp.asarray(_OFFS, jnp.int32)
+    mc = jnp.asarray([1.0] * 4 + [SQRT2] * 4, jnp.float32) * res
+
+    def step(c, _):
+        i, j, found, ai, aj = c
+        here = val(i, j)
+        hit = ~found & (here <= lookahead)
+        ai = jnp.where(hit, i, ai)
+        aj = jnp.where(hit, j, aj)
+        found = found | hit
+        ni, nj = i + offs[:, 0], j + offs[:, 1]
+        nv = val(ni, nj)
+        dok = jnp.isfinite(val(ni, j)) & jnp.isfinite(val(i, nj))
+        nv = jnp.where((jnp.arange(8) < 4) | dok, nv, INF) + mc
+        m = jnp.argmin(nv)
+        better = nv[m] - mc[m] < here
+        return (jnp.where(better, ni[m], i), jnp.where(better, nj[m], j), found, ai, aj), None
+
+    gi = jnp.clip(goal[0], 0, h - 1)
+    gj = jnp.clip(goal[1], 0, w - 1)
+    c0 = (gi, gj, jnp.bool_(False), gi, gj)
+    (i, j, found, ai, aj), _ = lax.scan(step, c0, None, length=int(max_len))
+    ai = jnp.where(found, ai, i)
+    aj = jnp.where(found, aj, j)
+    aim = jnp.stack([(aj.astype(jnp.float32) + 0.5) * res, (ai.astype(jnp.float32) + 0.5) * res])
+    remaining = jnp.where(goal[0] >= 0, val(goal[0], goal[1]), INF)
+    return aim, remaining
+
+
+def steer(pose, aim, turn_gain: float = 2.0, heading_tol: float = 0.6) -> jax.Array:
+    """Turn-then-drive towards the point `aim` (2,) metres from pose (3,).
+
+    angular = clip(turn_gain * heading error, -1, 1); linear = cos(error) while |error| < heading_tol
+    radians, else 0. Returns (2,) float32 (linear, angular) in [-1, 1]; zeros when on the aim point."""
+    pose = jnp.asarray(pose, jnp.float32)
+    d = jnp.asarray(aim, jnp.float32) - pose[:2]
+    err = jnp.arctan2(d[1], d[0]) - pose[2]
+    err = (err + jnp.pi) % (2 * jnp.pi) - jnp.pi
+    near = jnp.hypot(d[0], d[1]) < 1e-3
+    ang = jnp.where(near, 0.0, jnp.clip(turn_gain * err, -1.0, 1.0))
+    lin = jnp.where((jnp.abs(err) < heading_tol) & ~near, jnp.maximum(jnp.cos(err), 0.0), 0.0)
+    return jnp.stack([lin, ang]).astype(jnp.float32)
+
+
+def make_action(drive, pan_target, pan, view, pan_gain: float = 2.0) -> jax.Array:
+    """The env action (4,) float32 in [-1, 1]: (linear, angular, camera pan rate, view trigger).
+
+    drive: (2,) (linear, angular). pan_target / pan: desired and current camera yaw relative to the
+    heading, radians; the pan rate is clip(pan_gain * wrapped difference, -1, 1). view: () bool, True
+    = take a (foveal) view now (trigger 1, else -1)."""
+    e = (jnp.asarray(pan_target, jnp.float32) - pan + jnp.pi) % (2 * jnp.pi) - jnp.pi
+    rate = jnp.clip(pan_gain * e, -1.0, 1.0)
+    trig = jnp.where(view, 1.0, -1.0)
+    return jnp.concatenate([jnp.asarray(drive, jnp.float32), jnp.stack([rate, trig])]).astype(jnp.float32)
+
+
+# ------------------------------------------------------------------------------------------------
+# the behaviour
+
+
+@dataclasses.dataclass(frozen=True)
+class FrontierConfig:
+    """Options of the frontier behaviour (static). factor: map cells per planning cell; radius:
+    inflation radius in metres; min_size: smallest frontier (planning cells) worth a visit;
+    hysteresis: metres another frontier must save to switch goal; lookahead: metres; pan: camera yaw
+    (radians, relative to the heading) held; view_period: seconds between views (0 = never);
+    max_iters: wavefront sweep cap (None = to convergence); path_len: cells traced by `path_aim`."""
+
+    factor: int = 2
+    radius: float = 0.2
+    min_size: int = 2
+    hysteresis: float = 0.5
+    lookahead: float = 0.6
+    pan: float = 0.0
+    view_period: float = 0.0
+    max_frontiers: int = 16
+    max_iters: int | None = None
+    path_len: int = 160
+    spin: float = 0.6  # angular command when there is nothing to explore (look around)
+
+    def __post_init__(self):
+        if int(self.factor) < 1:
+            raise ValueError(f"FrontierConfig: factor must be >= 1, got {self.factor}")
+        if not self.radius >= 0:
+            raise ValueError(f"FrontierConfig: radius must be >= 0 metres, got {self.radius}")
+        if not self.lookahead > 0:
+            raise ValueError(f"FrontierConfig: lookahead must be > 0 metres, got {self.lookahead}")
+        if self.view_period < 0:
+            raise ValueError(f"FrontierConfig: view_period must be >= 0 seconds, got {self.view_period}")
+
+
+@struct.dataclass
+class FrontierMemory:
+    """goal (2,) int32 (row, col) planning cell of the current frontier goal ((-1, -1) = none);
+    last_view () float32 seconds of the last view trigger; steps () int32 policy calls so far."""
+
+    goal: jax.Array
+    last_view: jax.Array
+    steps: jax.Array
+
+
+def explore_step(p: Percept, goal, cfg: FrontierConfig):
+    """One frontier-exploration decision: (drive (2,), new goal (2,) int32, has_goal () bool, field
+    (h, w) robot field on the planning grid, planning resolution). Shared by the other behaviours."""
+    g, r = planning_grid(p.prob, p.res, cfg.factor)
+    free = free_space(g, r, cfg.radius)
+    dist = robot_field(free, p.pose, r, g > 0.5, cfg.max_iters)
+    fr = frontiers(g, r, cfg.max_frontiers)
+    slot, new_goal, _ = choose_frontier(fr, dist, cfg.min_size, goal, cfg.hysteresis)
+    aim, _ = path_aim(dist, new_goal, p.pose, r, cfg.lookahead, cfg.path_len)
+    has = slot >= 0
+    drive = jnp.where(has, steer(p.pose, aim), jnp.asarray([0.0, cfg.spin], jnp.float32))
+    return drive, new_goal, has, dist, r
+
+
+def init(env_state, key=None, cfg: FrontierConfig = FrontierConfig()) -> FrontierMemory:
+    """Initial memory (no goal). env_state: an ObjectSearch state or a `Percept`; key unused."""
+    p = percept(env_state)
+    return FrontierMemory(goal=jnp.full((2,), -1, jnp.int32), last_view=p.t - 1e9, steps=jnp.int32(0))
+
+
+def policy(env_state, memory: FrontierMemory, key=None, cfg: FrontierConfig = FrontierConfig()):
+    """Frontier exploration: re-choose the frontier (keeping the current one unless another is
+    `hysteresis` metres cheaper), follow the robot field's path to it; spin in place when nothing is
+    left. Returns (action (4,) float32 (linear, angular, pan rate, view trigger), memory)."""
+    p = percept(env_state)
+    drive, goal, _, _, _ = explore_step(p, memory.goal, cfg)
+    view = (cfg.view_period > 0) & (p.t - memory.last_view >= cfg.view_period)
+    act = make_action(drive, cfg.pan, p.pan, view)
+    mem = FrontierMemory(goal=goal, last_view=jnp.where(view, p.t, memory.last_view), steps=memory.steps + 1)
+    return act, mem
