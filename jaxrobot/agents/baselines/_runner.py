@@ -1,0 +1,118 @@
+"""Batched rollout of a hand-designed behaviour: one jitted `lax.scan` over steps of a `vmap` over robots.
+
+A behaviour is a `Behaviour` of pure functions over one (unbatched) env `State`:
+  init(env_state, key) -> memory                     memory: any pytree of fixed shapes
+  policy(env_state, memory, key) -> (action, memory)  cheap, every step
+  plan(env_state, memory, key) -> memory              optional expensive part (maps, wavefronts, viewpoints)
+`plan` runs for every robot at steps 0, plan_every, 2 plan_every, ... before `policy`; the runner
+decides this from the scan's (unbatched) step index, so a `lax.cond` skips the work on the other
+steps even under `vmap`. `policy_with_plan(b)` folds `plan` into one policy (it plans when
+memory's own step counter says so; under vmap both branches then run) for users who want a single
+function. Everything is vmappable and compiles once per (env, behaviour, steps, batch shape).
+"""
+from __future__ import annotations
+
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+__all__ = ["Behaviour", "rollout", "make_rollout", "default_record", "policy_with_plan"]
+
+
+class Behaviour(NamedTuple):
+    """A hand-designed behaviour (see the module docstring)."""
+
+    init: Callable[[Any, Any], Any]
+    policy: Callable[[Any, Any, Any], tuple]
+    plan: Callable[[Any, Any, Any], Any] | None = None
+    plan_every: int = 1  # steps between plans (static)
+    name: str = "behaviour"
+
+
+def default_record(state, memory, action) -> dict:
+    """Per-step record: every env metric (float32 ()), reward (), done (), pose (3,) and action (A,)."""
+    rec = dict(state.metrics)
+    rec["reward"] = state.reward
+    rec["done"] = state.done
+    rec["pose"] = state.pipeline_state.robot.pose
+    rec["action"] = action
+    return rec
+
+
+def policy_with_plan(b: Behaviour, step_of: Callable[[Any], Any]):
+    """A single `policy(env_state, memory, key)` that runs `b.plan` first when step_of(env_state) (an
+    int32 step counter) is a multiple of b.plan_every."""
+    if b.plan is None:
+        return b.policy
+
+    def pol(state, memory, key):
+        kp, ka = jax.random.split(key)
+        memory = lax.cond(step_of(state) % b.plan_every == 0, lambda m: b.plan(state, m, kp), lambda m: m, memory)
+        return b.policy(state, memory, ka)
+
+    return pol
+
+
+def make_rollout(env, behaviour: Behaviour, steps: int, record: Callable = default_record,
+                 freeze_done: bool = True) -> Callable:
+    """A jitted fn(keys (B, 2) uint32 / typed keys) -> (final State (B, ...), final memory (B, ...),
+    records (steps, B, ...)) running `steps` env steps of `behaviour` on B robots (B fresh episodes
+    from `env.reset(key)`). Records are record(state after the step, memory, action). With
+    `freeze_done`, a robot whose episode is done stops changing (its later records repeat)."""
+    steps = int(steps)
+    if steps < 1:
+        raise ValueError(f"rollout: steps must be >= 1, got {steps}")
+    every = int(behaviour.plan_every)
+    if every < 1:
+        raise ValueError(f"rollout: plan_every must be >= 1, got {behaviour.plan_every}")
+
+    def run(keys):
+        k_reset, k_init, k_run = jnp.moveaxis(jax.vmap(lambda k: jax.random.split(k, 3))(keys), 1, 0)
+        states = jax.vmap(env.reset)(k_reset)
+        memory = jax.vmap(behaviour.init)(states, k_init)
+
+        def body(carry, i):
+            st, mem, key = carry
+            ks = jax.vmap(lambda k: jax.random.split(k, 4))(key)
+            key, kp, ka = ks[:, 0], ks[:, 1], ks[:, 2]
+            if behaviour.plan is not None:
+                mem = lax.cond(i % every == 0, lambda m: jax.vmap(behaviour.plan)(st, m, kp), lambda m: m, mem)
+            action, mem = jax.vmap(behaviour.policy)(st, mem, ka)
+            nxt = jax.vmap(env.step)(st, action)
+            if freeze_done:
+                done = st.done > 0
+
+                def pick(old, new):
+                    d = done.reshape(done.shape + (1,) * (new.ndim - 1))
+                    return jnp.where(d, old, new)
+
+                nxt = jax.tree_util.tree_map(pick, st, nxt)
+            return (nxt, mem, key), record(nxt, mem, action)
+
+        (st, mem, _), recs = lax.scan(body, (states, memory, k_run), jnp.arange(steps, dtype=jnp.int32))
+        return st, mem, recs
+
+    return jax.jit(run)
+
+
+_CACHE: dict = {}
+
+
+def rollout(env, behaviour: Behaviour, keys, steps: int, record: Callable = default_record,
+            freeze_done: bool = True):
+    """Run `behaviour` for `steps` steps on len(keys) fresh episodes of `env` (see `make_rollout`).
+
+    keys: (B, 2) PRNG keys (one per robot). Returns (final states, final memory, per-step records
+    with leading (steps, B) axes). The jitted function is cached per (env, behaviour, steps, record)."""
+    keys = jnp.asarray(keys) if not isinstance(keys, jax.Array) else keys
+    if jnp.issubdtype(keys.dtype, jax.dtypes.prng_key):
+        keys = jax.random.key_data(keys)
+    if keys.ndim != 2:
+        raise ValueError(f"rollout: keys must be (B, 2) (one PRNG key per robot), got shape {keys.shape}")
+    ck = (id(env), behaviour, int(steps), record, bool(freeze_done))
+    fn = _CACHE.get(ck)
+    if fn is None:
+        fn = _CACHE[ck] = make_rollout(env, behaviour, steps, record, freeze_done)
+    return fn(keys)

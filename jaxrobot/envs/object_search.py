@@ -1,0 +1,438 @@
+"""`ObjectSearch`: find three known objects in a furnished apartment (Ziegler et al. 2010, Sec. 4).
+
+World: the `apartment` generator (living room + kitchen, furniture, `num_candidates` = 3 candidate
+cylinders on furniture tops or the floor, 2-4 distractors). The env recolours the bank on the host
+(the generator gives all targets one red): candidate k becomes target class k with the known colour
+`target_colours[k]`; each distractor, with probability `similar_fraction`, takes a colour of similar
+chromaticity to a random target (shifted by `similar_shift` in rg chromaticity, same brightness:
+the colour detector fires on it and the classifier may confuse it, `RecognitionConfig.fp_rate`), and
+otherwise a palette colour at least 0.12 away in chromaticity from every target.
+
+Sensing per step (all inside `step`, pure JAX): a full-circle mapping lidar (`lidar_beams`, hard
+log-odds occupancy grid at `map_resolution`), the camera (`camera_width` x `camera_height`, `hfov`,
+mounted at `camera_z`, pitched, panned by `pan` relative to the heading) rendered exactly, the
+colour detector (`perception.colour.detect_colour`) of each known colour model, horizontal surfaces
+from the depth image, the three SeAM layers (all colour models' cones in one colour layer; the
+object-on-plane layer), and a camera coverage count grid (rays over the camera's hfov up to
+`coverage_range`).
+
+Action (4,) in [-1, 1]: linear speed (x max_speed m/s), turn rate (x max_turn rad/s), camera pan
+rate (x max_pan_rate rad/s; pan clipped to [-max_pan, max_pan]), classify trigger (> 0: classify
+the current frame now). A classification takes `classify_time` seconds of simulated time with the
+robot still: the step that triggers it and the following round(classify_time / dt) - 1 steps ignore
+the motion commands (`busy` counts them down). Its result (`perception.recognition.classify`) is
+stored: `identified[t]` becomes True the first time target t is correctly recognised; each report
+without the real object is a false positive. A classification counts as a new viewpoint when the
+robot has moved > `vp_min_move` metres or turned its gaze (heading + pan) > `vp_min_turn` radians
+since the last one.
+
+Observation (`observation_size` = 5 + obs_lidar + 5 T + 2 crop^2 + 2 floats, T = 3), in this order:
+pose (x / world width, y / world height, cos theta, sin theta), pan / max_pan; `obs_lidar` lidar
+ranges / lidar_max_range (every lidar_beams // obs_lidar-th beam); per colour model the best
+detector box [x0, y0, x1, y1] in [0, 1] (zeros: none) and identified[t]; a crop x crop robot-centred
+map sample (spacing `crop_spacing` metres, rows along the heading) of occupancy probability and of
+the object-on-plane layer; busy fraction; elapsed time / (episode_length dt).
+
+Reward: w_correct per newly identified target - w_fp per false positive - step_penalty.
+done = 1 when all targets are identified. Metrics: correct, false_positives, viewpoints,
+classifications (all counts so far), coverage (fraction of the map's cells seen by the camera),
+t (seconds), success, collision.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from .. import robot as rb
+from ..mapping import coverage as cv
+from ..mapping import occupancy as mp
+from ..mapping import semantic as sm
+from ..perception.colour import colour_model, detect_colour
+from ..perception.recognition import RecognitionConfig, classify
+from ..perception.surfaces import horizontal_surfaces
+from ..sensors.camera import Camera, render
+from ..sensors.lidar import lidar, uniform_angles
+from ..worlds.bank import WorldBank, make_generator
+from ..worlds.types import World
+from .base import JaxRobotEnv, State, raw_key
+
+NUM_TARGETS = 3
+# palette for distractors that should not look like any target (filtered against the targets)
+_PALETTE = ((30, 110, 230), (40, 170, 60), (150, 60, 190), (245, 245, 245), (35, 35, 35),
+            (230, 90, 170), (120, 80, 40), (240, 130, 20), (90, 200, 120), (200, 120, 200))
+
+
+def _chroma(c):
+    c = np.asarray(c, np.float64)
+    s = max(c.sum(), 1e-6)
+    return np.array([c[0] / s, c[1] / s])
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectSearchConfig:
+    """Options of ObjectSearch (static: shapes, sensors, world; floats set defaults of the models)."""
+
+    world: str = "apartment"
+    world_options: tuple = ()  # (key, value) pairs for the generator (num_candidates / targets are forced to 3)
+    bank_size: int = 8
+    bank_seed: int = 0
+    target_colours: tuple = ((220, 30, 30), (230, 200, 20), (20, 190, 200))  # RGB of target classes 0, 1, 2
+    similar_fraction: float = 0.5  # probability that a distractor looks like a target
+    similar_shift: float = 0.03  # chromaticity distance of a look-alike from its target
+    robot_radius: float = 0.15  # metres
+    max_speed: float = 0.4  # m/s
+    max_turn: float = 1.0  # rad/s
+    max_pan: float = 1.5708  # radians, camera pan limit either side
+    max_pan_rate: float = 1.0  # rad/s
+    dt: float = 0.25  # seconds per step
+    substeps: int = 2
+    lidar_beams: int = 32  # full-circle mapping lidar
+    lidar_max_range: float = 5.0  # metres
+    map_resolution: float = 0.1  # metres per cell of every map
+    camera_width: int = 64
+    camera_height: int = 48
+    camera_hfov: float = 1.0472  # radians (60 deg)
+    camera_z: float = 1.0  # metres
+    camera_pitch: float = -0.35  # radians (negative looks down)
+    camera_max_depth: float = 5.0  # metres
+    colour_spread: float = 0.03  # chromaticity std of the known colour models
+    det_threshold: float = 0.3  # colour detector likelihood threshold
+    det_min_size: int = 3  # pixels
+    det_max: int = 2  # detections per colour model and frame
+    seam_near: float = 0.3  # metres: nearest detection distance (cone start)
+    seam_object_size: float = 0.12  # metres: width of the searched objects (cone resolution limit)
+    seam_min_pixels: float = 2.0  # pixels: narrowest reliable detection
+    seam_rays: int = 64  # visibility rays of the SeAM colour layer
+    coverage_rays: int = 24  # camera coverage rays
+    coverage_range: float = 3.0  # metres
+    classify_time: float = 2.0  # seconds of standing still per classification
+    vp_min_move: float = 0.3  # metres: a classification this far from the last is a new viewpoint
+    vp_min_turn: float = 0.5  # radians: ... or with the gaze turned this much
+    # recognition stand-in (defaults of `RecognitionConfig`; hfov comes from the camera)
+    rec_p_max: float = 0.95
+    rec_n_scale: float = 25.0
+    rec_min_pixels: float = 4.0
+    rec_d_half: float = 2.5
+    rec_d_width: float = 0.4
+    rec_angle_power: float = 2.0
+    rec_fp_rate: float = 0.3
+    rec_fp_base: float = 0.01
+    obs_lidar: int = 16
+    crop: int = 7
+    crop_spacing: float = 0.4  # metres
+    w_correct: float = 1.0
+    w_fp: float = 0.5
+    step_penalty: float = 0.0
+    episode_length: int = 480  # steps (120 s at dt 0.25)
+
+    def __post_init__(self):
+        for name in ("robot_radius", "max_speed", "max_turn", "max_pan_rate", "dt", "lidar_max_range",
+                     "map_resolution", "camera_hfov", "camera_z", "camera_max_depth", "colour_spread",
+                     "seam_object_size", "seam_min_pixels", "coverage_range", "classify_time", "crop_spacing",
+                     "rec_n_scale", "rec_d_width"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"ObjectSearch: {name} must be > 0, got {getattr(self, name)}")
+        for name in ("max_pan", "similar_shift", "seam_near", "vp_min_move", "vp_min_turn", "w_fp", "step_penalty",
+                     "rec_min_pixels", "rec_angle_power"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"ObjectSearch: {name} must be >= 0, got {getattr(self, name)}")
+        for name in ("similar_fraction", "rec_p_max", "rec_fp_rate", "rec_fp_base", "det_threshold"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"ObjectSearch: {name} must be in [0, 1], got {getattr(self, name)}")
+        for name in ("bank_size", "substeps", "lidar_beams", "camera_width", "camera_height", "det_max",
+                     "seam_rays", "coverage_rays", "obs_lidar", "crop", "episode_length", "det_min_size"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"ObjectSearch: {name} must be >= 1, got {getattr(self, name)}")
+        if self.seam_rays < 2:
+            raise ValueError("ObjectSearch: seam_rays must be >= 2")
+        if self.lidar_beams % self.obs_lidar:
+            raise ValueError(f"ObjectSearch: obs_lidar ({self.obs_lidar}) must divide lidar_beams ({self.lidar_beams})")
+        if len(self.target_colours) != NUM_TARGETS or any(len(c) != 3 for c in self.target_colours):
+            raise ValueError(f"ObjectSearch: target_colours must be {NUM_TARGETS} RGB triples, got {self.target_colours}")
+        if not self.camera_hfov < math.pi or not -math.pi / 2 <= self.camera_pitch <= math.pi / 2:
+            raise ValueError("ObjectSearch: camera_hfov must be < pi and camera_pitch in [-pi/2, pi/2]")
+        if self.max_speed * self.dt / self.substeps > self.robot_radius:
+            raise ValueError("ObjectSearch: max_speed * dt / substeps must not exceed robot_radius; raise substeps")
+        if self.world != "apartment":
+            raise ValueError(f"ObjectSearch: world must be 'apartment' (its first 3 objects are the candidates), "
+                             f"got {self.world!r}")
+
+    @property
+    def classify_steps(self) -> int:
+        """Steps a classification occupies: max(1, round(classify_time / dt))."""
+        return max(1, int(round(self.classify_time / self.dt)))
+
+
+@struct.dataclass
+class ObjectSearchState:
+    """pipeline_state of ObjectSearch (unbatched shapes; Hm x Wm = the map grid at map_resolution,
+    B = lidar_beams, T = 3 targets, M = the world's object slots, h x w = camera pixels)."""
+
+    world_id: jax.Array  # () int32 index into env.bank (env.world(state) gives the World)
+    robot: rb.RobotState  # pose (3,) x, y metres / theta rad; velocity (2,); odom_pose (3,); collided ()
+    pan: jax.Array  # () float32 camera pan relative to the heading, radians (counter-clockwise)
+    key: jax.Array  # (2,) uint32 raw PRNG key
+    step: jax.Array  # () int32 steps since reset
+    t: jax.Array  # () float32 simulated seconds since reset (= step * dt)
+    busy: jax.Array  # () int32 steps of the running classification left (0: free to move)
+    ranges: jax.Array  # (B,) float32 last mapping-lidar scan, metres, beams at env.lidar_angles
+    occupancy: mp.OccupancyGrid  # log_odds (Hm, Wm) float32 (0 unknown), scratch (2, Hm*Wm)
+    coverage: cv.CoverageState  # counts (Hm, Wm) int32 camera sightings per cell, scratch (Hm*Wm,)
+    seam: sm.SeamMaps  # colour, surface, on_plane (Hm, Wm) float32 in [0, 1], 0.5 unknown, low = attention
+    depth: jax.Array  # (h, w) float32 last camera z-depth, metres (0 = nothing)
+    rgb: jax.Array  # (h, w, 3) uint8 last camera image
+    label: jax.Array  # (h, w) int32 last label image (object k: 2 + k)
+    boxes: jax.Array  # (T, det_max, 4) float32 colour-detector boxes [x0, y0, x1, y1] in [0, 1] per model
+    box_valid: jax.Array  # (T, det_max) bool
+    models: jax.Array  # (T, 16, 16) float32 the known objects' rg colour models
+    identified: jax.Array  # (T,) bool target t correctly recognised at least once
+    false_positives: jax.Array  # () int32 reports without the real object
+    viewpoints: jax.Array  # () int32 classifications at a new view (see the module docstring)
+    classifications: jax.Array  # () int32 all classifications
+    last_view: jax.Array  # (3,) float32 (x, y, gaze) of the last classification (far away at reset)
+    last_present: jax.Array  # (T,) bool result of the last classification
+    params: RecognitionConfig  # dynamic recognition parameters (vmappable)
+
+
+class ObjectSearch(JaxRobotEnv):
+    """Informed-search task: find three known objects in an apartment (see the module docstring)."""
+
+    def __init__(self, config: ObjectSearchConfig = ObjectSearchConfig(), bank: WorldBank | None = None,
+                 obj_class=None, obj_like=None):
+        """Build the env. By default the world bank comes from the `apartment` generator (recoloured, see
+        the module docstring). A hand-built `bank` (WorldBank of N worlds with M object slots) may be
+        given instead, with obj_class (N, M) int target class of each object (-1: none) and obj_like
+        (N, M) int class a distractor resembles (-1: none); its colours are used as they are."""
+        super().__init__(config)
+        c = config
+        if bank is None:
+            opts = dict(c.world_options)
+            opts.update(num_candidates=NUM_TARGETS, num_targets=NUM_TARGETS)
+            self.generator = make_generator(c.world, robot_radius=c.robot_radius, **opts)
+            self.bank, obj_class, obj_like = self._recolour(self.generator.bank(c.bank_size, c.bank_seed))
+        else:
+            n, m = bank.worlds.obj_valid.shape
+            obj_class = np.asarray(obj_class if obj_class is not None else np.full((n, m), -1), np.int32)
+            obj_like = np.asarray(obj_like if obj_like is not None else np.full((n, m), -1), np.int32)
+            if obj_class.shape != (n, m) or obj_like.shape != (n, m):
+                raise ValueError(f"ObjectSearch: obj_class and obj_like must be ({n}, {m}), got "
+                                 f"{obj_class.shape} and {obj_like.shape}")
+            self.generator = None
+            self.bank = bank
+        self.obj_class = jnp.asarray(obj_class)  # (N, M) int32 target class of each object, -1 none
+        self.obj_like = jnp.asarray(obj_like)  # (N, M) int32 class a look-alike distractor resembles, -1 none
+        wx, wy = self.bank.worlds.extent
+        self.extent = (float(wx), float(wy))
+        r = c.map_resolution
+        self.map_shape = (int(math.ceil(wy / r - 1e-6)), int(math.ceil(wx / r - 1e-6)))
+        self.lidar_angles = uniform_angles(c.lidar_beams)
+        self.camera = Camera(width=c.camera_width, height=c.camera_height, hfov=c.camera_hfov, z=c.camera_z,
+                             pitch=c.camera_pitch, max_depth=c.camera_max_depth)
+        self.seam_camera = sm.seam_camera_from(self.camera, near=c.seam_near, object_size=c.seam_object_size,
+                                               min_pixels=c.seam_min_pixels)
+        self.seam_params = sm.SeamParams(rays=c.seam_rays)
+        self.cov_angles = uniform_angles(c.coverage_rays, c.camera_hfov)
+        self.robot_params = rb.RobotParams(radius=c.robot_radius, max_speed=c.max_speed, max_turn=c.max_turn,
+                                           dt=c.dt, substeps=c.substeps)
+        self.models = jnp.stack([colour_model(jnp.asarray(col, jnp.float32), c.colour_spread)
+                                 for col in c.target_colours])
+
+    # ------------------------------------------------------------------ world bank
+    def _recolour(self, bank: WorldBank):
+        """Host: the bank with target / distractor colours set; (bank, obj_class (N, M), obj_like (N, M))."""
+        c = self.config
+        rng = np.random.default_rng(c.bank_seed + 7919)
+        col = np.array(bank.worlds.obj_color)
+        valid = np.array(bank.worlds.obj_valid)
+        n, m = valid.shape
+        targets = [tuple(int(v) for v in t) for t in c.target_colours]
+        tch = [_chroma(t) for t in targets]
+        far = [p for p in _PALETTE if min(np.linalg.norm(_chroma(p) - q) for q in tch) >= 0.12]
+        obj_class = np.full((n, m), -1, np.int32)
+        obj_like = np.full((n, m), -1, np.int32)
+        for i in range(n):
+            for k in range(m):
+                if not valid[i, k]:
+                    continue
+                if k < NUM_TARGETS:
+                    col[i, k] = targets[k]
+                    obj_class[i, k] = k
+                elif rng.random() < c.similar_fraction:
+                    t = int(rng.integers(NUM_TARGETS))
+                    base = np.asarray(targets[t], np.float64)
+                    s = base.sum()
+                    ang = rng.uniform(0, 2 * np.pi)
+                    r, g = tch[t] + c.similar_shift * np.array([np.cos(ang), np.sin(ang)])
+                    rgb = np.clip(np.array([r, g, 1.0 - r - g]) * s, 0, 255)
+                    col[i, k] = np.round(rgb)
+                    obj_like[i, k] = t
+                else:
+                    col[i, k] = far[int(rng.integers(len(far)))]
+        target = (obj_class >= 0) & valid
+        worlds = bank.worlds.replace(obj_color=jnp.asarray(col.astype(np.uint8)), obj_target=jnp.asarray(target))
+        return bank.replace(worlds=worlds), obj_class, obj_like
+
+    # ------------------------------------------------------------------ interface
+    @property
+    def observation_size(self) -> int:
+        c = self.config
+        return 5 + c.obs_lidar + 5 * NUM_TARGETS + 2 * c.crop * c.crop + 2
+
+    @property
+    def action_size(self) -> int:
+        return 4
+
+    def default_params(self) -> RecognitionConfig:
+        """The config's recognition parameters as a `RecognitionConfig` pytree."""
+        c = self.config
+        return RecognitionConfig(hfov=c.camera_hfov, p_max=c.rec_p_max, n_scale=c.rec_n_scale,
+                                 min_pixels=c.rec_min_pixels, d_half=c.rec_d_half, d_width=c.rec_d_width,
+                                 angle_power=c.rec_angle_power, fp_rate=c.rec_fp_rate, fp_base=c.rec_fp_base)
+
+    def world(self, ps: ObjectSearchState) -> World:
+        """The World of an episode (unbatched state)."""
+        return self.bank.world(ps.world_id)
+
+    def masks(self, ps: ObjectSearchState):
+        """(object_ids (M,) int32 labels, target_mask (T, M) bool, similar_mask (T, M) bool) of the episode."""
+        world = self.world(ps)
+        m = world.num_objects
+        ids = jnp.where(world.obj_valid, 2 + jnp.arange(m, dtype=jnp.int32), -2)
+        t = jnp.arange(NUM_TARGETS, dtype=jnp.int32)[:, None]
+        return ids, self.obj_class[ps.world_id][None, :] == t, self.obj_like[ps.world_id][None, :] == t
+
+    def occupancy_prob(self, ps: ObjectSearchState) -> jax.Array:
+        """(Hm, Wm) float32 occupancy probability (exactly 0.5 where unknown)."""
+        return mp.occupancy_probability(ps.occupancy)
+
+    # ------------------------------------------------------------------ sensing
+    def _sense(self, world: World, pose, pan, occ_grid, coverage, seam):
+        """Lidar + occupancy, camera + detector + surfaces + SeAM, coverage at `pose` with camera `pan`."""
+        c = self.config
+        ranges = lidar(world, pose, self.lidar_angles, c.lidar_max_range)
+        occ_grid = mp.update(occ_grid, pose, ranges, self.lidar_angles, c.lidar_max_range, mode="hard")
+        frame = render(world, pose, self.camera, yaw=pan)
+        det = jax.vmap(lambda h: detect_colour(frame.rgb, h, threshold=c.det_threshold, max_detections=c.det_max,
+                                               min_size=c.det_min_size, max_candidates=8))(self.models)
+        b = det.boxes.astype(jnp.float32)  # (T, K, 4) [r0, c0, r1, c1]
+        wd, ht = float(c.camera_width), float(c.camera_height)
+        boxes = jnp.stack([b[..., 1] / wd, b[..., 0] / ht, b[..., 3] / wd, b[..., 2] / ht], -1)
+        boxes = jnp.where(det.valid[..., None], boxes, 0.0)
+        srf = horizontal_surfaces(frame.depth, self.camera, pose, yaw=pan)
+        scam = self.seam_camera.replace(yaw=pan)
+        seam = sm.seam_update(seam, mp.occupancy_probability(occ_grid), pose, boxes.reshape(-1, 4),
+                              det.valid.reshape(-1), srf.xyz.reshape(-1, 3), srf.mask.reshape(-1),
+                              srf.valid.reshape(-1), scam, c.map_resolution, self.seam_params)
+        gaze = pose.at[2].add(pan)
+        cranges = lidar(world, gaze, self.cov_angles, c.coverage_range)
+        coverage = cv.update(coverage, gaze, cranges, self.cov_angles, c.coverage_range)
+        return ranges, occ_grid, coverage, seam, frame, boxes, det.valid
+
+    def _crop(self, grid, pose):
+        """(crop, crop) nearest-cell samples of `grid` (Hm, Wm) around the robot, rows along the heading
+        (0.5 outside the map)."""
+        c = self.config
+        h, w = grid.shape
+        o = (jnp.arange(c.crop, dtype=jnp.float32) - (c.crop - 1) / 2) * c.crop_spacing
+        fwd, left = o[:, None], o[None, :]
+        cs, sn = jnp.cos(pose[2]), jnp.sin(pose[2])
+        x = pose[0] + fwd * cs - left * sn
+        y = pose[1] + fwd * sn + left * cs
+        j = jnp.floor(x / c.map_resolution).astype(jnp.int32)
+        i = jnp.floor(y / c.map_resolution).astype(jnp.int32)
+        inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
+        return jnp.where(inside, grid[jnp.clip(i, 0, h - 1), jnp.clip(j, 0, w - 1)], 0.5)
+
+    def _obs(self, ps: ObjectSearchState) -> jax.Array:
+        c = self.config
+        p = ps.robot.pose
+        best = ps.boxes[:, 0, :]  # (T, 4) strongest detection per model
+        stride = c.lidar_beams // c.obs_lidar
+        parts = [jnp.stack([p[0] / self.extent[0], p[1] / self.extent[1], jnp.cos(p[2]), jnp.sin(p[2]),
+                            ps.pan / max(c.max_pan, 1e-6)]),
+                 ps.ranges[::stride] / c.lidar_max_range,
+                 jnp.concatenate([best, ps.identified[:, None].astype(jnp.float32)], -1).reshape(-1),
+                 self._crop(mp.occupancy_probability(ps.occupancy), p).reshape(-1),
+                 self._crop(ps.seam.on_plane, p).reshape(-1),
+                 jnp.stack([ps.busy.astype(jnp.float32) / c.classify_steps,
+                            ps.t / (c.episode_length * c.dt)])]
+        return jnp.concatenate(parts).astype(jnp.float32)
+
+    def _metrics(self, ps: ObjectSearchState, success, collision):
+        return {"correct": jnp.sum(ps.identified).astype(jnp.float32),
+                "false_positives": ps.false_positives.astype(jnp.float32),
+                "viewpoints": ps.viewpoints.astype(jnp.float32),
+                "classifications": ps.classifications.astype(jnp.float32),
+                "coverage": jnp.mean((ps.coverage.counts > 0).astype(jnp.float32)),
+                "t": ps.t.astype(jnp.float32), "success": success, "collision": collision}
+
+    # ------------------------------------------------------------------ reset / step
+    def reset(self, rng, params: RecognitionConfig | None = None) -> State:
+        c = self.config
+        key = raw_key(rng)
+        key, k_world = jax.random.split(key)
+        if params is None:
+            params = self.default_params()
+        params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float32), params)
+        wid, pose = self.bank.sample(k_world)
+        world = self.bank.world(wid)
+        pan = jnp.zeros((), jnp.float32)
+        ranges, occ, cov, seam, frame, boxes, bvalid = self._sense(
+            world, pose, pan, mp.init(self.map_shape, c.map_resolution), cv.init(self.map_shape, c.map_resolution),
+            sm.init_seam(self.map_shape))
+        ps = ObjectSearchState(
+            world_id=wid, robot=rb.init_robot(pose), pan=pan, key=key, step=jnp.zeros((), jnp.int32),
+            t=jnp.zeros((), jnp.float32), busy=jnp.zeros((), jnp.int32), ranges=ranges, occupancy=occ, coverage=cov,
+            seam=seam, depth=frame.depth, rgb=frame.rgb, label=frame.label, boxes=boxes, box_valid=bvalid,
+            models=self.models, identified=jnp.zeros((NUM_TARGETS,), bool), false_positives=jnp.zeros((), jnp.int32),
+            viewpoints=jnp.zeros((), jnp.int32), classifications=jnp.zeros((), jnp.int32),
+            last_view=jnp.full((3,), 1e6, jnp.float32), last_present=jnp.zeros((NUM_TARGETS,), bool), params=params)
+        zero = jnp.zeros((), jnp.float32)
+        return State(pipeline_state=ps, obs=self._obs(ps), reward=zero, done=zero,
+                     metrics=self._metrics(ps, zero, zero), info={"t": ps.step})
+
+    def step(self, state: State, action) -> State:
+        c = self.config
+        ps: ObjectSearchState = state.pipeline_state
+        a = rb.sanitize_action(jnp.reshape(jnp.asarray(action, jnp.float32), (4,)))
+        key, k_cls = jax.random.split(ps.key)
+        world = self.bank.world(ps.world_id)
+        free = ps.busy == 0
+        trigger = free & (a[3] > 0)
+        still = ~free | trigger
+        # classification of the current frame (taken at the current pose: the robot has not moved)
+        ids, tmask, smask = self.masks(ps)
+        rec = classify(ps.label, ps.depth, ids, tmask, smask, ps.params, k_cls)
+        new_ok = trigger & rec.correct & ~ps.identified
+        identified = ps.identified | (trigger & rec.correct)
+        n_fp = jnp.where(trigger, jnp.sum(rec.false_classes), 0).astype(jnp.int32)
+        gaze = ps.robot.pose[2] + ps.pan
+        moved = jnp.hypot(ps.robot.pose[0] - ps.last_view[0], ps.robot.pose[1] - ps.last_view[1])
+        turned = jnp.abs(rb.wrap_angle(gaze - ps.last_view[2]))
+        new_vp = trigger & ((moved > c.vp_min_move) | (turned > c.vp_min_turn))
+        last_view = jnp.where(trigger, jnp.stack([ps.robot.pose[0], ps.robot.pose[1], gaze]), ps.last_view)
+        busy = jnp.where(trigger, c.classify_steps - 1, jnp.maximum(ps.busy - 1, 0)).astype(jnp.int32)
+        # motion
+        drive = jnp.where(still, 0.0, a[:2])
+        robot = rb.step_robot(world, ps.robot, drive, self.robot_params)
+        pan = jnp.where(still, ps.pan, jnp.clip(ps.pan + a[2] * c.max_pan_rate * c.dt, -c.max_pan, c.max_pan))
+        ranges, occ, cov, seam, frame, boxes, bvalid = self._sense(world, robot.pose, pan, ps.occupancy,
+                                                                   ps.coverage, ps.seam)
+        step = ps.step + 1
+        ps = ps.replace(robot=robot, pan=pan.astype(jnp.float32), key=key, step=step,
+                        t=(step.astype(jnp.float32) * c.dt), busy=busy, ranges=ranges, occupancy=occ, coverage=cov,
+                        seam=seam, depth=frame.depth, rgb=frame.rgb, label=frame.label, boxes=boxes,
+                        box_valid=bvalid, identified=identified, false_positives=ps.false_positives + n_fp,
+                        viewpoints=ps.viewpoints + new_vp.astype(jnp.int32),
+                        classifications=ps.classifications + trigger.astype(jnp.int32), last_view=last_view,
+                        last_present=jnp.where(trigger, rec.present, ps.last_present))
+        reward = (c.w_correct * jnp.sum(new_ok) - c.w_fp * n_fp - c.step_penalty).astype(jnp.float32)
+        success = jnp.all(identified).astype(jnp.float32)
+        return state.replace(pipeline_state=ps, obs=self._obs(ps), reward=reward, done=success,
+                             metrics=self._metrics(ps, success, robot.collided.astype(jnp.float32)),
+                             info={**state.info, "t": ps.step})
