@@ -142,7 +142,8 @@ def test_policy_pans_to_unseen_side_compiles_once_vmaps():
     counts = np.zeros((24, 24), np.int32)
     counts[:, :12] = 20  # west seen a lot
     counts[:, 12:] = 1  # east seen once (so no never-seen cell is left to drive to)
-    cfg = C.CoverageConfig(nav=F.FrontierConfig(factor=1, radius=0.0), headings=8, max_range=1.2, samples=16)
+    cfg = C.CoverageConfig(nav=F.FrontierConfig(factor=1, radius=0.0), headings=8, max_range=1.2, samples=16,
+                           max_pan=math.pi)
     traces = []
 
     @jax.jit

@@ -198,10 +198,16 @@ def test_policy_compiles_once_and_vmaps():
     np.testing.assert_array_equal(np.asarray(mem3.goal), g)
     # the view trigger fires on the first call (t = 0), not again 0.5 s later
     assert np.all(np.asarray(act[:, 3]) == 1.0) and np.all(np.asarray(act2[:, 3]) == -1.0)
-    # each robot turns towards the path's first leg: the aim lies up-left (+y, -x) of the robot
-    aim, _ = F.path_aim(F.robot_field(F.free_space(p, RES, 0.0), poses[0], RES, p > 0.5), g[0], poses[0], RES, cfg.lookahead)
+    # the drive follows the goal field (a wavefront from the chosen goal cell) with `follow`
+    from jaxrobot.planning.wavefront import follow, wavefront
+    free = np.asarray(F.free_space(p, RES, 0.0))
+    gm = np.zeros_like(free)
+    gm[g[0, 0], g[0, 1]] = True
+    ref_field = _dijkstra(free | gm, gm, RES)
+    np.testing.assert_allclose(np.asarray(mem2.field[0])[np.isfinite(ref_field)], ref_field[np.isfinite(ref_field)],
+                               rtol=1e-5, atol=1e-5)
     for k in range(3):
-        ref = F.steer(poses[k], aim)
-        np.testing.assert_allclose(np.asarray(act[k, :2]), np.asarray(ref), atol=1e-6)
-    # facing pi/2 (the aim's side) drives; facing 0 turns left (positive angular)
+        ref = follow(jnp.asarray(ref_field, jnp.float32), poses[k], RES, lookahead=cfg.lookahead, goal_tol=cfg.goal_tol)
+        np.testing.assert_allclose(np.asarray(act[k, :2]), np.asarray(ref), atol=1e-5)
+    # facing +x with the path going up-left: turns left (positive angular)
     assert float(act[0, 1]) > 0

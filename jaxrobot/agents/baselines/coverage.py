@@ -10,12 +10,14 @@ covers the most territory, each cell weighted by how often it has been seen befo
   seen once more, pick again (n directions).
 
 The behaviour drives like `frontier` (and, once no frontier is left, to the nearest known-free cell
-the camera has never seen) and pans the camera to the greedy best direction each step, keeping the
-current gaze while its gain is within `keep` of the best.
+the camera has never seen) and pans the camera to the greedy best direction (chosen at each plan
+among the directions within the pan limit), keeping the current gaze while its gain is at least
+`keep` times the best.
 """
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import jax
@@ -26,7 +28,8 @@ from jax import lax
 from . import frontier as fr
 
 __all__ = ["CoverageConfig", "CoverageMemory", "visible_window", "coverage_gains", "greedy_gazes",
-           "coarse_counts", "gaze_step", "init", "policy"]
+           "coarse_counts", "candidate_headings", "gaze_step", "unseen_goal", "init", "plan", "act", "policy",
+           "behaviour"]
 
 
 def visible_window(blocked, pose, res: float, max_range: float, samples: int = 24):
@@ -152,7 +155,7 @@ class CoverageConfig:
     max_range: float = 3.0
     samples: int = 20
     keep: float = 0.8
-    max_pan: float = math.pi
+    max_pan: float = 1.5708  # ObjectSearch's pan limit
 
     def __post_init__(self):
         if self.headings < 1:
@@ -192,36 +195,56 @@ def gaze_step(p: fr.Percept, gaze, cfg: CoverageConfig):
     return new, pan, gains
 
 
-def unseen_goal_drive(p: fr.Percept, dist, r: float, cfg: CoverageConfig):
-    """When no frontier is left: drive towards the nearest known-free planning cell the camera has
-    never seen. Returns (drive (2,), found () bool)."""
+def unseen_goal(p: fr.Percept, dist, cfg: CoverageConfig):
+    """When no frontier is left: the nearest (along `dist`, the robot field) known-free planning
+    cell the camera has never seen. Returns (goal (2,) int32 (row, col), (-1, -1) when none)."""
     g, _ = fr.planning_grid(p.prob, p.res, cfg.nav.factor)
     cnt = coarse_counts(p.counts, cfg.nav.factor)
     cand = (g < 0.5) & (cnt == 0) & jnp.isfinite(dist)
     h, w = g.shape
     flat = jnp.argmin(jnp.where(cand, dist, jnp.inf).reshape(-1))
     goal = jnp.stack([flat // w, flat % w]).astype(jnp.int32)
-    found = jnp.any(cand)
-    aim, _ = fr.path_aim(dist, goal, p.pose, r, cfg.nav.lookahead, cfg.nav.path_len)
-    return fr.steer(p.pose, aim), found
+    return jnp.where(jnp.any(cand), goal, -1)
 
 
 def init(env_state, key=None, cfg: CoverageConfig = CoverageConfig()) -> CoverageMemory:
-    """Initial memory: no frontier goal, gaze straight ahead. env_state: ObjectSearch state or Percept."""
+    """Initial memory: no goal, gaze straight ahead. env_state: an ObjectSearch state or a Percept."""
     p = fr.percept(env_state)
     return CoverageMemory(nav=fr.init(p, key, cfg.nav), gaze=(p.pose[2] + p.pan).astype(jnp.float32))
 
 
-def policy(env_state, memory: CoverageMemory, key=None, cfg: CoverageConfig = CoverageConfig()):
-    """Coverage planning: frontier navigation (then the nearest never-seen free cell), camera panned
-    to the greedy best gaze. Returns (action (4,) (linear, angular, pan rate, view trigger), memory)."""
+def plan(env_state, memory: CoverageMemory, key=None, cfg: CoverageConfig = CoverageConfig()) -> CoverageMemory:
+    """Re-plan: the frontier goal (or, with none left, the nearest never-seen free cell) and its
+    goal field; the greedy gaze. Returns the new memory."""
     p = fr.percept(env_state)
-    drive, goal, has, dist, r = fr.explore_step(p, memory.nav.goal, cfg.nav)
-    d2, found = unseen_goal_drive(p, dist, r, cfg)
-    drive = jnp.where(has, drive, jnp.where(found, d2, drive))
-    gaze, pan, _ = gaze_step(p, memory.gaze, cfg)
-    view = (cfg.nav.view_period > 0) & (p.t - memory.nav.last_view >= cfg.nav.view_period)
-    act = fr.make_action(drive, pan, p.pan, view)
-    nav = fr.FrontierMemory(goal=goal, last_view=jnp.where(view, p.t, memory.nav.last_view),
-                            steps=memory.nav.steps + 1)
-    return act, CoverageMemory(nav=nav, gaze=gaze)
+    goal, field, dist, free, r = fr.explore_plan(p, memory.nav.goal, cfg.nav)
+    ug = unseen_goal(p, dist, cfg)
+    use_u = (goal[0] < 0) & (ug[0] >= 0)
+    field = jnp.where(use_u, fr.goal_field(free, ug, r, cfg.nav.max_iters), field)
+    goal = jnp.where(use_u, ug, goal)
+    gaze, _, _ = gaze_step(p, memory.gaze, cfg)
+    return CoverageMemory(nav=memory.nav.replace(goal=goal, field=field), gaze=gaze)
+
+
+def act(env_state, memory: CoverageMemory, key=None, cfg: CoverageConfig = CoverageConfig()):
+    """Per step: follow the goal field, pan the camera to the planned gaze (relative pan clipped to
+    max_pan). Returns (action (4,) (linear, angular, pan rate, view trigger), memory)."""
+    p = fr.percept(env_state)
+    a, nav = fr.act(p, memory.nav, key, cfg.nav)
+    pan = jnp.clip((memory.gaze - p.pose[2] + jnp.pi) % (2 * jnp.pi) - jnp.pi, -cfg.max_pan, cfg.max_pan)
+    a = fr.make_action(a[:2], pan, p.pan, a[3] > 0)
+    return a, CoverageMemory(nav=nav, gaze=memory.gaze)
+
+
+def policy(env_state, memory: CoverageMemory, key=None, cfg: CoverageConfig = CoverageConfig()):
+    """Coverage planning in one call: `plan` then `act`. Returns (action (4,), memory)."""
+    return act(env_state, plan(env_state, memory, key, cfg), key, cfg)
+
+
+def behaviour(cfg: CoverageConfig = CoverageConfig(), plan_every: int = 4, name: str = "coverage"):
+    """The coverage behaviour for `jaxrobot.agents.baselines._runner.rollout` (plan every
+    `plan_every` steps, act every step)."""
+    from ._runner import Behaviour
+
+    return Behaviour(init=functools.partial(init, cfg=cfg), policy=functools.partial(act, cfg=cfg),
+                     plan=functools.partial(plan, cfg=cfg), plan_every=int(plan_every), name=name)

@@ -14,14 +14,19 @@ Everything is a pure function of arrays with static shapes (works under `jit` an
 - `path_aim` / `steer`: the grid path from the goal back down the robot field, the farthest path
   cell within `lookahead` metres, and a turn-then-drive command towards it.
 
-The behaviour (`init`, `policy`) re-plans every step (re-choosing the frontier, keeping the previous
-goal unless another frontier is cheaper by more than `hysteresis` metres), keeps the camera pan at
-`FrontierConfig.pan` and never triggers a view itself (`FrontierConfig.view_period` > 0 makes it take a
-view every that many seconds: the frontier-only baseline of the Curious George experiment).
+The behaviour: `plan` (every `plan_every` steps under the runner) re-chooses the frontier on the
+robot field (keeping the previous goal unless another frontier is cheaper by more than `hysteresis`
+metres) and stores a `goal_field` (wavefront from the goal cell); `act` (every step) follows that
+field with `planning.wavefront.follow`, spins in place when nothing is left, holds the camera pan at
+`FrontierConfig.pan` and, with `view_period` > 0, triggers a view every that many seconds (the
+frontier-only baseline of the Curious George experiment). `policy` = plan + act in one call.
+`path_aim` / `steer` steer along the robot field itself (no second wavefront), for callers that
+have only that field.
 """
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import jax
@@ -30,10 +35,11 @@ from flax import struct
 from jax import lax
 
 from ...mapping.frontiers import Frontiers, frontiers
-from ...planning.wavefront import SQRT2, inflate, wavefront
+from ...planning.wavefront import SQRT2, follow, inflate, wavefront
 
 __all__ = ["Percept", "percept", "FrontierConfig", "FrontierMemory", "planning_grid", "free_space", "robot_field",
-           "choose_frontier", "path_aim", "steer", "make_action", "init", "policy"]
+           "choose_frontier", "path_aim", "steer", "make_action", "goal_field", "explore_plan", "drive_to", "init",
+           "plan", "act", "policy", "behaviour"]
 
 INF = float("inf")
 
@@ -51,7 +57,8 @@ class Percept:
     counts (H, W) int32: how many steps each map cell was seen by the camera (0 = never).
     pan () float32 radians: the camera's yaw relative to the heading. t () float32 seconds.
     depth (h, w) float32 z-depth metres and rgb (h, w, 3) uint8: the last camera frame (may be
-    (1, 1) dummies for behaviours that do not look at images). res: metres per map cell (static).
+    (1, 1) dummies for behaviours that do not look at images). busy () int32: steps of a running
+    view left (None = 0). res: metres per map cell (static).
     """
 
     pose: jax.Array
@@ -61,27 +68,29 @@ class Percept:
     t: jax.Array
     depth: jax.Array
     rgb: jax.Array
+    busy: jax.Array = None  # () int32 steps of a running view (classification) left; 0 = free
     res: float = struct.field(pytree_node=False, default=0.1)
 
 
 def percept(env_state) -> Percept:
-    """The `Percept` of an env state: a `Percept` is returned as is; an `ObjectSearch` state
-    (`jaxrobot.envs.object_search`, its `pipeline_state` or the env `State`) is read field by field."""
+    """The `Percept` of an env state: a `Percept` is returned as is; an `ObjectSearch` env `State` or
+    its `pipeline_state` (`jaxrobot.envs.object_search.ObjectSearchState`) is read field by field:
+    pose = robot.pose, prob = sigmoid(occupancy.log_odds), counts = coverage.counts, pan, t, depth,
+    rgb, busy, res = occupancy.resolution."""
     if isinstance(env_state, Percept):
         return env_state
     ps = getattr(env_state, "pipeline_state", env_state)
-    from ...envs import object_search as _os  # local: the env module imports the mapping stack
+    for name in ("robot", "occupancy", "coverage", "pan", "t", "depth", "rgb", "busy"):
+        if not hasattr(ps, name):
+            raise ValueError(f"percept: env state {type(ps).__name__} has no field {name!r} (expected an "
+                             "ObjectSearch state or a Percept)")
+    occ = ps.occupancy
+    return Percept(pose=ps.robot.pose, prob=jax.nn.sigmoid(occ.log_odds), counts=ps.coverage.counts, pan=ps.pan,
+                   t=ps.t, depth=ps.depth, rgb=ps.rgb, busy=ps.busy, res=occ.resolution)
 
-    return _os.percept_fields(ps) if hasattr(_os, "percept_fields") else _from_object_search(ps)
 
-
-def _from_object_search(ps) -> Percept:
-    """Read an ObjectSearch pipeline state (fields documented in `jaxrobot/envs/object_search.py`)."""
-    grid = ps.grid
-    prob = jax.nn.sigmoid(grid.log_odds)
-    frame = ps.frame
-    return Percept(pose=ps.pose, prob=prob, counts=ps.coverage.counts, pan=ps.pan, t=ps.t,
-                   depth=frame.depth, rgb=frame.rgb, res=grid.resolution)
+def _busy(p: Percept):
+    return jnp.zeros((), bool) if p.busy is None else p.busy > 0
 
 
 # ------------------------------------------------------------------------------------------------
@@ -288,6 +297,7 @@ class FrontierConfig:
     max_iters: int | None = None
     path_len: int = 160
     spin: float = 0.6  # angular command when there is nothing to explore (look around)
+    goal_tol: float = 0.15  # metres: at the goal
 
     def __post_init__(self):
         if int(self.factor) < 1:
@@ -303,40 +313,87 @@ class FrontierConfig:
 @struct.dataclass
 class FrontierMemory:
     """goal (2,) int32 (row, col) planning cell of the current frontier goal ((-1, -1) = none);
-    last_view () float32 seconds of the last view trigger; steps () int32 policy calls so far."""
+    field (h, w) float32 metres to the goal on the planning grid (`wavefront`; inf everywhere when
+    there is no goal); last_view () float32 seconds of the last view trigger; steps () int32 policy
+    calls so far."""
 
     goal: jax.Array
+    field: jax.Array
     last_view: jax.Array
     steps: jax.Array
 
 
-def explore_step(p: Percept, goal, cfg: FrontierConfig):
-    """One frontier-exploration decision: (drive (2,), new goal (2,) int32, has_goal () bool, field
-    (h, w) robot field on the planning grid, planning resolution). Shared by the other behaviours."""
+def goal_field(free, goal, res: float, max_iters: int | None = None) -> jax.Array:
+    """(h, w) float32 `wavefront` metres to the goal cell (2,) int32 (row, col) through `free`
+    (the goal counts as free); all inf when goal row < 0."""
+    h, w = free.shape
+    goal = jnp.asarray(goal, jnp.int32)
+    mask = (jnp.arange(h)[:, None] == goal[0]) & (jnp.arange(w)[None, :] == goal[1]) & (goal[0] >= 0)
+    return wavefront(free | mask, mask, res, max_iters=max_iters)
+
+
+def explore_plan(p: Percept, goal, cfg: FrontierConfig):
+    """One frontier-exploration decision on the planning grid (shared by the other behaviours).
+
+    Returns (new goal (2,) int32 ((-1, -1): nothing left to explore), goal field (h, w) metres,
+    robot field (h, w) metres, free (h, w) bool, planning resolution metres)."""
     g, r = planning_grid(p.prob, p.res, cfg.factor)
     free = free_space(g, r, cfg.radius)
     dist = robot_field(free, p.pose, r, g > 0.5, cfg.max_iters)
     fr = frontiers(g, r, cfg.max_frontiers)
-    slot, new_goal, _ = choose_frontier(fr, dist, cfg.min_size, goal, cfg.hysteresis)
-    aim, _ = path_aim(dist, new_goal, p.pose, r, cfg.lookahead, cfg.path_len)
-    has = slot >= 0
-    drive = jnp.where(has, steer(p.pose, aim), jnp.asarray([0.0, cfg.spin], jnp.float32))
-    return drive, new_goal, has, dist, r
+    _, new_goal, _ = choose_frontier(fr, dist, cfg.min_size, goal, cfg.hysteresis)
+    return new_goal, goal_field(free, new_goal, r, cfg.max_iters), dist, free, r
+
+
+def drive_to(field, pose, res: float, cfg: FrontierConfig) -> jax.Array:
+    """(2,) (linear, angular): `follow` the goal field; spin at `cfg.spin` when it gives nothing
+    (at the goal, or no reachable goal)."""
+    a = follow(field, pose, res, lookahead=cfg.lookahead, goal_tol=cfg.goal_tol)
+    idle = jnp.all(a == 0.0)
+    return jnp.where(idle, jnp.asarray([0.0, cfg.spin], jnp.float32), a)
+
+
+def _plan_shape(p: Percept, cfg: FrontierConfig):
+    return (p.prob.shape[0] // cfg.factor, p.prob.shape[1] // cfg.factor)
 
 
 def init(env_state, key=None, cfg: FrontierConfig = FrontierConfig()) -> FrontierMemory:
     """Initial memory (no goal). env_state: an ObjectSearch state or a `Percept`; key unused."""
     p = percept(env_state)
-    return FrontierMemory(goal=jnp.full((2,), -1, jnp.int32), last_view=p.t - 1e9, steps=jnp.int32(0))
+    return FrontierMemory(goal=jnp.full((2,), -1, jnp.int32), field=jnp.full(_plan_shape(p, cfg), INF, jnp.float32),
+                          last_view=p.t - 1e9, steps=jnp.int32(0))
+
+
+def plan(env_state, memory: FrontierMemory, key=None, cfg: FrontierConfig = FrontierConfig()) -> FrontierMemory:
+    """Re-plan: re-choose the frontier (the current one is kept unless another is `hysteresis`
+    metres cheaper) and compute the goal field. Returns the new memory."""
+    p = percept(env_state)
+    goal, field, _, _, _ = explore_plan(p, memory.goal, cfg)
+    return memory.replace(goal=goal, field=field)
+
+
+def act(env_state, memory: FrontierMemory, key=None, cfg: FrontierConfig = FrontierConfig()):
+    """The cheap per-step part: follow the memory's goal field (spin when there is none), hold the
+    pan at cfg.pan, trigger a view every cfg.view_period seconds. Returns (action (4,), memory)."""
+    p = percept(env_state)
+    r = p.res * cfg.factor
+    busy = _busy(p)
+    drive = jnp.where(busy, 0.0, drive_to(memory.field, p.pose, r, cfg))
+    view = (cfg.view_period > 0) & (p.t - memory.last_view >= cfg.view_period) & ~busy
+    action = make_action(drive, cfg.pan, p.pan, view)
+    return action, memory.replace(last_view=jnp.where(view, p.t, memory.last_view), steps=memory.steps + 1)
 
 
 def policy(env_state, memory: FrontierMemory, key=None, cfg: FrontierConfig = FrontierConfig()):
-    """Frontier exploration: re-choose the frontier (keeping the current one unless another is
-    `hysteresis` metres cheaper), follow the robot field's path to it; spin in place when nothing is
-    left. Returns (action (4,) float32 (linear, angular, pan rate, view trigger), memory)."""
-    p = percept(env_state)
-    drive, goal, _, _, _ = explore_step(p, memory.goal, cfg)
-    view = (cfg.view_period > 0) & (p.t - memory.last_view >= cfg.view_period)
-    act = make_action(drive, cfg.pan, p.pan, view)
-    mem = FrontierMemory(goal=goal, last_view=jnp.where(view, p.t, memory.last_view), steps=memory.steps + 1)
-    return act, mem
+    """Frontier exploration in one function: `plan` every step, then `act`. Returns (action (4,)
+    float32 (linear, angular, pan rate, view trigger), memory)."""
+    return act(env_state, plan(env_state, memory, key, cfg), key, cfg)
+
+
+def behaviour(cfg: FrontierConfig = FrontierConfig(), plan_every: int = 4, name: str = "frontier"):
+    """The frontier behaviour for `jaxrobot.agents.baselines._runner.rollout`: `plan` every
+    `plan_every` steps (skipped on the others even under vmap), `act` every step."""
+    from ._runner import Behaviour
+
+    return Behaviour(init=functools.partial(init, cfg=cfg), policy=functools.partial(act, cfg=cfg),
+                     plan=functools.partial(plan, cfg=cfg), plan_every=int(plan_every), name=name)
