@@ -168,7 +168,7 @@ def test_sweep_trains_settings_x_seeds_in_one_program(tmp_path):
     from jaxrobot.agents import sweep as S
 
     sets = TINY + ["ppo.num_iterations=2", "run.chunk_iterations=1", "run.eval_episodes=8",
-                   "sweep.seeds=2", "sweep.settings={a: {exp: 1.0, yolo: 0.0}, b: {exp: 0.0, yolo: 1.0}}"]
+                   "sweep.seeds=2", "sweep.settings={a: {exp: 1.0, yolo: 0.0}, b: {exp: 0.0, yolo: 1.0, learning_rate: 1.0e-9}}"]
     spec = C.load(None, sets)
     res = runner.train_run(spec, str(tmp_path / "sw"), log=lambda *x: None)
     assert res["settings"] == ["a", "b"] and res["seeds"] == 2
@@ -177,6 +177,12 @@ def test_sweep_trains_settings_x_seeds_in_one_program(tmp_path):
     assert len(res["per_run"]["success_rate"]) == 4
     s = res["summary"]["a"]["mean_return"]
     assert s["ci_low"] <= s["mean"] <= s["ci_high"]
+    # setting b's learning rate (a vmapped hyperparameter) is ~0: its policy never moves, a's does
+    import json as _json
+
+    rows = [_json.loads(x) for x in (tmp_path / "sw" / "metrics.jsonl").read_text().splitlines()]
+    kl = {n: max(abs(r["approx_kl"]) for r in rows if r["setting"] == n and r["iteration"] == 2) for n in "ab"}
+    assert kl["a"] > 0 and kl["b"] < 1e-3 * kl["a"], kl
     table = (tmp_path / "sw" / "ablation.md").read_text()
     assert "| a |" in table and "| b |" in table
     # bootstrap interval sanity against a known case
@@ -184,6 +190,8 @@ def test_sweep_trains_settings_x_seeds_in_one_program(tmp_path):
     assert m == 2.5 and 1.0 <= lo < 2.5 < hi <= 4.0
     with pytest.raises(C.ConfigError, match="sweep.settings.a"):
         C.load(None, TINY + ["sweep.settings={a: {bogus: 1}}"])
+    with pytest.raises(C.ConfigError, match="sweep.settings.a.gamma"):
+        C.load(None, TINY + ["sweep.settings={a: {gamma: 1.5}}"])
 
 
 @pytest.mark.parametrize("name", ["slayo_tmaze", "slayo_gpu", "slayo_paper", "slayo_ablation"])

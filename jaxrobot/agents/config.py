@@ -5,7 +5,8 @@ that names it. `--set a.b=value` overrides use dotted keys; values are parsed as
     env:   name: TMazeSearch, then any keyword of `jr.make(name, ...)` (the env config's fields)
     ppo:   any field of `jaxrobot.agents.ppo.PPOConfig`
     run:   see `RUN_DEFAULTS` (seed, chunking, checkpoints, evaluation, video, logs)
-    sweep: settings: {name: {exp: .., yolo: .., hit: .., step: ..}}, seeds: N   (optional)
+    sweep: settings: {name: {exp: .., yolo: .., hit: .., step: .., learning_rate: .., ...}}, seeds: N
+           (optional; a setting holds reward weights and/or dynamic PPO hyperparameters, HPARAM_KEYS)
 """
 from __future__ import annotations
 
@@ -37,6 +38,8 @@ RUN_DEFAULTS: dict[str, Any] = {
 
 SWEEP_KEYS = {"settings", "seeds"}
 WEIGHT_KEYS = {"exp", "yolo", "hit", "step"}
+# dynamic PPO hyperparameters a sweep setting may vary (jaxrobot.agents.ppo.HPARAM_NAMES)
+HPARAM_KEYS = {"learning_rate", "ent_coef", "clip_eps", "vf_coef", "gamma", "gae_lambda", "max_grad_norm"}
 
 
 class ConfigError(ValueError):
@@ -214,14 +217,21 @@ def validate(cfg: dict) -> TrainSpec:
             raise ConfigError(f"unknown key(s) {bad} in section 'sweep'; known keys: {sorted(SWEEP_KEYS)}")
         settings = sweep.get("settings")
         if not isinstance(settings, dict) or not settings:
-            raise ConfigError("sweep.settings must be a non-empty mapping of name -> reward weights")
+            raise ConfigError("sweep.settings must be a non-empty mapping of name -> reward weights / hyperparameters")
         clean = {}
         for name, w in settings.items():
             w = dict(w or {})
-            bad = sorted(set(w) - WEIGHT_KEYS)
+            bad = sorted(set(w) - WEIGHT_KEYS - HPARAM_KEYS)
             if bad:
-                raise ConfigError(f"unknown key(s) {bad} in sweep.settings.{name}; known: {sorted(WEIGHT_KEYS)}")
+                raise ConfigError(f"unknown key(s) {bad} in sweep.settings.{name}; "
+                                  f"known: {sorted(WEIGHT_KEYS | HPARAM_KEYS)}")
             clean[str(name)] = {k: _typed(v, 1.0, f"sweep.settings.{name}.{k}") for k, v in w.items()}
+            for k in ("learning_rate", "clip_eps", "max_grad_norm"):
+                if k in clean[str(name)] and not clean[str(name)][k] > 0:
+                    raise ConfigError(f"sweep.settings.{name}.{k} must be > 0, got {clean[str(name)][k]}")
+            for k in ("gamma", "gae_lambda"):
+                if k in clean[str(name)] and not 0 <= clean[str(name)][k] <= 1:
+                    raise ConfigError(f"sweep.settings.{name}.{k} must be in [0, 1], got {clean[str(name)][k]}")
         seeds = _typed(sweep.get("seeds", 8), 0, "sweep.seeds")
         if seeds < 1:
             raise ConfigError(f"sweep.seeds must be >= 1, got {seeds}")

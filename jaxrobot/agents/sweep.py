@@ -79,6 +79,11 @@ def sweep_run(spec, out: str, resume: bool = False, log=print) -> dict:
     keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(run["seed"]), i))(jnp.arange(n_seeds))
     keys = jnp.tile(keys, (len(names), 1))
     hparams = {"env_params": weights}
+    from .config import HPARAM_KEYS
+
+    for k in sorted(HPARAM_KEYS & {k for n in names for k in spec.sweep["settings"][n]}):
+        vals = [float(spec.sweep["settings"][n].get(k, getattr(ppo, k))) for n in names]
+        hparams[k] = jnp.repeat(jnp.asarray(vals, jnp.float32), n_seeds)
     init = jax.jit(jax.vmap(lambda k, hp: trainer._init(k, hp)))
     state = init(keys, hparams)
     mngr = runner._checkpointer(out, run["max_checkpoints"])
@@ -232,7 +237,7 @@ def _plots(rows, result, names, n_seeds, out):
 
 def _table(result, names, out, spec):
     s = result["summary"]
-    lines = ["| reward setting | success rate | mean return | episode length (steps) |", "|---|---|---|---|"]
+    lines = ["| setting | success rate | mean return | episode length (steps) |", "|---|---|---|---|"]
     for n in names:
         cells = [f"{s[n][k]['mean']:.3f} [{s[n][k]['ci_low']:.3f}, {s[n][k]['ci_high']:.3f}]"
                  for k in ("success_rate", "mean_return")]
