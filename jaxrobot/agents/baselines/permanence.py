@@ -101,6 +101,8 @@ def choose_viewpoint(hist, obj_xy, distance: float, free, dist, res: float, path
     Returns (xy (2,) float32 metres, cell (2,) int32 (row, col), bin () int32, ok () bool: some
     candidate was usable)."""
     hist = jnp.asarray(hist, jnp.float32)
+    free = jnp.asarray(free, bool)
+    dist = jnp.asarray(dist, jnp.float32)
     pts = viewpoint_candidates(obj_xy, hist.shape[0], distance)  # (B, 2)
     h, w = free.shape
     i = jnp.floor(pts[:, 1] / res).astype(jnp.int32)
