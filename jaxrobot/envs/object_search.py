@@ -10,11 +10,14 @@ otherwise a palette colour at least 0.12 away in chromaticity from every target.
 
 Sensing per step (all inside `step`, pure JAX): a full-circle mapping lidar (`lidar_beams`, hard
 log-odds occupancy grid at `map_resolution`), the camera (`camera_width` x `camera_height`, `hfov`,
-mounted at `camera_z`, pitched, panned by `pan` relative to the heading) rendered exactly, the
-colour detector (`perception.colour.detect_colour`) of each known colour model, horizontal surfaces
+mounted at `camera_z`, pitched, panned by `pan` relative to the heading) rendered exactly (view
+culling to `camera_max_boxes` boxes; metric `overflow` flags a frame that dropped one), the colour
+detector of the known colour models (`detect_models`: `detect_colour`'s back-projection, one
+connected-components pass shared by the models), horizontal surfaces
 from the depth image, the three SeAM layers (all colour models' cones in one colour layer; the
 object-on-plane layer), and a camera coverage count grid (rays over the camera's hfov up to
-`coverage_range`).
+`coverage_range`). `reset` maps the first lidar scan only; the first camera frame comes with the
+first step (so that `reset` does not compile the camera pipeline a second time).
 
 Action (4,) in [-1, 1]: linear speed (x max_speed m/s), turn rate (x max_turn rad/s), camera pan
 rate (x max_pan_rate rad/s; pan clipped to [-max_pan, max_pan]), classify trigger (> 0: classify
@@ -36,7 +39,7 @@ the object-on-plane layer; busy fraction; elapsed time / (episode_length dt).
 Reward: w_correct per newly identified target - w_fp per false positive - step_penalty.
 done = 1 when all targets are identified. Metrics: correct, false_positives, viewpoints,
 classifications (all counts so far), coverage (fraction of the map's cells seen by the camera),
-t (seconds), success, collision.
+t (seconds), success, collision, overflow.
 """
 from __future__ import annotations
 
@@ -52,10 +55,13 @@ from .. import robot as rb
 from ..mapping import coverage as cv
 from ..mapping import occupancy as mp
 from ..mapping import semantic as sm
-from ..perception.colour import colour_model, detect_colour
+from jax import lax
+
+from ..perception._cc import component_boxes, component_reduce, label_components
+from ..perception.colour import back_project, colour_model
 from ..perception.recognition import RecognitionConfig, classify
 from ..perception.surfaces import horizontal_surfaces
-from ..sensors.camera import Camera, render
+from ..sensors.camera import Camera, Frame, render
 from ..sensors.lidar import lidar, uniform_angles
 from ..worlds.bank import WorldBank, make_generator
 from ..worlds.types import World
@@ -71,6 +77,38 @@ def _chroma(c):
     c = np.asarray(c, np.float64)
     s = max(c.sum(), 1e-6)
     return np.array([c[0] / s, c[1] / s])
+
+
+def detect_models(rgb, models, *, threshold: float = 0.3, smooth: int = 3, max_detections: int = 2,
+                  min_size: int = 3, max_candidates: int = 8, min_sum: float = 30.0):
+    """Colour-distribution detector for several known colour models at once.
+
+    rgb: (h, w, 3) uint8 image; models: (T, B, B) rg colour models. Each model's likelihood is the
+    normalised back-projection (`perception.colour.back_project`) smoothed by a `smooth` x `smooth`
+    box mean, as in `detect_colour`; pixels at or above `threshold` for any model are labelled once
+    (8-connected; one connected-components pass for all models instead of T), each of the
+    `max_candidates` largest blobs with >= `min_size` pixels goes to the model with the largest summed
+    likelihood over it, and each model keeps its `max_detections` strongest blobs. Equals T separate
+    `detect_colour` calls when no blob is above threshold for two models.
+    Returns (boxes (T, K, 4) float32 normalised [x0, y0, x1, y1] in [0, 1], valid (T, K) bool)."""
+    h, w = rgb.shape[:2]
+    t = models.shape[0]
+    like = jax.vmap(lambda m: back_project(rgb, m, min_sum=min_sum))(models)  # (T, h, w)
+    if smooth > 1:
+        like = jax.vmap(lambda l: lax.reduce_window(l, 0.0, lax.add, (smooth, smooth), (1, 1), "SAME"))(like)
+        like = like / (smooth * smooth)
+    lab = label_components(jnp.any(like >= threshold, axis=0), connectivity=8)
+    cb, sizes, valid, ids = component_boxes(lab, max(max_candidates, max_detections), return_ids=True)
+    score = jax.vmap(lambda l: component_reduce(lab, l, ids, "sum"))(like)  # (T, C)
+    owner = jnp.argmax(score, axis=0)  # (C,)
+    keep = valid & (sizes >= min_size)
+    mine = keep[None, :] & (owner[None, :] == jnp.arange(t)[:, None])  # (T, C)
+    best = jnp.max(score, axis=0)
+    _, idx = lax.top_k(jnp.where(mine, best[None, :], -jnp.inf), max_detections)  # (T, K)
+    ok = jnp.take_along_axis(mine, idx, axis=1)
+    b = cb[idx].astype(jnp.float32)  # (T, K, 4) [r0, c0, r1, c1]
+    boxes = jnp.stack([b[..., 1] / w, b[..., 0] / h, b[..., 3] / w, b[..., 2] / h], -1)
+    return jnp.where(ok[..., None], boxes, 0.0).astype(jnp.float32), ok
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,15 +129,17 @@ class ObjectSearchConfig:
     max_pan_rate: float = 1.0  # rad/s
     dt: float = 0.25  # seconds per step
     substeps: int = 2
-    lidar_beams: int = 32  # full-circle mapping lidar
+    lidar_beams: int = 64  # full-circle mapping lidar
     lidar_max_range: float = 5.0  # metres
     map_resolution: float = 0.1  # metres per cell of every map
-    camera_width: int = 64
-    camera_height: int = 48
+    camera_width: int = 48
+    camera_height: int = 36
     camera_hfov: float = 1.0472  # radians (60 deg)
     camera_z: float = 1.0  # metres
     camera_pitch: float = -0.35  # radians (negative looks down)
     camera_max_depth: float = 5.0  # metres
+    camera_max_boxes: int = 12  # view culling: box slots kept per frame (0: no culling; see sensors.camera)
+    camera_max_objects: int = 8  # object slots kept per frame with culling on
     colour_spread: float = 0.03  # chromaticity std of the known colour models
     det_threshold: float = 0.3  # colour detector likelihood threshold
     det_min_size: int = 3  # pixels
@@ -115,7 +155,7 @@ class ObjectSearchConfig:
     vp_min_turn: float = 0.5  # radians: ... or with the gaze turned this much
     # recognition stand-in (defaults of `RecognitionConfig`; hfov comes from the camera)
     rec_p_max: float = 0.95
-    rec_n_scale: float = 25.0
+    rec_n_scale: float = 20.0
     rec_min_pixels: float = 4.0
     rec_d_half: float = 2.5
     rec_d_width: float = 0.4
@@ -232,7 +272,8 @@ class ObjectSearch(JaxRobotEnv):
         self.map_shape = (int(math.ceil(wy / r - 1e-6)), int(math.ceil(wx / r - 1e-6)))
         self.lidar_angles = uniform_angles(c.lidar_beams)
         self.camera = Camera(width=c.camera_width, height=c.camera_height, hfov=c.camera_hfov, z=c.camera_z,
-                             pitch=c.camera_pitch, max_depth=c.camera_max_depth)
+                             pitch=c.camera_pitch, max_depth=c.camera_max_depth,
+                             max_primitives=c.camera_max_boxes or None, max_objects=c.camera_max_objects or None)
         self.seam_camera = sm.seam_camera_from(self.camera, near=c.seam_near, object_size=c.seam_object_size,
                                                min_pixels=c.seam_min_pixels)
         self.seam_params = sm.SeamParams(rays=c.seam_rays)
@@ -241,6 +282,31 @@ class ObjectSearch(JaxRobotEnv):
                                            dt=c.dt, substeps=c.substeps)
         self.models = jnp.stack([colour_model(jnp.asarray(col, jnp.float32), c.colour_spread)
                                  for col in c.target_colours])
+
+    @classmethod
+    def from_world(cls, config: ObjectSearchConfig, world: World, starts, obj_class, obj_like=None) -> "ObjectSearch":
+        """An env on one hand-built `World` (host): starts (S, 3) start poses (x, y, theta) metres /
+        radians (resampled to the bank's 32), obj_class (M,) target class of each object slot (-1:
+        none), obj_like (M,) class a look-alike distractor resembles (-1: none; default none). The
+        world's own colours are used; `obj_target` is set from obj_class."""
+        from ..worlds.bank import NUM_STARTS
+        from ..worlds.types import stack_worlds
+
+        starts = np.asarray(starts, np.float32).reshape(-1, 3)
+        if len(starts) == 0:
+            raise ValueError("ObjectSearch.from_world: need at least one start pose")
+        m = world.num_objects
+        obj_class = np.asarray(obj_class, np.int32).reshape(-1)
+        obj_like = np.full(m, -1, np.int32) if obj_like is None else np.asarray(obj_like, np.int32).reshape(-1)
+        if obj_class.shape != (m,) or obj_like.shape != (m,):
+            raise ValueError(f"ObjectSearch.from_world: obj_class and obj_like must be ({m},), got "
+                             f"{obj_class.shape} and {obj_like.shape}")
+        world = world.replace(obj_target=jnp.asarray((obj_class >= 0) & np.asarray(world.obj_valid)))
+        idx = np.arange(NUM_STARTS) % len(starts)
+        bank = WorldBank(worlds=stack_worlds([world]), starts=jnp.asarray(starts[idx][None]),
+                         heading_jitter=jnp.float32(0.0), position_jitter=jnp.float32(0.0),
+                         robot_radius=config.robot_radius)
+        return cls(config, bank=bank, obj_class=obj_class[None], obj_like=obj_like[None])
 
     # ------------------------------------------------------------------ world bank
     def _recolour(self, bank: WorldBank):
@@ -317,21 +383,17 @@ class ObjectSearch(JaxRobotEnv):
         ranges = lidar(world, pose, self.lidar_angles, c.lidar_max_range)
         occ_grid = mp.update(occ_grid, pose, ranges, self.lidar_angles, c.lidar_max_range, mode="hard")
         frame = render(world, pose, self.camera, yaw=pan)
-        det = jax.vmap(lambda h: detect_colour(frame.rgb, h, threshold=c.det_threshold, max_detections=c.det_max,
-                                               min_size=c.det_min_size, max_candidates=8))(self.models)
-        b = det.boxes.astype(jnp.float32)  # (T, K, 4) [r0, c0, r1, c1]
-        wd, ht = float(c.camera_width), float(c.camera_height)
-        boxes = jnp.stack([b[..., 1] / wd, b[..., 0] / ht, b[..., 3] / wd, b[..., 2] / ht], -1)
-        boxes = jnp.where(det.valid[..., None], boxes, 0.0)
+        boxes, bvalid = detect_models(frame.rgb, self.models, threshold=c.det_threshold, max_detections=c.det_max,
+                                      min_size=c.det_min_size)
         srf = horizontal_surfaces(frame.depth, self.camera, pose, yaw=pan)
         scam = self.seam_camera.replace(yaw=pan)
         seam = sm.seam_update(seam, mp.occupancy_probability(occ_grid), pose, boxes.reshape(-1, 4),
-                              det.valid.reshape(-1), srf.xyz.reshape(-1, 3), srf.mask.reshape(-1),
+                              bvalid.reshape(-1), srf.xyz.reshape(-1, 3), srf.mask.reshape(-1),
                               srf.valid.reshape(-1), scam, c.map_resolution, self.seam_params)
         gaze = pose.at[2].add(pan)
         cranges = lidar(world, gaze, self.cov_angles, c.coverage_range)
         coverage = cv.update(coverage, gaze, cranges, self.cov_angles, c.coverage_range)
-        return ranges, occ_grid, coverage, seam, frame, boxes, det.valid
+        return ranges, occ_grid, coverage, seam, frame, boxes, bvalid
 
     def _crop(self, grid, pose):
         """(crop, crop) nearest-cell samples of `grid` (Hm, Wm) around the robot, rows along the heading
@@ -363,16 +425,19 @@ class ObjectSearch(JaxRobotEnv):
                             ps.t / (c.episode_length * c.dt)])]
         return jnp.concatenate(parts).astype(jnp.float32)
 
-    def _metrics(self, ps: ObjectSearchState, success, collision):
+    def _metrics(self, ps: ObjectSearchState, success, collision, overflow):
         return {"correct": jnp.sum(ps.identified).astype(jnp.float32),
                 "false_positives": ps.false_positives.astype(jnp.float32),
                 "viewpoints": ps.viewpoints.astype(jnp.float32),
                 "classifications": ps.classifications.astype(jnp.float32),
                 "coverage": jnp.mean((ps.coverage.counts > 0).astype(jnp.float32)),
-                "t": ps.t.astype(jnp.float32), "success": success, "collision": collision}
+                "t": ps.t.astype(jnp.float32), "success": success, "collision": collision,
+                "overflow": overflow}
 
     # ------------------------------------------------------------------ reset / step
-    def reset(self, rng, params: RecognitionConfig | None = None) -> State:
+    def reset(self, rng, params: RecognitionConfig | None = None, world_id=None) -> State:
+        """A fresh episode: world and start pose drawn by `rng` (or world `world_id` () int of the bank
+        with a start pose drawn by `rng`). params: recognition parameters (default `default_params()`)."""
         c = self.config
         key = raw_key(rng)
         key, k_world = jax.random.split(key)
@@ -380,11 +445,23 @@ class ObjectSearch(JaxRobotEnv):
             params = self.default_params()
         params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float32), params)
         wid, pose = self.bank.sample(k_world)
+        if world_id is not None:
+            wid = jnp.asarray(world_id, jnp.int32) % self.bank.size
+            s = jax.random.randint(jax.random.fold_in(k_world, 1), (), 0, self.bank.starts.shape[1])
+            pose = self.bank.starts[wid, s]
         world = self.bank.world(wid)
         pan = jnp.zeros((), jnp.float32)
-        ranges, occ, cov, seam, frame, boxes, bvalid = self._sense(
-            world, pose, pan, mp.init(self.map_shape, c.map_resolution), cv.init(self.map_shape, c.map_resolution),
-            sm.init_seam(self.map_shape))
+        # the lidar scan is mapped at reset; the first camera frame (and its detections, SeAM and
+        # coverage votes) comes with the first step, so reset does not compile the camera pipeline
+        ranges = lidar(world, pose, self.lidar_angles, c.lidar_max_range)
+        occ = mp.update(mp.init(self.map_shape, c.map_resolution), pose, ranges, self.lidar_angles,
+                        c.lidar_max_range, mode="hard")
+        cov, seam = cv.init(self.map_shape, c.map_resolution), sm.init_seam(self.map_shape)
+        hw = (c.camera_height, c.camera_width)
+        frame = Frame(depth=jnp.zeros(hw, jnp.float32), label=jnp.full(hw, -1, jnp.int32),
+                      rgb=jnp.zeros(hw + (3,), jnp.uint8), overflow=jnp.zeros((), bool))
+        boxes = jnp.zeros((NUM_TARGETS, c.det_max, 4), jnp.float32)
+        bvalid = jnp.zeros((NUM_TARGETS, c.det_max), bool)
         ps = ObjectSearchState(
             world_id=wid, robot=rb.init_robot(pose), pan=pan, key=key, step=jnp.zeros((), jnp.int32),
             t=jnp.zeros((), jnp.float32), busy=jnp.zeros((), jnp.int32), ranges=ranges, occupancy=occ, coverage=cov,
@@ -394,7 +471,7 @@ class ObjectSearch(JaxRobotEnv):
             last_view=jnp.full((3,), 1e6, jnp.float32), last_present=jnp.zeros((NUM_TARGETS,), bool), params=params)
         zero = jnp.zeros((), jnp.float32)
         return State(pipeline_state=ps, obs=self._obs(ps), reward=zero, done=zero,
-                     metrics=self._metrics(ps, zero, zero), info={"t": ps.step})
+                     metrics=self._metrics(ps, zero, zero, zero), info={"t": ps.step})
 
     def step(self, state: State, action) -> State:
         c = self.config
@@ -434,5 +511,6 @@ class ObjectSearch(JaxRobotEnv):
         reward = (c.w_correct * jnp.sum(new_ok) - c.w_fp * n_fp - c.step_penalty).astype(jnp.float32)
         success = jnp.all(identified).astype(jnp.float32)
         return state.replace(pipeline_state=ps, obs=self._obs(ps), reward=reward, done=success,
-                             metrics=self._metrics(ps, success, robot.collided.astype(jnp.float32)),
+                             metrics=self._metrics(ps, success, robot.collided.astype(jnp.float32),
+                                                  frame.overflow.astype(jnp.float32)),
                              info={**state.info, "t": ps.step})

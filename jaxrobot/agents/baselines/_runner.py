@@ -57,9 +57,9 @@ def policy_with_plan(b: Behaviour, step_of: Callable[[Any], Any]):
 
 def make_rollout(env, behaviour: Behaviour, steps: int, record: Callable = default_record,
                  freeze_done: bool = True) -> Callable:
-    """A jitted fn(keys (B, 2) uint32 / typed keys) -> (final State (B, ...), final memory (B, ...),
-    records (steps, B, ...)) running `steps` env steps of `behaviour` on B robots (B fresh episodes
-    from `env.reset(key)`). Records are record(state after the step, memory, action). With
+    """A jitted fn(keys (B, 2) uint32 / typed keys, reset_kwargs=None) -> (final State (B, ...), final
+    memory (B, ...), records (steps, B, ...)) running `steps` env steps of `behaviour` on B robots (B
+    fresh episodes from `env.reset(key, **reset_kwargs)`, each kwarg a (B, ...) array). Records are record(state after the step, memory, action). With
     `freeze_done`, a robot whose episode is done stops changing (its later records repeat)."""
     steps = int(steps)
     if steps < 1:
@@ -68,9 +68,9 @@ def make_rollout(env, behaviour: Behaviour, steps: int, record: Callable = defau
     if every < 1:
         raise ValueError(f"rollout: plan_every must be >= 1, got {behaviour.plan_every}")
 
-    def run(keys):
+    def run(keys, reset_kwargs=None):
         k_reset, k_init, k_run = jnp.moveaxis(jax.vmap(lambda k: jax.random.split(k, 3))(keys), 1, 0)
-        states = jax.vmap(env.reset)(k_reset)
+        states = jax.vmap(lambda k, kw: env.reset(k, **kw))(k_reset, reset_kwargs or {})
         memory = jax.vmap(behaviour.init)(states, k_init)
 
         def body(carry, i):
@@ -100,19 +100,83 @@ def make_rollout(env, behaviour: Behaviour, steps: int, record: Callable = defau
 _CACHE: dict = {}
 
 
+def _env_fns(env, freeze_done: bool):
+    """Jitted vmapped (reset, step) of `env`, cached per env: shared by every behaviour in "loop" mode."""
+    ck = ("env", id(env), bool(freeze_done))
+    if ck not in _CACHE:
+        def step(st, action):
+            nxt = jax.vmap(env.step)(st, action)
+            if not freeze_done:
+                return nxt
+            done = st.done > 0
+            return jax.tree_util.tree_map(
+                lambda old, new: jnp.where(done.reshape(done.shape + (1,) * (new.ndim - 1)), old, new), st, nxt)
+
+        _CACHE[ck] = (env, jax.jit(jax.vmap(lambda k, kw: env.reset(k, **kw))), jax.jit(step))
+    return _CACHE[ck][1:]
+
+
+def _beh_fns(behaviour: Behaviour, record: Callable):
+    ck = ("beh", behaviour, record)
+    if ck not in _CACHE:
+        def split(keys):
+            ks = jax.vmap(lambda k: jax.random.split(k, 4))(keys)
+            return ks[:, 0], ks[:, 1], ks[:, 2]
+
+        def act(st, mem, keys):
+            key, _, ka = split(keys)
+            action, mem = jax.vmap(behaviour.policy)(st, mem, ka)
+            return action, mem, key
+
+        plan = None
+        if behaviour.plan is not None:
+            plan = jax.jit(lambda st, mem, keys: jax.vmap(behaviour.plan)(st, mem, split(keys)[1]))
+        _CACHE[ck] = (jax.jit(jax.vmap(behaviour.init)), plan, jax.jit(act), jax.jit(record))
+    return _CACHE[ck]
+
+
+def _loop(env, behaviour: Behaviour, keys, steps: int, record, freeze_done: bool, reset_kwargs):
+    """Host loop over steps of separately jitted env / behaviour functions (same results as the scan)."""
+    reset, step = _env_fns(env, freeze_done)
+    init, plan, act, rec = _beh_fns(behaviour, record)
+    k_reset, k_init, k_run = jnp.moveaxis(jax.vmap(lambda k: jax.random.split(k, 3))(keys), 1, 0)
+    st = reset(k_reset, reset_kwargs or {})
+    mem = init(st, k_init)
+    key = k_run
+    recs = []
+    for i in range(int(steps)):
+        if plan is not None and i % int(behaviour.plan_every) == 0:
+            mem = plan(st, mem, key)
+        action, mem, key = act(st, mem, key)
+        st = step(st, action)
+        recs.append(rec(st, mem, action))
+    recs = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *recs)
+    return st, mem, recs
+
+
 def rollout(env, behaviour: Behaviour, keys, steps: int, record: Callable = default_record,
-            freeze_done: bool = True):
+            freeze_done: bool = True, mode: str = "scan", reset_kwargs: dict | None = None):
     """Run `behaviour` for `steps` steps on len(keys) fresh episodes of `env` (see `make_rollout`).
 
     keys: (B, 2) PRNG keys (one per robot). Returns (final states, final memory, per-step records
-    with leading (steps, B) axes). The jitted function is cached per (env, behaviour, steps, record)."""
+    with leading (steps, B) axes). mode "scan": one jitted `lax.scan` (cached per (env, behaviour,
+    steps, record)); mode "loop": a host loop over steps calling a jitted vmapped env step that is
+    compiled once per env and shared by all behaviours (less compile time when several behaviours
+    run on one env, e.g. on a CPU; identical results). reset_kwargs: keyword arguments of env.reset,
+    each a (B, ...) array (e.g. {"world_id": ids} for `ObjectSearch`)."""
     keys = jnp.asarray(keys) if not isinstance(keys, jax.Array) else keys
     if jnp.issubdtype(keys.dtype, jax.dtypes.prng_key):
         keys = jax.random.key_data(keys)
     if keys.ndim != 2:
         raise ValueError(f"rollout: keys must be (B, 2) (one PRNG key per robot), got shape {keys.shape}")
+    if int(steps) < 1:
+        raise ValueError(f"rollout: steps must be >= 1, got {steps}")
+    if mode == "loop":
+        return _loop(env, behaviour, keys, steps, record, freeze_done, reset_kwargs)
+    if mode != "scan":
+        raise ValueError(f"rollout: mode must be 'scan' or 'loop', got {mode!r}")
     ck = (id(env), behaviour, int(steps), record, bool(freeze_done))
     fn = _CACHE.get(ck)
     if fn is None:
         fn = _CACHE[ck] = make_rollout(env, behaviour, steps, record, freeze_done)
-    return fn(keys)
+    return fn(keys, reset_kwargs)
