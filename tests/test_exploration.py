@@ -123,3 +123,21 @@ def test_exploration_single_update_property(x, y, th, step):
     got = np.asarray(s.counts).astype(np.int64)
     assert np.sum(got != want) <= 1
     assert float(rex) == pytest.approx(got.sum() / 255 / 400, abs=1e-7)
+
+
+def test_sort_and_scatter_dedup_agree_exactly(tmaze):
+    """The CPU ('sort') and GPU ('scatter') formulations give bit-identical maps, sums and R_exp."""
+    world, start = tmaze
+    states = {m: ex.init(world.shape, world.resolution, step=64) for m in ("sort", "scatter")}
+    fns = {m: jax.jit(lambda s, p, r, m=m: ex.update(s, p, r, ANG, RMAX, dedup=m)) for m in states}
+    for k in range(12):
+        p = jnp.asarray(start + np.array([0.05 * k, 0.3 * k, 0.5 * math.sin(k)]), jnp.float32)
+        r = lidar(world, p, ANG, RMAX)
+        out = {m: fns[m](states[m], p, r) for m in states}
+        assert float(out["sort"][1]) == float(out["scatter"][1])
+        states = {m: o[0] for m, o in out.items()}
+        for f in ("counts", "total", "seen"):
+            np.testing.assert_array_equal(np.asarray(getattr(states["sort"], f)), np.asarray(getattr(states["scatter"], f)))
+    assert int(states["sort"].seen) > 50
+    with pytest.raises(ValueError, match="dedup"):
+        ex.update(states["sort"], p, r, ANG, RMAX, dedup="bogus")

@@ -250,3 +250,29 @@ def test_single_beam_property(x, y, th, r):
             if 0 <= c[0] < 20 and 0 <= c[1] < 20:
                 mask[c] = False
         assert np.all(prob[mask] == 0.5)
+
+
+@pytest.mark.parametrize("mode", ["soft", "hard"])
+def test_sort_and_scatter_updates_agree(office, mode):
+    """The CPU ('sort') and GPU ('scatter') combinations of a scan's evidence give the same map and
+    the same pose gradient."""
+    world, starts = office
+    maps = {}
+    for m in ("sort", "scatter"):
+        f = jax.jit(lambda g, p, r, m=m: occ.update(g, p, r, ANG, RMAX, mode=mode, dedup=m))
+        g = occ.init(world.shape, world.resolution)
+        for p in starts:
+            for d in (0.0, 0.07, 0.15):
+                q = jnp.asarray(p + np.array([d, -d, 3 * d]), jnp.float32)
+                g = f(g, q, lidar(world, q, ANG, RMAX))
+        maps[m] = g
+    np.testing.assert_allclose(np.asarray(maps["sort"].log_odds), np.asarray(maps["scatter"].log_odds), atol=1e-6)
+    assert np.sum(np.asarray(maps["sort"].log_odds) > 0) > 20 and np.sum(np.asarray(maps["sort"].log_odds) < 0) > 200
+    if mode == "soft":
+        p0 = jnp.asarray(starts[0], jnp.float32)
+        r = lidar(world, p0, ANG, RMAX)
+        g0 = occ.init(world.shape, world.resolution)
+        grads = [np.asarray(jax.grad(lambda p, m=m: jnp.sum(occ.occupancy_probability(
+            occ.update(g0, p, r, ANG, RMAX, dedup=m))))(p0)) for m in ("sort", "scatter")]
+        np.testing.assert_allclose(grads[0], grads[1], rtol=1e-4, atol=1e-4)
+        assert np.abs(grads[0]).max() > 1.0

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from ..sensors.lidar import uniform_angles
-from .occupancy import observed_cells, unique_first
+from .occupancy import dedup_method, observed_cells, unique_first, unique_sorted
 
 
 @struct.dataclass
@@ -77,16 +77,22 @@ def mapping_angles(n: int = 32, fov: float = math.radians(60.0)) -> jax.Array:
     return uniform_angles(n, fov)
 
 
-def update(state: ExplorationState, pose, ranges, angles, max_range) -> tuple[ExplorationState, jax.Array]:
+def update(state: ExplorationState, pose, ranges, angles, max_range, *,
+           dedup: str = "auto") -> tuple[ExplorationState, jax.Array]:
     """Add one mapping-lidar scan; returns (new state, R_exp () float32 (Eq. 2)).
 
     pose: (3,) metres / radians; ranges, angles: (N,) metres / radians relative to the heading
     (range >= max_range: no hit); max_range: metres (a Python float is cheapest). Only the observed cells are
-    read and written; jit / vmap friendly.
+    read and written; jit / vmap friendly. dedup: how repeated cells are counted once ('auto',
+    'scatter' or 'sort', see `occupancy.dedup_method`; the results are identical).
     """
     h, w = state.counts.shape
     flat = observed_cells(pose, ranges, angles, max_range, (h, w), state.resolution)
-    first, scratch = unique_first(flat, state.scratch)
+    if dedup_method(dedup) == "sort":
+        flat, first = unique_sorted(flat, h * w)
+        scratch = state.scratch
+    else:
+        first, scratch = unique_first(flat, state.scratch)
     cnt = state.counts.reshape(-1)
     old = cnt.at[flat].get(mode="fill", fill_value=0).astype(jnp.int32)
     new = jnp.minimum(old + state.step, 255)

@@ -226,7 +226,7 @@ def scan_evidence(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode:
 
 
 def update(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode: str = "soft",
-           softness: float | None = None) -> OccupancyGrid:
+           softness: float | None = None, dedup: str = "auto") -> OccupancyGrid:
     """Fuse one lidar scan into the grid: per touched cell one log-odds increment, then clamp.
 
     pose: (3,) (x, y, theta) metres / radians of the lidar. ranges: (N,) metres (>= max_range or
@@ -238,10 +238,15 @@ def update(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode: str = 
     of the free evidence; the increment is O if O > 0 else F: a hit in this scan overrides the
     misses of other beams of the same scan. Touches only the cells along the beams (scatters into two scratch channels that are
     zero again on return); no pass over the whole map. jit / vmap / grad friendly.
+    dedup: how evidence for the same cell is combined: 'scatter' (max / min scatters into the
+    scratch channels; fastest on GPU), 'sort' (sort by cell, segmented max / min scan, one gather and
+    one scatter; faster on CPU) or 'auto' (by backend); the maps are identical.
     """
     flat, occ, free = scan_evidence(grid, pose, ranges, angles, max_range, mode=mode, softness=softness)
     h, w = grid.shape
     n = h * w
+    if dedup_method(dedup) == "sort":
+        return _update_sorted(grid, flat, occ, free)
     om = grid.scratch[0].at[flat].max(occ, mode="drop")
     fm = grid.scratch[1].at[flat].min(free, mode="drop")
     o = om.at[flat].get(mode="fill", fill_value=0.0)
@@ -253,6 +258,28 @@ def update(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode: str = 
     lo = lo.at[flat].set(val, mode="drop")
     scratch = jnp.stack([om.at[flat].set(0.0, mode="drop"), fm.at[flat].set(0.0, mode="drop")])
     return grid.replace(log_odds=lo.reshape(h, w), scratch=scratch)
+
+
+def _update_sorted(grid: OccupancyGrid, flat, occ, free) -> OccupancyGrid:
+    """`update`'s per-cell combination by sorting: runs of equal cells reduced by a segmented scan."""
+    h, w = grid.shape
+    n = h * w
+    s, o, f = jax.lax.sort((flat, occ, free), num_keys=1)
+    start = s != jnp.concatenate([jnp.full((1,), -1, s.dtype), s[:-1]])
+
+    def comb(a, b):
+        fa, oa, la = a
+        fb, ob, lb = b
+        return fa | fb, jnp.where(fb, ob, jnp.maximum(oa, ob)), jnp.where(fb, lb, jnp.minimum(la, lb))
+
+    _, o, f = jax.lax.associative_scan(comb, (start, o, f))
+    last = (s != jnp.concatenate([s[1:], jnp.full((1,), n, s.dtype)])) & (s < n)
+    inc = jnp.where(o > 0, o, f)
+    lo = grid.log_odds.reshape(n)
+    idx = jnp.where(last, s, n)
+    val = jnp.clip(lo.at[idx].get(mode="fill", fill_value=0.0) + inc, grid.l_min, grid.l_max)
+    lo = lo.at[idx].set(val, mode="drop")
+    return grid.replace(log_odds=lo.reshape(h, w))
 
 
 def observed_cells(pose, ranges, angles, max_range, shape, resolution: float):
@@ -275,6 +302,25 @@ def observed_cells(pose, ranges, angles, max_range, shape, resolution: float):
     seg = jnp.minimum(t_out, reach[:, None]) - jnp.maximum(t_in, 0.0)
     ok = ok & (seg > 0.5 * _TOL)
     return jnp.where(ok, flat, h * w).reshape(-1)
+
+
+def dedup_method(method: str = "auto") -> str:
+    """The duplicate-removal formulation for scan updates: 'scatter' (a scatter + gather through a
+    scratch buffer; fastest on GPU) or 'sort' (a sort of the touched indices, no scratch traffic;
+    about 2x faster on CPU, where XLA's scatters are serial). 'auto' picks by the default backend."""
+    if method == "auto":
+        return "sort" if jax.default_backend() == "cpu" else "scatter"
+    if method not in ("scatter", "sort"):
+        raise ValueError(f"dedup method must be 'auto', 'scatter' or 'sort', got {method!r}")
+    return method
+
+
+def unique_sorted(flat, n: int):
+    """(sorted indices (M,) int32, first (M,) bool): `flat` sorted ascending with one True per
+    distinct index < n (the padding index n and repeats are False). O(M log M), no scatter."""
+    s = jnp.sort(flat)
+    first = (s != jnp.concatenate([jnp.full((1,), -1, s.dtype), s[:-1]])) & (s < n)
+    return s, first
 
 
 def unique_first(flat, scratch):
