@@ -18,8 +18,9 @@ all samples written to the memory so far (per feature, updated with Chan's paral
 rendered colours have small a*/b* spread, so a fixed scale would flatten them); 'lab' by a fixed
 affine map for CIE L*a*b* features, (x - (50, 0, 0)) / 25 per channel; 'rgb' for features in
 [0, 1], (x - 0.5) / 0.25; 'none'. With `balance` the samples of a frame are drawn half salient, half not
-salient (as many as the frame has, up to samples_per_learn / 2 each): salient pixels are rare
-(often < 10 % of the labelled ones) and a balanced memory keeps the 0.5 threshold meaningful.
+salient (as many as the frame has, up to samples_per_learn / 2 each); by default (False) they are
+drawn uniformly among the labelled pixels, which measured slightly better F1 at the 0.5 threshold
+on office frames (docs/curiosity.md).
 
 Everything is a pure function of a `LearnerState` pytree with static shapes: jit it with the
 config static and vmap it over robots (each robot its own state and key).
@@ -72,7 +73,7 @@ class LearnerConfig:
     batch_size: int = 256
     lr: float = 0.01
     l2: float = 1e-4
-    balance: bool = True
+    balance: bool = False
     normalize: str = "running"
     space: str = "lab"
 

@@ -47,14 +47,13 @@ def frame_errors(cfg: LearnerConfig, state: LearnerState, rgb, seg_classes, labe
 
     rgb: (..., H, W, 3) uint8; seg_classes: (..., H, W) int32 classes of `segment_depth`; label:
     (..., H, W) int32 renderer labels (0 floor, 1 structure, 2 + k object k, -1 nothing).
-    feats: optional precomputed (..., H, W, D) features (skips `rgb_features`).
+    feats: optional precomputed (..., H, W, D) features (skips `rgb_features`; rgb may then be None).
     err_seg: against SALIENT over SALIENT | NOT_SALIENT pixels (Eq. 2, the region error);
     err_gt: against label >= 2 over label >= 0 pixels (per frame; its mean over an evaluation set is
     the overall error rate). Both (...) float32 in [0, 1]. Unbatched state (vmap over robots).
     """
-    rgb = jnp.asarray(rgb)
     if feats is None:
-        feats = rgb_features(rgb, space=cfg.space)
+        feats = rgb_features(jnp.asarray(rgb), space=cfg.space)
     sal = learner_predict(cfg, state, feats)
     seg_classes, label = jnp.asarray(seg_classes), jnp.asarray(label)
     if seg_classes.shape != sal.shape or label.shape != sal.shape:

@@ -1,0 +1,227 @@
+"""Online saliency learners and their metrics: replay memory against a numpy bookkeeping of the
+labelled pixels, running normalisation against numpy mean / variance, F1 against numpy counts, the
+learners on a separable synthetic problem, vmap equivalence, and F1 rising on a stream of frames
+rendered from one office world (64 x 48 camera)."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from jaxrobot.curiosity.learners import (LearnerConfig, learner_init, learner_learn, learner_predict,
+                                         saliency_map)
+from jaxrobot.curiosity.metrics import f1, frame_errors, overall_error
+from jaxrobot.perception.features import rgb_features
+from jaxrobot.perception.segmentation import INVALID, NOT_SALIENT, SALIENT, UNDETERMINED
+
+learn_j = jax.jit(learner_learn, static_argnums=0)
+feats_j = jax.jit(rgb_features)
+# one small config for the bookkeeping tests (few compiles)
+SMALL = LearnerConfig(num_features=6, normalize="none", memory=100, samples_per_learn=40, steps_per_learn=2,
+                      batch_size=32, random_features=8)
+
+
+def f1_ref(pred, target, mask):
+    pred, target, mask = (np.asarray(a, bool).ravel() for a in (pred, target, mask))
+    tp = fp = fn = 0
+    for p, t, m in zip(pred, target, mask):
+        if m:
+            tp += p and t
+            fp += p and not t
+            fn += t and not p
+    return 1.0 if tp + fp + fn == 0 else 2 * tp / (2 * tp + fp + fn)
+
+
+# ---------------------------------------------------------------------------------------------
+# metrics
+
+def test_f1_vs_counts():
+    rng = np.random.default_rng(0)
+    pred, target, mask = (rng.random((5, 7, 40)) < q for q in (0.3, 0.2, 0.8))
+    got = np.asarray(f1(pred, target, mask))
+    assert got.shape == (5, 7)
+    want = np.array([[f1_ref(pred[i, j], target[i, j], mask[i, j]) for j in range(7)] for i in range(5)])
+    np.testing.assert_allclose(got, want, atol=1e-6)
+    z = np.zeros(10, bool)
+    assert float(f1(z, z, ~z)) == 1.0  # nothing to find, nothing predicted
+    assert float(f1(~z, z, ~z)) == 0.0  # nothing to find, everything predicted
+    assert float(f1(~z, ~z, z)) == 1.0  # empty mask
+    assert float(f1(~z, ~z, ~z)) == 1.0
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.lists(st.tuples(st.booleans(), st.booleans(), st.booleans()), min_size=1, max_size=40))
+def test_f1_property(rows):
+    p, t, m = (np.array(c) for c in zip(*rows))
+    assert abs(float(f1(p, t, m)) - f1_ref(p, t, m)) < 1e-6
+    assert abs(float(f1(t, p, m)) - float(f1(p, t, m))) < 1e-6  # symmetric in pred / target
+
+
+def test_frame_errors_vs_numpy():
+    cfg = LearnerConfig(kind="logistic", random_features=16, steps_per_learn=8, samples_per_learn=64, memory=256)
+    rng = np.random.default_rng(1)
+    rgb = rng.integers(0, 256, (2, 12, 16, 3), dtype=np.uint8)
+    cls = rng.integers(0, 4, (2, 12, 16)).astype(np.int32)
+    label = rng.integers(-1, 4, (2, 12, 16)).astype(np.int32)
+    s = learner_init(cfg, jax.random.PRNGKey(0))
+    feats = feats_j(rgb)
+    s = learn_j(cfg, s, feats[0], cls[0], jax.random.PRNGKey(1))
+    es, eg = jax.jit(frame_errors, static_argnums=0)(cfg, s, rgb, cls, label, 0.5)
+    sal = np.asarray(jax.jit(saliency_map, static_argnums=0)(cfg, s, rgb))
+    for i in range(2):
+        pr = sal[i] > 0.5
+        want_s = 1 - f1_ref(pr, cls[i] == SALIENT, (cls[i] == SALIENT) | (cls[i] == NOT_SALIENT))
+        want_g = 1 - f1_ref(pr, label[i] >= 2, label[i] >= 0)
+        assert abs(float(es[i]) - want_s) < 1e-6 and abs(float(eg[i]) - want_g) < 1e-6
+    np.testing.assert_allclose(jax.jit(overall_error, static_argnums=0)(cfg, s, feats, label), np.mean(np.asarray(eg)), atol=1e-6)
+    # an untrained learner predicts 0.5 everywhere: nothing is above the threshold
+    s0 = learner_init(cfg, jax.random.PRNGKey(0))
+    np.testing.assert_allclose(saliency_map(cfg, s0, rgb), 0.5)
+    es0, _ = frame_errors(cfg, s0, rgb, cls, label)
+    np.testing.assert_allclose(es0, 1.0)  # every frame here has salient pixels: F1 = 0
+
+
+# ---------------------------------------------------------------------------------------------
+# memory and normalisation
+
+def _frame(rng, h=10, w=12, d=6):
+    feats = rng.normal(size=(h, w, d)).astype(np.float32)
+    feats[..., 0] = np.arange(h * w).reshape(h, w)  # feature 0 = pixel index: identifies samples
+    cls = rng.choice([INVALID, NOT_SALIENT, SALIENT, UNDETERMINED], size=(h, w), p=[0.2, 0.5, 0.1, 0.2])
+    return feats, cls.astype(np.int32)
+
+
+@pytest.mark.parametrize("balance", [False, True])
+def test_memory_holds_only_labelled_pixels(balance):
+    cfg = dataclasses.replace(SMALL, balance=balance)
+    rng = np.random.default_rng(2)
+    s = learner_init(cfg, jax.random.PRNGKey(0))
+    written = []
+    for k in range(4):  # 4 x 40 > 100: the ring buffer wraps
+        feats, cls = _frame(rng)
+        n_sal, n_non = int((cls == SALIENT).sum()), int((cls == NOT_SALIENT).sum())
+        ptr0 = int(s.ptr)
+        s = learn_j(cfg, s, feats, cls, jax.random.PRNGKey(k))
+        n = int(s.seen) - sum(len(w) for w in written)
+        if balance:
+            assert n == min(n_sal, 20) + min(n_non, 20)
+        else:
+            assert n == min(n_sal + n_non, 40)
+        slots = (ptr0 + np.arange(n)) % cfg.memory
+        idx = np.asarray(s.mem_x)[slots, 0].astype(int)
+        assert len(set(idx.tolist())) == n  # distinct pixels
+        c = cls.ravel()[idx]
+        assert np.all((c == SALIENT) | (c == NOT_SALIENT))
+        np.testing.assert_array_equal(np.asarray(s.mem_y)[slots], (c == SALIENT).astype(np.float32))
+        np.testing.assert_allclose(np.asarray(s.mem_x)[slots], feats.reshape(-1, 6)[idx], atol=0)
+        if balance:
+            assert int((c == SALIENT).sum()) == min(n_sal, 20)
+        written.append(feats.reshape(-1, 6)[idx])
+    assert int(s.ptr) == int(s.seen) % cfg.memory and bool(np.all(s.mem_valid)) == (int(s.seen) >= cfg.memory)
+    allx = np.concatenate(written).astype(np.float64)
+    np.testing.assert_allclose(s.feat_mean, allx.mean(0), rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(np.asarray(s.feat_m2) / int(s.seen), allx.var(0), rtol=1e-3, atol=1e-3)
+    assert int(s.updates) == 4
+
+
+def test_no_training_on_empty_memory_and_validation():
+    cfg = SMALL
+    s = learner_init(cfg, jax.random.PRNGKey(0))
+    feats = np.ones((10, 12, 6), np.float32)
+    s2 = learn_j(cfg, s, feats, np.full((10, 12), UNDETERMINED, np.int32), jax.random.PRNGKey(1))
+    assert int(s2.seen) == 0
+    for a, b in zip(jax.tree.leaves(s.params), jax.tree.leaves(s2.params)):
+        np.testing.assert_array_equal(a, b)
+    for bad in (dict(kind="forest"), dict(samples_per_learn=100, memory=50), dict(lr=0.0), dict(normalize="z"),
+                dict(num_features=7, normalize="lab"), dict(hidden=0), dict(l2=-1.0)):
+        with pytest.raises(ValueError, match="LearnerConfig"):
+            LearnerConfig(**bad)
+    with pytest.raises(ValueError, match="feats"):
+        learner_learn(cfg, s, np.ones((4, 4, 5), np.float32), np.ones((4, 4), np.int32), jax.random.PRNGKey(0))
+
+
+# ---------------------------------------------------------------------------------------------
+# learning
+
+@pytest.mark.parametrize("kind", ["logistic", "mlp"])
+def test_learns_separable_problem(kind):
+    """Salient pixels have features around +1 on the first 3 dims and on a ring, not salient ones
+    around -1: both learners must reach F1 > 0.9 on fresh samples."""
+    cfg = LearnerConfig(kind=kind, num_features=6, memory=2048, samples_per_learn=256, steps_per_learn=40,
+                        random_features=64, bandwidth=2.0)
+    rng = np.random.default_rng(3)
+
+    def frame():
+        cls = rng.choice([NOT_SALIENT, SALIENT, UNDETERMINED], size=(16, 16), p=[0.6, 0.3, 0.1]).astype(np.int32)
+        mu = np.where((cls == SALIENT)[..., None], 1.0, -1.0) * np.array([1, 1, 1, 0, 0, 0])
+        return (mu + rng.normal(0, 0.5, (16, 16, 6))).astype(np.float32), cls
+
+    s = learner_init(cfg, jax.random.PRNGKey(0))
+    for k in range(6):
+        feats, cls = frame()
+        s = learn_j(cfg, s, feats, cls, jax.random.PRNGKey(10 + k))
+    feats, cls = frame()
+    p = np.asarray(learner_predict(cfg, s, feats))
+    assert p.shape == (16, 16) and np.all((p >= 0) & (p <= 1))
+    lab = (cls == SALIENT) | (cls == NOT_SALIENT)
+    assert f1_ref(p > 0.5, cls == SALIENT, lab) > 0.9
+
+
+def test_vmap_over_robots_matches_single():
+    cfg = LearnerConfig(kind="mlp", num_features=6, memory=128, samples_per_learn=32, steps_per_learn=4,
+                        batch_size=32, hidden=8)
+    rng = np.random.default_rng(4)
+    frames = [_frame(rng, d=6) for _ in range(3)]
+    feats = np.stack([f for f, _ in frames])
+    cls = np.stack([c for _, c in frames])
+    keys = jax.random.split(jax.random.PRNGKey(0), 3)
+    lk = jax.random.split(jax.random.PRNGKey(1), 3)
+    sb = jax.vmap(lambda k: learner_init(cfg, k))(keys)
+    sb = jax.jit(jax.vmap(lambda s, f, c, k: learner_learn(cfg, s, f, c, k)))(sb, feats, cls, lk)
+    pb = jax.vmap(lambda s, f: learner_predict(cfg, s, f))(sb, feats)
+    for i in range(3):
+        s = learn_j(cfg, learner_init(cfg, keys[i]), feats[i], cls[i], lk[i])
+        np.testing.assert_allclose(pb[i], learner_predict(cfg, s, feats[i]), atol=1e-5)
+
+
+@pytest.fixture(scope="module")
+def office_stream():
+    from jaxrobot.perception.segmentation import segment_depth
+    from jaxrobot.sensors.camera import Camera, render
+    from jaxrobot.worlds.bank import free_starts
+    from jaxrobot.worlds.generators import Office
+
+    world, _ = Office().make(0)
+    poses = free_starts(world, 0.3, 64, np.random.default_rng(1))  # poses in the free space
+    cam = Camera(width=64, height=48, hfov=math.radians(60.0), z=1.0, pitch=-0.3)
+    fr = render(world, jnp.asarray(poses), cam)
+    cls = np.asarray(jax.jit(segment_depth, static_argnums=1)(fr.depth, cam).classes)
+    has = np.flatnonzero((cls == SALIENT).any((1, 2)))
+    assert len(has) >= 28, len(has)
+    feats = feats_j(fr.rgb)
+    return feats, cls, np.asarray(fr.label), has[:20], has[20:]
+
+
+@pytest.mark.parametrize("kind", ["logistic", "mlp"])
+def test_f1_rises_on_office_stream(office_stream, kind):
+    """Learning 20 frames one by one: the region error (1 - F1 against the segmentation) on held-out
+    frames of the same world falls from 1 (untrained: nothing predicted) and keeps falling."""
+    feats, cls, label, train, held = office_stream
+    cfg = LearnerConfig(kind=kind)
+    fe = jax.jit(lambda s: frame_errors(cfg, s, None, cls[held], label[held], feats=feats[held])[0].mean())
+    s = learner_init(cfg, jax.random.PRNGKey(0))
+    errs = [float(fe(s))]
+    key = jax.random.PRNGKey(1)
+    for j, i in enumerate(train):
+        key, k = jax.random.split(key)
+        s = learn_j(cfg, s, feats[i], cls[i], k)
+        if j in (1, 19):
+            errs.append(float(fe(s)))
+    print(kind, errs)
+    assert errs[0] == 1.0
+    assert errs[2] < errs[1] - 0.02 and errs[2] < 0.86, errs
