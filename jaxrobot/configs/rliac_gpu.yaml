@@ -1,0 +1,33 @@
+# jaxrobot experiment rliac --config jaxrobot/configs/rliac_gpu.yaml
+# GPU-sized RL-IAC experiment (Craye et al. 2016, Sec. IV-B): more runs, a longer exploration, the
+# paper's episodic Q-learning planner (1000 simulated episodes per decision, horizon 3600 s,
+# gamma 0.1 per action), finer regions (2 m cells x 4 orientations) and a bigger frame bank.
+runs: 32
+duration_s: 3600.0
+eval_every: 60.0
+window_s: 500.0
+seed: 0
+world_seed: 0
+regions: grid
+cell_size: 2.0
+num_orientations: 4
+distance: euclidean
+frames_per_region: 16
+eval_frames: 64
+camera_width: 64
+camera_height: 48
+planner: qlearning
+gamma: 0.1
+time_aware: false
+episodes: 1000
+horizon_s: 3600.0
+max_steps: 64
+epsilon: 0.1
+tau: 10
+rmax_samples: 3
+learner: logistic
+random_features: 256
+memory: 4096
+samples_per_learn: 512
+steps_per_learn: 16
+batch_size: 256

@@ -1,0 +1,495 @@
+"""`jaxrobot experiment rliac`: RL-IAC's exploration experiment (Craye et al. 2016, Sec. IV-B, Fig. 5-6).
+
+Many robots explore the office world (`Office`, one fixed world) on a navigation graph of regions
+(`jaxrobot.planning.regions.office_regions`); `runs` robots per strategy, the four strategies RND,
+IAC, RND+learn and RL-IAC side by side, all vmapped. Each step a strategy picks an action: a move
+costs its displacement time, *learn* (1 s) takes a frame at a random pose of the current region,
+measures the region error Err = 1 - F1 of the current saliency against the depth segmentation
+(Eq. 2; recorded in the meta-learner, which gives the learning progress of Eq. 3-4 with R-MAX),
+then updates the online saliency learner with the frame (`jaxrobot.curiosity`). Every `eval_every`
+simulated seconds the *overall error rate* is measured: 1 - F1 against the renderer's ground-truth
+object masks, averaged over a fixed evaluation set of frames from every area (rendered once, each
+showing at least `eval_min_object_px` object pixels).
+
+Frames: with `frames_per_region` > 0 (default) every region gets that many frames rendered and
+segmented once at random poses of the region, and a learn action draws one of them at random: the
+paper's own protocol (its frames came from a recorded dataset with SLAM poses). With 0, each learn
+action renders and segments a fresh frame at a random pose (costly on a CPU: the depth segmentation
+runs for every robot at every step, as `vmap` evaluates both sides of the learn / move choice).
+
+The simulation is one jitted function: a `lax.scan` over evaluation times, inside it a
+`lax.while_loop` that steps every robot whose clock is before the next evaluation time, vmapped
+over robots x strategies. The error at time t uses the learner after the action running at t.
+Area shares (Fig. 6): per robot, the learn actions (frames) per area in a sliding window of
+`window_s` seconds ending at each evaluation time, divided by the frames in the window.
+
+Outputs in DIR: results.json (per strategy: time_s, error_mean, error_ci, area_share, plus
+counts of learn and move actions), error.png (Fig. 5), area_share.png (Fig. 6), regions.png (the
+layout of regions and areas) and, when `jaxrobot.perception.proposals` exists, proposals.png.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+from jax import lax
+
+from ..agents.config import ConfigError
+from ._common import mean_ci, out_dir, parse_config, write_json
+
+NAME = "rliac"
+
+
+@dataclasses.dataclass(frozen=True)
+class RliacConfig:
+    """Settings of `jaxrobot experiment rliac` (defaults: 2-core CPU, a few minutes)."""
+
+    runs: int = 6  # robots (independent runs) per strategy
+    duration_s: float = 1500.0  # simulated seconds per run
+    eval_every: float = 50.0  # seconds between overall-error evaluations
+    window_s: float = 500.0  # sliding window of the area shares, seconds
+    seed: int = 0
+    world_seed: int = 0
+    # regions / navigation graph
+    regions: str = "grid"  # grid | rooms
+    cell_size: float = 2.0  # metres (grid)
+    num_orientations: int = 2
+    distance: str = "euclidean"  # euclidean | wavefront
+    speed: float = 0.3  # m/s
+    turn_speed: float = 0.5  # rad/s
+    learn_time: float = 1.0  # s
+    # frames
+    frames_per_region: int = 6  # 0: render and segment live at every learn action
+    eval_frames: int = 24
+    eval_min_object_px: int = 30
+    camera_width: int = 64
+    camera_height: int = 48
+    camera_hfov: float = 1.0  # radians (Kinect: 57 deg)
+    camera_z: float = 1.0  # metres (the paper's Kinect at 1 m)
+    camera_pitch: float = -0.35  # radians, tilted down
+    camera_max_depth: float = 6.0
+    # planner (RL-IAC)
+    planner: str = "vi"  # vi | qlearning
+    gamma: float = 0.1
+    time_aware: bool = False
+    episodes: int = 1000
+    horizon_s: float = 3600.0
+    max_steps: int = 64
+    episode_epsilon: float = 0.5
+    epsilon: float = 0.1
+    vi_iters: int = 40
+    # meta-learner
+    tau: int = 10
+    rmax_samples: int = 3
+    rmax_value: float = 1.0
+    smooth: int = 0
+    history: int = 16
+    # learner
+    learner: str = "logistic"  # logistic | mlp
+    random_features: int = 128
+    memory: int = 2048
+    samples_per_learn: int = 256
+    steps_per_learn: int = 8
+    batch_size: int = 128
+    lr: float = 0.01
+    threshold: float = 0.5
+
+    def validate(self):
+        for name in ("runs", "num_orientations", "eval_frames", "camera_width", "camera_height", "episodes",
+                     "max_steps", "vi_iters", "tau", "history", "memory", "samples_per_learn", "batch_size"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"RliacConfig.{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("duration_s", "eval_every", "window_s", "cell_size", "speed", "turn_speed", "learn_time",
+                     "camera_max_depth", "horizon_s", "lr"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"RliacConfig.{name} must be > 0, got {getattr(self, name)}")
+        if self.frames_per_region < 0:
+            raise ConfigError(f"RliacConfig.frames_per_region must be >= 0, got {self.frames_per_region}")
+        if self.eval_every > self.duration_s:
+            raise ConfigError("RliacConfig.eval_every must be <= duration_s")
+        if self.regions not in ("grid", "rooms"):
+            raise ConfigError(f"RliacConfig.regions must be 'grid' or 'rooms', got {self.regions!r}")
+        if self.distance not in ("euclidean", "wavefront"):
+            raise ConfigError(f"RliacConfig.distance must be 'euclidean' or 'wavefront', got {self.distance!r}")
+        if self.planner not in ("vi", "qlearning"):
+            raise ConfigError(f"RliacConfig.planner must be 'vi' or 'qlearning', got {self.planner!r}")
+        if self.learner not in ("logistic", "mlp"):
+            raise ConfigError(f"RliacConfig.learner must be 'logistic' or 'mlp', got {self.learner!r}")
+        if not 0.0 <= self.gamma < 1.0:
+            raise ConfigError(f"RliacConfig.gamma must be in [0, 1), got {self.gamma}")
+        for name in ("epsilon", "episode_epsilon", "threshold"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ConfigError(f"RliacConfig.{name} must be in [0, 1], got {getattr(self, name)}")
+        if self.history < self.tau + max(self.smooth, 1):
+            raise ConfigError(f"RliacConfig.history ({self.history}) must be >= tau + max(smooth, 1) "
+                              f"({self.tau + max(self.smooth, 1)})")
+        if self.samples_per_learn > self.memory:
+            raise ConfigError("RliacConfig.samples_per_learn must be <= memory")
+
+
+@struct.dataclass
+class _Robot:
+    """State of one robot (one run of one strategy)."""
+
+    strategy: jax.Array  # () int32
+    region: jax.Array  # () int32
+    clock: jax.Array  # () float32 seconds
+    key: jax.Array
+    strat: object  # StrategyState
+    learner: object  # LearnerState
+    meta: object  # MetaState
+    counts: jax.Array  # (num_bins, num_areas) int32 frames learnt per time bin and area
+    learns: jax.Array  # () int32
+    moves: jax.Array  # () int32
+
+
+def _camera(cfg: RliacConfig):
+    from ..sensors.camera import Camera
+
+    return Camera(width=cfg.camera_width, height=cfg.camera_height, hfov=cfg.camera_hfov, z=cfg.camera_z,
+                  pitch=cfg.camera_pitch, max_depth=cfg.camera_max_depth)
+
+
+def _learner_cfg(cfg: RliacConfig):
+    from ..curiosity import LearnerConfig
+
+    return LearnerConfig(kind=cfg.learner, random_features=cfg.random_features, memory=cfg.memory,
+                         samples_per_learn=cfg.samples_per_learn, steps_per_learn=cfg.steps_per_learn,
+                         batch_size=cfg.batch_size, lr=cfg.lr)
+
+
+def _planner_cfg(cfg: RliacConfig):
+    from ..planning.rliac import PlannerConfig
+
+    return PlannerConfig(gamma=cfg.gamma, time_aware=cfg.time_aware, planner=cfg.planner, episodes=cfg.episodes,
+                         horizon_s=cfg.horizon_s, max_steps=cfg.max_steps, episode_epsilon=cfg.episode_epsilon,
+                         epsilon=cfg.epsilon, vi_iters=cfg.vi_iters)
+
+
+def build_world(cfg: RliacConfig):
+    """Host: (World, Regions) of the experiment."""
+    from ..planning.regions import office_regions
+    from ..worlds.generators import Office
+
+    world, _ = Office().make(cfg.world_seed)
+    kw = dict(num_orientations=cfg.num_orientations, speed=cfg.speed, turn_speed=cfg.turn_speed,
+              learn_time=cfg.learn_time, distance=cfg.distance, seed=cfg.world_seed)
+    if cfg.regions == "grid":
+        kw["cell_size"] = cfg.cell_size
+    return world, office_regions(world, kind=cfg.regions, **kw)
+
+
+def _frames(world, cam, poses, chunk: int = 128):
+    """Host loop over chunks: (rgb (N, H, W, 3) uint8, seg classes (N, H, W) int8, label (N, H, W) int32)."""
+    from ..perception.segmentation import segment_depth
+    from ..sensors.camera import render
+
+    @jax.jit
+    def one(p):
+        f = render(world, p, cam)
+        return f.rgb, segment_depth(f.depth, cam).classes.astype(jnp.int8), f.label
+
+    n = poses.shape[0]
+    pad = (-n) % chunk
+    pp = jnp.concatenate([poses, jnp.repeat(poses[-1:], pad, 0)]) if pad else poses
+    outs = [one(pp[i:i + chunk]) for i in range(0, n + pad, chunk)]
+    return tuple(np.concatenate([np.asarray(o[k]) for o in outs])[:n] for k in range(3))
+
+
+def build_frames(cfg: RliacConfig, world, regions):
+    """Host: the frame bank {rgb (R, F, H, W, 3), seg (R, F, H, W), label (R, F, H, W)} (F =
+    frames_per_region; None when 0) and the evaluation set {rgb, seg, label, area} of `eval_frames`
+    frames drawn round-robin over the areas at random region poses with enough object pixels."""
+    from ..planning.regions import sample_pose
+
+    cam = _camera(cfg)
+    key = jax.random.PRNGKey(cfg.world_seed + 7919)
+    n = regions.num_regions
+    bank = None
+    draw = jax.jit(jax.vmap(lambda r, k: sample_pose(regions, r, k)))
+    if cfg.frames_per_region > 0:
+        f = cfg.frames_per_region
+        rr = jnp.repeat(jnp.arange(n, dtype=jnp.int32), f)
+        poses = draw(rr, jax.random.split(jax.random.fold_in(key, 1), n * f))
+        rgb, seg, lab = _frames(world, cam, poses)
+        h, w = cfg.camera_height, cfg.camera_width
+        bank = {"rgb": rgb.reshape(n, f, h, w, 3), "seg": seg.reshape(n, f, h, w), "label": lab.reshape(n, f, h, w)}
+    # evaluation set: candidates in every region, keep those showing objects, round-robin over areas
+    cand_per_region = max(4, int(math.ceil(8 * cfg.eval_frames / n)))
+    rr = jnp.repeat(jnp.arange(n, dtype=jnp.int32), cand_per_region)
+    poses = draw(rr, jax.random.split(jax.random.fold_in(key, 2), n * cand_per_region))
+    rgb, seg, lab = _frames(world, cam, poses)
+    area = np.asarray(regions.area)[np.asarray(rr)]
+    obj = (lab >= 2).reshape(len(lab), -1).sum(1)
+    ok = obj >= cfg.eval_min_object_px
+    rng = np.random.default_rng(cfg.world_seed)
+    pools = [list(rng.permutation(np.flatnonzero(ok & (area == a)))) for a in range(len(regions.area_names))]
+    pick = []
+    while len(pick) < cfg.eval_frames and any(pools):
+        for p in pools:
+            if p and len(pick) < cfg.eval_frames:
+                pick.append(p.pop())
+    if len(pick) < cfg.eval_frames:
+        raise ConfigError(f"rliac: only {len(pick)} candidate frames show >= {cfg.eval_min_object_px} object pixels; "
+                          "lower eval_frames or eval_min_object_px")
+    pick = np.asarray(pick)
+    ev = {"rgb": rgb[pick], "seg": seg[pick], "label": lab[pick], "area": area[pick]}
+    return bank, ev
+
+
+def make_simulation(cfg: RliacConfig, world, regions, bank, ev):
+    """A jitted `sim(key) -> (errors (K + 1, S, runs) float32, counts (S, runs, bins, areas) int32,
+    learns (S, runs), moves (S, runs))` for the S = 4 strategies; K = duration_s // eval_every."""
+    from ..curiosity import frame_errors, learner_init, learner_learn, meta_init, meta_record, region_progress
+    from ..curiosity.metrics import overall_error
+    from ..perception.features import rgb_features
+    from ..perception.segmentation import segment_depth
+    from ..planning import rliac as P
+    from ..planning.regions import LEARN, sample_pose
+    from ..sensors.camera import render
+
+    lc, pc, cam = _learner_cfg(cfg), _planner_cfg(cfg), _camera(cfg)
+    n_areas = len(regions.area_names)
+    k_eval = int(cfg.duration_s // cfg.eval_every)
+    n_bins = k_eval + 1
+    nxt = regions.next_region()
+    dur = regions.action_time()
+    ev_feats = rgb_features(jnp.asarray(ev["rgb"]), space=lc.space)
+    ev_label = jnp.asarray(ev["label"])
+    if bank is not None:
+        b_rgb, b_seg, b_lab = (jnp.asarray(bank[k]) for k in ("rgb", "seg", "label"))
+
+    def progress(meta):
+        return region_progress(meta, tau=cfg.tau, rmax_samples=cfg.rmax_samples, rmax_value=cfg.rmax_value,
+                               smooth=cfg.smooth)
+
+    def frame(region, key):
+        if bank is None:
+            f = render(world, sample_pose(regions, region, key), cam)
+            return f.rgb, segment_depth(f.depth, cam).classes, f.label
+        i = jax.random.randint(key, (), 0, b_rgb.shape[1])
+        return b_rgb[region, i], b_seg[region, i].astype(jnp.int32), b_lab[region, i]
+
+    def init(strategy, key):
+        k1, k2, k3 = jax.random.split(key, 3)
+        meta = meta_init(regions.max_regions, cfg.history)
+        region = jax.random.randint(k1, (), 0, regions.num_regions, dtype=jnp.int32)
+        return _Robot(strategy=strategy, region=region, clock=jnp.float32(0.0), key=k3,
+                      strat=P.strategy_init(regions, strategy, progress(meta), k2),
+                      learner=learner_init(lc, jax.random.fold_in(k2, 1)), meta=meta,
+                      counts=jnp.zeros((n_bins, n_areas), jnp.int32), learns=jnp.int32(0), moves=jnp.int32(0))
+
+    def step(rb: _Robot, t_next):
+        active = rb.clock < t_next
+        key, k1, k2, k3, k4 = jax.random.split(rb.key, 5)
+        lp = progress(rb.meta)
+        a = P.select_action(regions, rb.strategy, rb.strat, rb.region, lp, k1, pc)
+        learn = a == LEARN
+        rgb, seg, lab = frame(rb.region, k2)
+        feats = rgb_features(rgb, space=lc.space)
+        err_seg, _ = frame_errors(lc, rb.learner, rgb, seg, lab, cfg.threshold, feats=feats)
+        new_learner = learner_learn(lc, rb.learner, feats, seg, k3)
+        do_learn = active & learn
+        learner = jax.tree.map(lambda n, o: jnp.where(do_learn, n, o), new_learner, rb.learner)
+        meta = meta_record(rb.meta, rb.region, err_seg, valid=do_learn)
+        strat = P.strategy_update(regions, rb.strategy, rb.strat, rb.region, a, progress(meta), k4)
+        strat = jax.tree.map(lambda n, o: jnp.where(active, n, o), strat, rb.strat)
+        region = jnp.where(active, nxt[rb.region, a], rb.region)
+        clock = rb.clock + jnp.where(active, dur[rb.region, a], 0.0)
+        b = jnp.clip(jnp.floor(rb.clock / cfg.eval_every).astype(jnp.int32) + 1, 0, n_bins - 1)
+        counts = rb.counts.at[b, jnp.maximum(regions.area[rb.region], 0)].add(do_learn.astype(jnp.int32))
+        return _Robot(strategy=rb.strategy, region=region, clock=clock, key=jnp.where(active, key, rb.key),
+                      strat=strat, learner=learner, meta=meta, counts=counts,
+                      learns=rb.learns + do_learn.astype(jnp.int32),
+                      moves=rb.moves + (active & ~learn).astype(jnp.int32))
+
+    vstep = jax.vmap(step, in_axes=(0, None))
+    verr = jax.vmap(lambda ls: overall_error(lc, ls, ev_feats, ev_label, cfg.threshold))
+
+    def interval(robots, k):
+        t_next = (k + 1).astype(jnp.float32) * cfg.eval_every
+        robots = lax.while_loop(lambda r: jnp.any(r.clock < t_next), lambda r: vstep(r, t_next), robots)
+        return robots, verr(robots.learner)
+
+    @jax.jit
+    def sim(key):
+        s = len(P.STRATEGIES)
+        strategy = jnp.repeat(jnp.arange(s, dtype=jnp.int32), cfg.runs)
+        # one key per run index shared by the strategies: the same start region and learner init
+        keys = jnp.tile(jax.random.split(key, cfg.runs), (s, 1))
+        robots = jax.vmap(init)(strategy, keys)
+        e0 = verr(robots.learner)
+        robots, errs = lax.scan(interval, robots, jnp.arange(k_eval))
+        errs = jnp.concatenate([e0[None], errs]).reshape(k_eval + 1, s, cfg.runs)
+        sh = (s, cfg.runs)
+        return (errs, robots.counts.reshape(sh + robots.counts.shape[1:]), robots.learns.reshape(sh),
+                robots.moves.reshape(sh))
+
+    return sim
+
+
+def area_shares(counts, window_bins: int):
+    """Sliding-window shares: counts (runs, bins, areas) of frames per time bin -> (bins, areas) mean
+    over runs of the fraction of the window's frames in each area (0 where a window has none)."""
+    c = np.asarray(counts, np.float64)
+    cs = np.cumsum(np.pad(c, ((0, 0), (1, 0), (0, 0))), axis=1)
+    nb = c.shape[1]
+    hi = np.arange(1, nb + 1)
+    lo = np.maximum(hi - window_bins, 0)
+    win = cs[:, hi] - cs[:, lo]  # (runs, bins, areas)
+    tot = win.sum(-1, keepdims=True)
+    share = np.where(tot > 0, win / np.maximum(tot, 1), 0.0)
+    return share.mean(0)
+
+
+def _figures(out, res, area_names, regions, world):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colours = {"RND": "tab:blue", "IAC": "tab:orange", "RND+learn": "tab:green", "RL-IAC": "tab:red"}
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for name, r in res.items():
+        t = np.asarray(r["time_s"])
+        m = np.asarray(r["error_mean"])
+        ci = np.asarray(r["error_ci"])
+        ax.plot(t, m, label=name, color=colours[name])
+        ax.fill_between(t, ci[:, 0], ci[:, 1], color=colours[name], alpha=0.2)
+    ax.set_xlabel("simulated time (s)")
+    ax.set_ylabel("overall error rate (1 - F1)")
+    ax.set_title("Overall error vs time (mean, 95% CI over runs)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "error.png"), dpi=120)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(1, len(res), figsize=(4 * len(res), 3.4), sharey=True)
+    for ax, (name, r) in zip(np.atleast_1d(axes), res.items()):
+        t = np.asarray(r["time_s"])
+        ys = [np.asarray(r["area_share"][a]) * 100 for a in area_names]
+        ax.stackplot(t, *ys, labels=area_names)
+        ax.set_title(name)
+        ax.set_xlabel("simulated time (s)")
+        ax.set_ylim(0, 100)
+    np.atleast_1d(axes)[0].set_ylabel("% of frames in window")
+    np.atleast_1d(axes)[-1].legend(loc="upper right", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "area_share.png"), dpi=120)
+    plt.close(fig)
+    plot_regions(os.path.join(out, "regions.png"), world, regions)
+
+
+def plot_regions(path, world, regions):
+    """Figure of the navigation graph: floor coloured by area, base cells outlined, centroids and
+    up/down/left/right edges."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cm = np.asarray(regions.cell_map)
+    occ = np.asarray(world.occupancy)
+    res = world.resolution
+    n_o = regions.num_orientations
+    area_of_base = {}
+    for r in range(regions.num_regions):
+        area_of_base[int(regions.base[r])] = int(regions.area[r])
+    amap = np.full(cm.shape, np.nan)
+    for b_, a in area_of_base.items():
+        amap[cm == b_] = a
+    h, w = cm.shape
+    fig, ax = plt.subplots(figsize=(9, 6))
+    ext = (0, w * res, 0, h * res)
+    ax.imshow(np.where(occ, 0.2, 1.0), origin="lower", extent=ext, cmap="gray", vmin=0, vmax=1)
+    ax.imshow(amap, origin="lower", extent=ext, cmap="Pastel1", alpha=0.8, vmin=0, vmax=8)
+    edge = np.zeros(cm.shape, bool)
+    edge[:, 1:] |= cm[:, 1:] != cm[:, :-1]
+    edge[1:, :] |= cm[1:, :] != cm[:-1, :]
+    ax.imshow(np.where(edge & (cm >= 0), 1.0, np.nan), origin="lower", extent=ext, cmap="gray_r", vmin=0, vmax=1)
+    cen = np.asarray(regions.centroid)
+    nbr = np.asarray(regions.nbr)
+    for r in range(0, regions.num_regions, n_o):
+        for s in range(1, 5):
+            q = nbr[r, s]
+            if q >= 0:
+                ax.plot([cen[r, 0], cen[q, 0]], [cen[r, 1], cen[q, 1]], "k-", lw=0.8)
+    ax.plot(cen[:regions.num_regions:n_o, 0], cen[:regions.num_regions:n_o, 1], "ko", ms=3)
+    for k, name in enumerate(regions.area_names):
+        ax.plot([], [], "s", color=plt.get_cmap("Pastel1")(k / 8), label=name, ms=10)
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title(f"{regions.num_regions // n_o} bases x {n_o} orientations = {regions.num_regions} regions")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _proposals_figure(out, cfg, ev):
+    """Fig. 3 with H1's `jaxrobot.perception.proposals`, when it exists; returns False otherwise."""
+    try:
+        from ..perception import proposals  # noqa: F401
+    except ImportError:
+        return False
+    fig_fn = getattr(proposals, "proposals_figure", None)
+    if fig_fn is None:
+        return False
+    fig_fn(os.path.join(out, "proposals.png"), ev["rgb"], ev["seg"], ev["label"])
+    return True
+
+
+def run(cfg: RliacConfig, out: str | None = None, verbose: bool = True) -> dict:
+    """Run the experiment; returns the results dict (and writes DIR/results.json + figures when `out`)."""
+    from ..planning.rliac import STRATEGIES
+
+    t0 = time.time()
+    world, regions = build_world(cfg)
+    bank, ev = build_frames(cfg, world, regions)
+    t1 = time.time()
+    sim = make_simulation(cfg, world, regions, bank, ev)
+    errs, counts, learns, moves = jax.block_until_ready(sim(jax.random.PRNGKey(cfg.seed)))
+    t2 = time.time()
+    errs, counts = np.asarray(errs), np.asarray(counts)
+    k = errs.shape[0]
+    times = (np.arange(k) * cfg.eval_every).tolist()
+    wb = max(int(round(cfg.window_s / cfg.eval_every)), 1)
+    res = {}
+    for s, name in enumerate(STRATEGIES):
+        e = errs[:, s, :]
+        cis = [mean_ci(e[i], seed=cfg.seed + i) for i in range(k)]
+        sh = area_shares(counts[s], wb)
+        res[name] = {"time_s": times, "error_mean": [float(c["mean"]) for c in cis],
+                     "error_ci": [[float(c["ci95"][0]), float(c["ci95"][1])] for c in cis],
+                     "area_share": {a: sh[:, j].tolist() for j, a in enumerate(regions.area_names)},
+                     "error_runs_final": e[-1].tolist(),
+                     "learn_actions_mean": float(np.mean(learns[s])), "move_actions_mean": float(np.mean(moves[s]))}
+    meta = {"config": dataclasses.asdict(cfg), "num_regions": regions.num_regions,
+            "area_names": list(regions.area_names), "setup_s": t1 - t0, "simulation_s": t2 - t1,
+            "device": str(jax.devices()[0])}
+    if out is not None:
+        write_json(os.path.join(out, "results.json"), {**res, "meta": meta})
+        _figures(out, res, regions.area_names, regions, world)
+        meta["proposals_figure"] = _proposals_figure(out, cfg, ev)
+    if verbose:
+        print(f"rliac: {regions.num_regions} regions, setup {t1 - t0:.1f} s, simulation (incl. compile) "
+              f"{t2 - t1:.1f} s on {meta['device']}")
+        for name, r in res.items():
+            print(f"  {name:10s} error {r['error_mean'][0]:.3f} -> {r['error_mean'][-1]:.3f} "
+                  f"(learn {r['learn_actions_mean']:.0f}, moves {r['move_actions_mean']:.0f})")
+    return {**res, "meta": meta}
+
+
+def main(config_path: str | None, out: str | None, sets: list[str]) -> int:
+    """CLI entry: `jaxrobot experiment rliac [--config F] [--out DIR] [--set key=value ...]`."""
+    cfg = parse_config(RliacConfig, config_path, sets)
+    d = out_dir(out, NAME)
+    run(cfg, d)
+    print(f"rliac: results in {d}")
+    return 0

@@ -1,0 +1,90 @@
+"""`jaxrobot experiment rliac` end to end with a tiny config (rooms graph, small camera, few runs):
+the results.json contract, the untrained learner's error (1 on an evaluation set where every frame
+shows objects and nothing is predicted), the error falling for every strategy, area shares, figures;
+the sliding-window shares against a hand count; config errors."""
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from jaxrobot.agents.config import ConfigError
+from jaxrobot.experiments import rliac as X
+
+TINY = ["runs=2", "duration_s=240", "eval_every=40", "regions=rooms", "num_orientations=2", "frames_per_region=3",
+        "eval_frames=6", "camera_width=32", "camera_height=24", "eval_min_object_px=8", "random_features=64",
+        "memory=1024", "samples_per_learn=128", "steps_per_learn=8", "batch_size=64", "lr=0.03"]
+STRATS = ("RND", "IAC", "RND+learn", "RL-IAC")
+
+
+@pytest.fixture(scope="module")
+def result(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("rliac") / "run")
+    assert X.main(None, out, TINY) == 0
+    with open(os.path.join(out, "results.json")) as f:
+        return out, json.load(f)
+
+
+def test_contract_keys_and_shapes(result):
+    out, res = result
+    for s in STRATS:
+        r = res[s]
+        t = r["time_s"]
+        assert t[0] == 0 and np.allclose(np.diff(t), 40.0) and len(t) == 240 // 40 + 1
+        assert len(r["error_mean"]) == len(t) and len(r["error_ci"]) == len(t)
+        for m, (lo, hi) in zip(r["error_mean"], r["error_ci"]):
+            assert lo - 1e-9 <= m <= hi + 1e-9 and 0.0 <= lo and hi <= 1.0
+        assert set(r["area_share"]) == {"lab", "office", "corridor", "hall"}
+        sh = np.array([r["area_share"][a] for a in ("lab", "office", "corridor", "hall")])  # (4, T)
+        assert sh.shape == (4, len(t)) and (sh >= 0).all() and (sh <= 1 + 1e-9).all()
+        tot = sh.sum(0)
+        assert tot[0] == 0.0  # no frame before t = 0
+        assert np.allclose(tot[1:], 1.0, atol=1e-6)  # every later window holds frames of every run
+    for png in ("error.png", "area_share.png", "regions.png"):
+        assert os.path.getsize(os.path.join(out, png)) > 1000
+
+
+def test_error_starts_at_one_and_falls(result):
+    _, res = result
+    for s in STRATS:
+        e = res[s]["error_mean"]
+        # untrained: saliency 0.5 everywhere, nothing above the 0.5 threshold, and every evaluation
+        # frame shows objects, so F1 = 0 on each frame
+        assert e[0] == pytest.approx(1.0)
+        assert min(e[1:]) < 0.97, (s, e)
+        assert e[-1] < e[0], (s, e)
+    # RL-IAC spends its time learning, RND mostly travelling
+    assert res["RL-IAC"]["learn_actions_mean"] > res["RND"]["learn_actions_mean"]
+
+
+def test_area_shares_by_hand():
+    counts = np.zeros((2, 4, 2))  # runs, bins, areas
+    counts[0, 1] = [2, 0]
+    counts[0, 2] = [1, 1]
+    counts[0, 3] = [0, 3]
+    counts[1, 1] = [0, 1]
+    counts[1, 3] = [1, 1]
+    sh = X.area_shares(counts, window_bins=2)
+    # run 0: bins (0,1) -> [2,0]; (1,2) -> [3,1]; (2,3) -> [1,4]; run 1: [0,1]; [0,1]; [1,1]
+    expect0 = np.array([[0, 0], [1, 0], [0.75, 0.25], [0.2, 0.8]])
+    expect1 = np.array([[0, 0], [0, 1], [0, 1], [0.5, 0.5]])
+    assert np.allclose(sh, (expect0 + expect1) / 2)
+
+
+def test_config_errors(tmp_path):
+    with pytest.raises(ConfigError, match="unknown"):
+        X.main(None, str(tmp_path / "a"), ["no_such_key=1"])
+    with pytest.raises(ConfigError, match="planner"):
+        X.main(None, str(tmp_path / "b"), ["planner=astar"])
+    with pytest.raises(ConfigError, match="history"):
+        X.main(None, str(tmp_path / "c"), ["history=4"])
+
+
+def test_gpu_config_loads():
+    from jaxrobot.experiments._common import parse_config
+
+    path = os.path.join(os.path.dirname(X.__file__), "..", "configs", "rliac_gpu.yaml")
+    cfg = parse_config(X.RliacConfig, path, [])
+    assert cfg.runs >= 32 and cfg.planner == "qlearning" and cfg.episodes == 1000
