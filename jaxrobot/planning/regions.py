@@ -1,8 +1,8 @@
 """Regions of (x, y, theta) and their navigation graph (RL-IAC, Craye et al. 2016, Sec. III-B/D, IV-B).
 
 A region is a set of robot poses: a *base* (a patch of reachable floor) times an orientation bin.
-Bases are either grid cells of `cell_size` metres (`grid_regions`) or named rooms / areas
-(`room_regions`); orientation bin k covers theta in [-pi + k w, -pi + (k + 1) w), w = 2 pi / n.
+Bases are either grid cells of `cell_size` metres (`grid_regions`; a cell cut by a wall gives one
+base per connected piece of its floor) or named rooms / areas (`room_regions`); orientation bin k covers theta in [-pi + k w, -pi + (k + 1) w), w = 2 pi / n.
 
 Moves (the paper's M = {up, down, left, right, stay}, plus two turns): action slots
 
@@ -150,6 +150,26 @@ def _rect_labels(shape, res: float, rects) -> np.ndarray:
     for k, (x0, y0, x1, y1) in reversed(list(enumerate(rects))):
         m = (y[:, None] >= y0) & (y[:, None] <= y1) & (x[None, :] >= x0) & (x[None, :] <= x1)
         out[m] = k
+    return out
+
+
+def _split_cells(cell: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """Cell ids renumbered so that each id is one 4-connected piece of reachable floor inside its grid
+    cell (a wall through a cell splits it in two). Ids of unreachable cells are arbitrary."""
+    import cv2
+
+    out = np.zeros_like(cell)
+    nxt = 0
+    for c in np.unique(cell):
+        m = (cell == c) & reach
+        if not m.any():
+            out[cell == c] = nxt
+            nxt += 1
+            continue
+        n, lab = cv2.connectedComponents(m.astype(np.uint8), connectivity=4)
+        out[cell == c] = nxt
+        out[m] = nxt + lab[m] - 1
+        nxt += n - 1
     return out
 
 
@@ -327,8 +347,8 @@ def grid_regions(world, cell_size: float = 2.0, num_orientations: int = 4, *, mi
                  num_samples: int = 64, max_regions: int | None = None, seed: int = 0) -> Regions:
     """Regions from square grid cells of `cell_size` metres x `num_orientations` heading bins (host).
 
-    world: an unbatched `World`. A cell is kept when its reachable floor covers at least
-    `min_free_fraction` of its area; floor of dropped cells joins the nearest kept cell (geodesic).
+    world: an unbatched `World`. Each 4-connected piece of reachable floor inside a cell (a wall may
+    cut a cell) is a candidate base, kept when it covers at least `min_free_fraction` of the cell; floor of dropped cells joins the nearest kept cell (geodesic).
     areas: optional {name: rect or list of rects (x0, y0, x1, y1) metres}; each region gets the area
     covering most of its floor (`Regions.area`, names in `area_names`). speed: m/s; turn_speed: rad/s;
     learn_time: s; distance: "euclidean" (centroid to centroid) or "wavefront" (path length);
@@ -347,6 +367,7 @@ def grid_regions(world, cell_size: float = 2.0, num_orientations: int = 4, *, mi
     cj = np.floor((np.arange(w) + 0.5) * res / cell_size).astype(np.int64)
     ncj = int(cj.max()) + 1
     cell = ci[:, None] * ncj + cj[None, :]
+    cell = _split_cells(cell, reach)
     cnt = np.bincount(cell[reach], minlength=int(cell.max()) + 1)
     keep = cnt * res * res >= min_free_fraction * cell_size * cell_size
     keep &= cnt > 0
