@@ -3,8 +3,8 @@ the laser currently sees; every `period` seconds the robot turns to the nearest 
 the recognition component there.
 
 Modes (memory.mode): WANDER (0): drive forward at `speed`; when the nearest return inside the
-+-`front_half_angle` sector is closer than `avoid_dist` metres, turn in place toward the side
-(left / right half of the scan) with the larger mean range. After `period` seconds of wandering:
++-`front_half_angle` sector is closer than `avoid_dist` metres, turn in place toward the most open
+direction of the scan (the beam with the largest range; it does not flip between steps). After `period` seconds of wandering:
 TURN (1): the target heading is the world bearing of the lidar beam with the smallest range (the
 nearest obstacle), fixed when the turn starts; turn in place (angular = clip(turn_gain * error))
 until |error| < `turn_tol` radians, then trigger a classification and go to CLASSIFY (2): wait
@@ -68,7 +68,6 @@ def make_reactive(env, cfg: ReactiveConfig = ReactiveConfig()) -> Behaviour:
     dt = float(env.config.dt)
     pan_step = float(env.config.max_pan_rate) * dt
     front = jnp.abs(angles) <= cfg.front_half_angle
-    left = angles > 0
 
     def init(state, key):
         z = jnp.zeros((), jnp.float32)
@@ -80,9 +79,8 @@ def make_reactive(env, cfg: ReactiveConfig = ReactiveConfig()) -> Behaviour:
         pan = jnp.clip(-ps.pan / pan_step, -1.0, 1.0)
         # WANDER
         blocked = jnp.min(jnp.where(front, r, jnp.inf)) < cfg.avoid_dist
-        mean_l = jnp.sum(jnp.where(left, r, 0.0)) / jnp.maximum(jnp.sum(left), 1)
-        mean_r = jnp.sum(jnp.where(~left, r, 0.0)) / jnp.maximum(jnp.sum(~left), 1)
-        w_act = jnp.where(blocked, jnp.stack([0.0, jnp.where(mean_l >= mean_r, 1.0, -1.0)]),
+        open_dir = angles[jnp.argmax(r)]  # the most open direction of the scan (robot frame)
+        w_act = jnp.where(blocked, jnp.stack([0.0, jnp.where(open_dir >= 0, 1.0, -1.0)]),
                           jnp.stack([cfg.speed, 0.0]))
         timer = jnp.where(mem.mode == WANDER, mem.timer + dt, mem.timer)
         start_turn = (mem.mode == WANDER) & (timer >= cfg.period)

@@ -1,0 +1,12 @@
+# informed-search on a GPU: thousands of apartments, both behaviours on the same worlds.
+# jaxrobot experiment informed-search --config jaxrobot/configs/informed_search_gpu.yaml --out DIR
+runs: 2048            # apartments (one episode of each behaviour in each)
+batch: 1024           # robots per rollout call (two calls per behaviour)
+time_budget: 120.0    # simulated seconds per run (480 steps at dt 0.25 s)
+bank_seed: 1000
+seed: 0
+rollout_mode: scan    # one jitted lax.scan per call
+env_set: []
+plan_every_s: 2.0
+reactive_period: 4.0
+figures: true

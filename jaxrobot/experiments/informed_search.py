@@ -1,0 +1,195 @@
+"""`jaxrobot experiment informed-search`: informed vs uninformed object search (Ziegler et al. 2010, Sec. 4).
+
+Both behaviours (`agents.baselines.informed`, `agents.baselines.reactive`) search the same
+`runs` randomly furnished apartments (`ObjectSearch`, bank of `runs` worlds from `bank_seed`; run i
+uses world i and the same start pose and recognition draws' seed for both behaviours) for the same
+simulated `time_budget` seconds. Per run: correct identifications (distinct targets correctly
+recognised, at most 3), false positives (reports without the real object), viewpoints (classifications
+at a new view), viewpoints per simulated second and correct identifications per viewpoint (runs
+without a viewpoint are left out of that mean; the pooled ratio is reported too).
+
+DIR/results.json: {"runs", "time_budget_s", "config", "wall_s", "paper", "informed": {...},
+"uninformed": {...}}; each behaviour has correct_per_run, false_positives_per_run,
+viewpoints_per_run, viewpoints_per_s, correct_per_viewpoint, classifications_per_run, coverage
+(each {"mean", "ci95"}), correct_per_viewpoint_pooled and the per-run lists. Figures:
+DIR/metrics.png (the four metrics with 95 % intervals and the paper's values), DIR/example_run.png
+(both behaviours' paths in run 0's apartment).
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from ._common import ConfigError, mean_ci, out_dir, parse_config, write_json
+
+PAPER = {"informed": {"correct_per_run": 1.40, "false_positives_per_run": 1.36, "correct_per_viewpoint": 0.22,
+                      "viewpoints_per_s_reported": 0.80, "runs": 15},
+         "uninformed": {"correct_per_run": 0.86, "false_positives_per_run": 2.14, "correct_per_viewpoint": 0.06,
+                        "viewpoints_per_s_reported": 1.61, "runs": 7}}
+
+
+@dataclasses.dataclass(frozen=True)
+class InformedSearchConfig:
+    """Experiment options. env_set: ObjectSearch config overrides as "key=value" strings."""
+
+    runs: int = 10  # apartments, one episode of each behaviour in each
+    batch: int = 10  # robots per rollout call
+    time_budget: float = 90.0  # simulated seconds per run
+    bank_seed: int = 1000
+    seed: int = 0
+    rollout_mode: str = "loop"  # "loop" (env step compiled once for both behaviours) or "scan"
+    env_set: tuple[str, ...] = ()
+    plan_every_s: float = 2.0  # informed: seconds between map analyses
+    reactive_period: float = 4.0  # uninformed: seconds of wandering between turn-and-classify
+    figures: bool = True
+
+    def validate(self):
+        if self.runs < 1 or self.batch < 1:
+            raise ConfigError("InformedSearchConfig: runs and batch must be >= 1")
+        if not self.time_budget > 0 or not self.plan_every_s > 0 or not self.reactive_period > 0:
+            raise ConfigError("InformedSearchConfig: time_budget, plan_every_s and reactive_period must be > 0")
+        if self.rollout_mode not in ("loop", "scan"):
+            raise ConfigError(f"InformedSearchConfig.rollout_mode must be 'loop' or 'scan', got {self.rollout_mode!r}")
+        for item in self.env_set:
+            if "=" not in item:
+                raise ConfigError(f"InformedSearchConfig.env_set entries must be key=value, got {item!r}")
+
+
+def _env_overrides(items) -> dict:
+    import yaml
+
+    out = {}
+    for item in items:
+        k, v = item.split("=", 1)
+        out[k.strip()] = yaml.safe_load(v)
+    return out
+
+
+def _record(state, memory, action):
+    return {"pose": state.pipeline_state.robot.pose}
+
+
+def _summary(final: dict, budget: float) -> dict:
+    correct, fp, vp = (np.asarray(final[k], np.float64) for k in ("correct", "false_positives", "viewpoints"))
+    cls, cov = np.asarray(final["classifications"], np.float64), np.asarray(final["coverage"], np.float64)
+    has = vp > 0
+    cpv = correct[has] / vp[has]
+    out = {"correct_per_run": mean_ci(correct), "false_positives_per_run": mean_ci(fp),
+           "viewpoints_per_run": mean_ci(vp), "viewpoints_per_s": mean_ci(vp / budget),
+           "correct_per_viewpoint": mean_ci(cpv) if len(cpv) else {"mean": float("nan"), "ci95": [float("nan")] * 2},
+           "correct_per_viewpoint_pooled": float(correct.sum() / max(vp.sum(), 1.0)),
+           "classifications_per_run": mean_ci(cls), "coverage": mean_ci(cov),
+           "runs_without_viewpoint": int((~has).sum()),
+           "per_run": {"correct": correct.tolist(), "false_positives": fp.tolist(), "viewpoints": vp.tolist(),
+                       "classifications": cls.tolist()}}
+    return out
+
+
+def run_experiment(cfg: InformedSearchConfig, log=print) -> tuple[dict, dict]:
+    """Run both behaviours; returns (results dict, {"env", "paths"}) (paths: name -> (steps, runs, 3))."""
+    import jax
+    import jax.numpy as jnp
+
+    from ..agents.baselines._runner import rollout
+    from ..agents.baselines.informed import InformedConfig, make_informed
+    from ..agents.baselines.reactive import ReactiveConfig, make_reactive
+    from ..envs.base import apply_overrides
+    from ..envs.object_search import ObjectSearch, ObjectSearchConfig
+
+    ecfg = apply_overrides(ObjectSearchConfig(), _env_overrides(cfg.env_set), where="ObjectSearch (env_set)")
+    ecfg = dataclasses.replace(ecfg, bank_size=cfg.runs, bank_seed=cfg.bank_seed)
+    t0 = time.time()
+    env = ObjectSearch(ecfg)
+    log(f"informed-search: {cfg.runs} apartments built in {time.time() - t0:.1f} s")
+    steps = max(1, int(round(cfg.time_budget / ecfg.dt)))
+    budget = steps * ecfg.dt
+    behaviours = {"informed": make_informed(env, InformedConfig(plan_every_s=cfg.plan_every_s)),
+                  "uninformed": make_reactive(env, ReactiveConfig(period=cfg.reactive_period))}
+    keys_all = jax.random.split(jax.random.PRNGKey(cfg.seed), cfg.runs)
+    results = {"runs": cfg.runs, "time_budget_s": budget, "steps": steps, "paper": PAPER,
+               "config": dataclasses.asdict(cfg)}
+    paths = {}
+    for name, beh in behaviours.items():
+        t1 = time.time()
+        finals, pos = [], []
+        for lo in range(0, cfg.runs, cfg.batch):
+            ids = np.arange(lo, min(lo + cfg.batch, cfg.runs))
+            n = len(ids)
+            pad = np.concatenate([ids, np.full(cfg.batch - n, ids[-1])])  # one batch shape: one compile
+            st, _, rec = rollout(env, beh, keys_all[pad], steps, record=_record, mode=cfg.rollout_mode,
+                                 reset_kwargs={"world_id": jnp.asarray(pad, jnp.int32)})
+            finals.append({k: np.asarray(v)[:n] for k, v in st.metrics.items()})
+            pos.append(np.asarray(rec["pose"])[:, :n])
+        final = {k: np.concatenate([f[k] for f in finals]) for k in finals[0]}
+        paths[name] = np.concatenate(pos, axis=1)
+        results[name] = _summary(final, budget)
+        results[name]["wall_s"] = time.time() - t1
+        r = results[name]
+        log(f"  {name}: correct {r['correct_per_run']['mean']:.2f}, FP {r['false_positives_per_run']['mean']:.2f}, "
+            f"VP {r['viewpoints_per_run']['mean']:.2f} ({r['viewpoints_per_s']['mean']:.3f}/s), "
+            f"C/VP {r['correct_per_viewpoint']['mean']:.3f}  [{r['wall_s']:.0f} s]")
+    return results, {"env": env, "paths": paths}
+
+
+def _figures(results: dict, extra: dict, out: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = [("correct_per_run", "correct / run"), ("false_positives_per_run", "false positives / run"),
+            ("correct_per_viewpoint", "correct / viewpoint"), ("viewpoints_per_s", "viewpoints / s (sim)")]
+    fig, axes = plt.subplots(1, 4, figsize=(13, 3.2))
+    for ax, (k, title) in zip(axes, keys):
+        for x, name in enumerate(("informed", "uninformed")):
+            m = results[name][k]
+            lo, hi = m["ci95"]
+            ax.bar(x, m["mean"], color=("tab:green", "tab:gray")[x], yerr=[[m["mean"] - lo], [hi - m["mean"]]],
+                   capsize=4)
+            if k in PAPER[name]:
+                ax.plot([x - 0.35, x + 0.35], [PAPER[name][k]] * 2, "k--", lw=1.5)
+        ax.set_xticks([0, 1], ["informed", "uninformed"])
+        ax.set_title(title, fontsize=10)
+    fig.suptitle(f"{results['runs']} apartments, {results['time_budget_s']:.0f} s each (dashed: paper)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(f"{out}/metrics.png", dpi=110)
+    plt.close(fig)
+
+    env = extra["env"]
+    world = env.bank.world(0)
+    occ = np.asarray(world.occupancy)
+    wx, wy = env.extent
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    ax.imshow(occ, origin="lower", extent=(0, wx, 0, wy), cmap="Greys", alpha=0.6)
+    xy = np.asarray(world.obj_xy)
+    cls = np.asarray(env.obj_class[0])
+    like = np.asarray(env.obj_like[0])
+    valid = np.asarray(world.obj_valid)
+    col = np.asarray(world.obj_color) / 255.0
+    for k in np.flatnonzero(valid):
+        ax.scatter(*xy[k], s=90 if cls[k] >= 0 else 40, color=col[k], edgecolor="k",
+                   marker="*" if cls[k] >= 0 else ("^" if like[k] >= 0 else "o"), zorder=3)
+    for name, c in (("informed", "tab:green"), ("uninformed", "tab:red")):
+        p = extra["paths"][name][:, 0]
+        ax.plot(p[:, 0], p[:, 1], color=c, lw=1.2, label=name)
+    ax.legend(fontsize=8)
+    ax.set_title("run 0: paths (stars: targets, triangles: look-alikes)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(f"{out}/example_run.png", dpi=110)
+    plt.close(fig)
+
+
+def main(config_path: str | None, out: str | None, sets: list[str]) -> int:
+    """CLI entry: parse the config, run, write DIR/results.json and figures. Returns 0."""
+    cfg = parse_config(InformedSearchConfig, config_path, list(sets))
+    out = out_dir(out, "informed-search")
+    t0 = time.time()
+    results, extra = run_experiment(cfg)
+    results["wall_s"] = time.time() - t0
+    write_json(f"{out}/results.json", results)
+    if cfg.figures:
+        _figures(results, extra, out)
+    print(f"informed-search: wrote {out}/results.json ({results['wall_s']:.0f} s)")
+    return 0
