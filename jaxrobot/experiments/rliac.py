@@ -24,8 +24,8 @@ Area shares (Fig. 6): per robot, the learn actions (frames) per area in a slidin
 `window_s` seconds ending at each evaluation time, divided by the frames in the window.
 
 Outputs in DIR: results.json (per strategy: time_s, error_mean, error_ci, area_share, plus
-counts of learn and move actions), error.png (Fig. 5), area_share.png (Fig. 6), regions.png (the
-layout of regions and areas) and, when `jaxrobot.perception.proposals` exists, proposals.png.
+counts of learn and move actions), error.png (Fig. 5), area_share.png (Fig. 6) and regions.png
+(the layout of regions and areas). The box-proposal figure (Fig. 3) is not produced here.
 """
 from __future__ import annotations
 
@@ -432,19 +432,6 @@ def plot_regions(path, world, regions):
     plt.close(fig)
 
 
-def _proposals_figure(out, cfg, ev):
-    """Fig. 3 with H1's `jaxrobot.perception.proposals`, when it exists; returns False otherwise."""
-    try:
-        from ..perception import proposals  # noqa: F401
-    except ImportError:
-        return False
-    fig_fn = getattr(proposals, "proposals_figure", None)
-    if fig_fn is None:
-        return False
-    fig_fn(os.path.join(out, "proposals.png"), ev["rgb"], ev["seg"], ev["label"])
-    return True
-
-
 def run(cfg: RliacConfig, out: str | None = None, verbose: bool = True) -> dict:
     """Run the experiment; returns the results dict (and writes DIR/results.json + figures when `out`)."""
     from ..planning.rliac import STRATEGIES
@@ -476,7 +463,6 @@ def run(cfg: RliacConfig, out: str | None = None, verbose: bool = True) -> dict:
     if out is not None:
         write_json(os.path.join(out, "results.json"), {**res, "meta": meta})
         _figures(out, res, regions.area_names, regions, world)
-        meta["proposals_figure"] = _proposals_figure(out, cfg, ev)
     if verbose:
         print(f"rliac: {regions.num_regions} regions, setup {t1 - t0:.1f} s, simulation (incl. compile) "
               f"{t2 - t1:.1f} s on {meta['device']}")
