@@ -138,7 +138,8 @@ def test_no_training_on_empty_memory_and_validation():
     for a, b in zip(jax.tree.leaves(s.params), jax.tree.leaves(s2.params)):
         np.testing.assert_array_equal(a, b)
     for bad in (dict(kind="forest"), dict(samples_per_learn=100, memory=50), dict(lr=0.0), dict(normalize="z"),
-                dict(num_features=7, normalize="lab"), dict(hidden=0), dict(l2=-1.0)):
+                dict(num_features=7, normalize="lab"), dict(hidden=0), dict(l2=-1.0),
+                dict(random="sigmoid")):
         with pytest.raises(ValueError, match="LearnerConfig"):
             LearnerConfig(**bad)
     with pytest.raises(ValueError, match="feats"):
@@ -148,12 +149,12 @@ def test_no_training_on_empty_memory_and_validation():
 # ---------------------------------------------------------------------------------------------
 # learning
 
-@pytest.mark.parametrize("kind", ["logistic", "mlp"])
-def test_learns_separable_problem(kind):
+@pytest.mark.parametrize("kind,random", [("logistic", "fourier"), ("logistic", "relu"), ("mlp", "fourier")])
+def test_learns_separable_problem(kind, random):
     """Salient pixels have features around +1 on the first 3 dims and on a ring, not salient ones
     around -1: both learners must reach F1 > 0.9 on fresh samples."""
     cfg = LearnerConfig(kind=kind, num_features=6, memory=2048, samples_per_learn=256, steps_per_learn=40,
-                        random_features=64, bandwidth=2.0)
+                        random_features=64, bandwidth=2.0, random=random)
     rng = np.random.default_rng(3)
 
     def frame():

@@ -9,7 +9,10 @@ uniformly from the memory. The paper used an online random forest; two learners 
 
 * ``kind="logistic"``: logistic regression on [x, sqrt(2/M) cos(x W + b)] -- the normalised
   features and M = `random_features` random Fourier features of an RBF kernel of length scale
-  `bandwidth` (W ~ N(0, 1/bandwidth^2), b ~ U[0, 2 pi), fixed per learner);
+  `bandwidth` (W ~ N(0, 1/bandwidth^2), b ~ U[0, 2 pi), fixed per learner) with
+  ``random="fourier"``; with ``random="relu"`` (default) the random features are
+  sqrt(2/M) relu(x W + b), b ~ N(0, 1) instead (no transcendental per feature: about 10x faster on
+  CPU, where cos is the cost of this learner, at a similar F1);
 * ``kind="mlp"``: a multilayer perceptron with `layers` hidden layers of `hidden` ReLU units.
 
 Both minimise the binary cross-entropy plus l2 * ||weights||^2 with Adam (learning rate `lr`).
@@ -50,7 +53,8 @@ class LearnerConfig:
     """Static, hashable configuration of an online saliency learner (a jit static argument).
 
     kind: 'logistic' (random Fourier features) or 'mlp'. num_features: D, input dimension (39).
-    random_features: M random Fourier features (logistic; 0 = plain logistic regression on x).
+    random_features: M random features (logistic; 0 = plain logistic regression on x).
+    random: 'fourier' (cos, an RBF kernel) or 'relu' random features.
     bandwidth: RBF length scale of the random features, in normalised feature units.
     hidden, layers: width and number of hidden layers of the MLP.
     memory: replay-memory capacity in samples (pixels). samples_per_learn: pixels drawn from a frame
@@ -64,6 +68,7 @@ class LearnerConfig:
     kind: str = "logistic"
     num_features: int = NUM_FEATURES
     random_features: int = 256
+    random: str = "relu"
     bandwidth: float = 6.0
     hidden: int = 32
     layers: int = 2
@@ -82,6 +87,8 @@ class LearnerConfig:
             raise ValueError(f"LearnerConfig: kind must be one of {_KINDS}, got {self.kind!r}")
         if self.normalize not in _NORMS:
             raise ValueError(f"LearnerConfig: normalize must be one of {_NORMS}, got {self.normalize!r}")
+        if self.random not in ("fourier", "relu"):
+            raise ValueError(f"LearnerConfig: random must be 'fourier' or 'relu', got {self.random!r}")
         if self.space not in ("lab", "rgb"):
             raise ValueError(f"LearnerConfig: space must be 'lab' or 'rgb', got {self.space!r}")
         for name, lo in (("num_features", 1), ("random_features", 0), ("hidden", 1), ("layers", 1),
@@ -175,7 +182,8 @@ def _logits(cfg: LearnerConfig, params, rf_w, rf_b, x):
     """Logits (...,) of normalised features x (..., D)."""
     if cfg.kind == "logistic":
         if cfg.random_features:
-            z = math.sqrt(2.0 / cfg.random_features) * jnp.cos(x @ rf_w + rf_b)
+            u = x @ rf_w + rf_b
+            z = math.sqrt(2.0 / cfg.random_features) * (jnp.cos(u) if cfg.random == "fourier" else jax.nn.relu(u))
             x = jnp.concatenate([x, z], -1)
         return x @ params["w"] + params["b"]
     h = x
@@ -191,7 +199,10 @@ def learner_init(cfg: LearnerConfig, key) -> LearnerState:
     k_rf, k_b, k_p = jax.random.split(key, 3)
     d, m = cfg.num_features, (cfg.random_features if cfg.kind == "logistic" else 0)
     rf_w = jax.random.normal(k_rf, (d, m), jnp.float32) / cfg.bandwidth
-    rf_b = jax.random.uniform(k_b, (m,), jnp.float32, 0.0, 2 * math.pi)
+    if cfg.random == "fourier":
+        rf_b = jax.random.uniform(k_b, (m,), jnp.float32, 0.0, 2 * math.pi)
+    else:
+        rf_b = jax.random.normal(k_b, (m,), jnp.float32)
     params = _init_params(cfg, k_p)
     return LearnerState(params=params, opt_state=_optimizer(cfg).init(params), rf_w=rf_w, rf_b=rf_b,
                         mem_x=jnp.zeros((cfg.memory, d), jnp.float32), mem_y=jnp.zeros((cfg.memory,), jnp.float32),
