@@ -187,3 +187,31 @@ def test_brax_training_wrappers_accept_the_env():
     s = jax.jit(env.step)(s, jnp.zeros((4, 2)))
     assert s.obs.shape == (4, ENV.observation_size)
     assert "steps" in s.info and "t" in s.info
+
+
+@pytest.mark.parametrize("slots", [2, 64])
+def test_sparse_auto_reset_equals_dense(slots):
+    """auto_reset_batch with few reset slots gives exactly the states of vmap(AutoResetWrapper):
+    with staggered episode lengths (few done per step: the sparse path) and with the whole batch
+    truncated together (more done than slots: the whole-batch path)."""
+    from jaxrobot.envs import wrappers as W
+
+    ep = W.EpisodeWrapper(ENV, 6)
+    dense = W.VmapWrapper(W.AutoResetWrapper(ep))
+    sparse = W.VmapAutoResetWrapper(ep, reset_slots=slots)
+    s0 = jax.jit(dense.reset)(jax.random.split(jax.random.PRNGKey(3), 16))
+    # stagger: env i starts at step i % 6 of its episode
+    s0 = s0.replace(info={**s0.info, "t": jnp.arange(16, dtype=s0.info["t"].dtype) % 6})
+    fd, fs = jax.jit(dense.step), jax.jit(sparse.step)
+    a = jax.random.uniform(jax.random.PRNGKey(4), (9, 16, 2), minval=-1, maxval=1)
+    sd = ss = s0
+    dones = []
+    for t in range(9):
+        sd, ss = fd(sd, a[t]), fs(ss, a[t])
+        dones.append(int(np.sum(np.asarray(sd.done))))
+        for x, y in zip(jax.tree_util.tree_leaves((sd.obs, sd.pipeline_state, sd.reward, sd.done, sd.info)),
+                        jax.tree_util.tree_leaves((ss.obs, ss.pipeline_state, ss.reward, ss.done, ss.info))):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert max(dones) >= 2 and sum(dones) >= 16  # resets happened, several per step
+    with pytest.raises(ValueError, match="slots"):
+        W.auto_reset_batch(ep, sd, 0)

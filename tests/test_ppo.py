@@ -185,10 +185,12 @@ def _leaves(tree):
 
 
 def test_autoreset_matches_lead_wrapper_and_keeps_final_obs():
+    from jaxrobot.envs.wrappers import AutoResetWrapper, EpisodeWrapper, VmapWrapper
+
     env = TR.env
-    w = wrap(env, SMALL.episode_length)
+    w = VmapWrapper(AutoResetWrapper(EpisodeWrapper(env, SMALL.episode_length)))  # the dense reference
     s = w.reset(jax.random.split(jax.random.PRNGKey(3), 8))
-    step = jax.jit(jax.vmap(TR._step1))
+    step = jax.jit(TR._step_batch)
     wstep = jax.jit(w.step)
     inner = jax.jit(jax.vmap(TR._episode_env.step))
     a = jnp.full((8, 2), 0.3)

@@ -93,8 +93,87 @@ class VmapWrapper(Wrapper):
         return jax.vmap(self.env.step)(state, action)
 
 
-def wrap(env: Env, episode_length: int | None = None, batch_size: int | None = None) -> Env:
-    """Episode length (default: the env config's `episode_length`), fresh auto-reset, then vmap."""
+def default_reset_slots(num_envs: int) -> int:
+    """Fresh resets computed per batched step by default: num_envs / 16 (at least 1)."""
+    return max(1, -(-int(num_envs) // 16))
+
+
+def auto_reset_batch(env: Env, s: State, slots: int | None = None) -> State:
+    """Batched auto-reset with `AutoResetWrapper`'s exact semantics, computing few resets.
+
+    env: the unbatched env (e.g. an `EpisodeWrapper`); s: the batched State (B, ...) that a vmapped
+    step returned. Every env with done > 0 is replaced by `env.reset(fold_in(its key, salt),
+    its params)`, keeping that step's reward, done and metrics (as `AutoResetWrapper`). Resets are
+    rare, so only `slots` of them are computed (default `default_reset_slots(B)`): the done envs are
+    gathered into `slots` rows, reset there and scattered back; a step with more done envs than
+    `slots` (e.g. every env hitting the time limit together) resets the whole batch instead, through a
+    batch-level `lax.cond` that really skips the other branch. `slots >= B` always resets the whole
+    batch (the plain vmapped `AutoResetWrapper`). Results are identical either way.
+    """
+    b = int(s.done.shape[0])
+    slots = default_reset_slots(b) if slots is None else int(slots)
+    if slots < 1:
+        raise ValueError(f"auto_reset_batch: slots must be >= 1, got {slots}")
+    done = s.done > 0
+    keys = jax.vmap(lambda k: jax.random.fold_in(raw_key(k), _RESET_SALT))(s.pipeline_state.key)
+    params = getattr(s.pipeline_state, "params", None)
+
+    def merge(r: State, sel, at):
+        """s with rows `at` (or all rows where `sel`) replaced by the reset states r."""
+        def put(a, b):
+            if at is None:
+                return jnp.where(sel.reshape(sel.shape + (1,) * (a.ndim - 1)), b, a)
+            return a.at[at].set(b, mode="drop")
+
+        info = dict(s.info)
+        for k in r.info:
+            if k != "truncated":
+                info[k] = put(s.info[k], r.info[k])
+        return s.replace(pipeline_state=jax.tree_util.tree_map(put, s.pipeline_state, r.pipeline_state),
+                         obs=jax.tree_util.tree_map(put, s.obs, r.obs), info=info)
+
+    def reset_rows(k, p):
+        return jax.vmap(lambda kk, pp: _reset(env, kk, pp))(k, p) if p is not None else jax.vmap(
+            lambda kk: _reset(env, kk, None))(k)
+
+    def full(_):
+        return merge(reset_rows(keys, params), done, None)
+
+    if slots >= b:
+        return full(None)
+
+    def sparse(_):
+        at = jnp.nonzero(done, size=slots, fill_value=b)[0]
+        rows = jnp.minimum(at, b - 1)
+        p = None if params is None else jax.tree_util.tree_map(lambda x: x[rows], params)
+        return merge(reset_rows(keys[rows], p), None, at)
+
+    return jax.lax.cond(jnp.sum(done) <= slots, sparse, full, None)
+
+
+class VmapAutoResetWrapper(Wrapper):
+    """Batched env with fresh auto-reset computed for few envs per step (`auto_reset_batch`):
+    `reset(keys (B, 2))`, `step(states, actions (B, action_size))`. Same results as
+    `VmapWrapper(AutoResetWrapper(env))`, cheaper when resets are rare."""
+
+    def __init__(self, env: Env, batch_size: int | None = None, reset_slots: int | None = None):
+        super().__init__(env)
+        self.batch_size = batch_size
+        self.reset_slots = reset_slots
+
+    def reset(self, rng, params=None) -> State:
+        return VmapWrapper(self.env, self.batch_size).reset(rng, params)
+
+    def step(self, state: State, action) -> State:
+        return auto_reset_batch(self.env, jax.vmap(self.env.step)(state, action), self.reset_slots)
+
+
+def wrap(env: Env, episode_length: int | None = None, batch_size: int | None = None,
+         reset_slots: int | None = None) -> Env:
+    """Episode length (default: the env config's `episode_length`), fresh auto-reset, then vmap.
+
+    The auto-reset computes up to `reset_slots` fresh resets per step (default: batch / 16; see
+    `auto_reset_batch`), with the results of `VmapWrapper(AutoResetWrapper(...))`."""
     if episode_length is None:
         episode_length = env.config.episode_length
-    return VmapWrapper(AutoResetWrapper(EpisodeWrapper(env, episode_length)), batch_size=batch_size)
+    return VmapAutoResetWrapper(EpisodeWrapper(env, episode_length), batch_size=batch_size, reset_slots=reset_slots)

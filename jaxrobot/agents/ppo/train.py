@@ -7,8 +7,9 @@
     jax.vmap(trainer.train)(keys, hparams)              # seeds x settings sweep in one program
 
 Episodes: the trainer wraps the env with `jaxrobot.envs.wrappers.EpisodeWrapper` and auto-resets
-done envs itself, exactly as `AutoResetWrapper` does (same fresh key `fold_in(key, salt)`, a new
-world and start), but keeps the episode's final observation so that a time-limit truncation is
+done envs with `jaxrobot.envs.wrappers.auto_reset_batch`, exactly as `AutoResetWrapper` does (same
+fresh key `fold_in(key, salt)`, a new world and start) while computing only `reset_slots` resets per
+step (a whole-batch reset when more envs finish at once; under a vmapped sweep both are computed), and keeps the episode's final observation so that a time-limit truncation is
 bootstrapped with V(final obs) (see `losses.gae`; `bootstrap_on_truncation=False` treats it as a
 termination and skips that extra critic pass).
 
@@ -47,7 +48,7 @@ from flax import struct
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from ...envs.base import raw_key
-from ...envs.wrappers import _RESET_SALT, EpisodeWrapper
+from ...envs.wrappers import EpisodeWrapper, auto_reset_batch, default_reset_slots
 from . import networks as nets
 from .losses import gae, next_values, ppo_loss_terms
 
@@ -90,6 +91,7 @@ class PPOConfig:
     obs_clip: float = 10.0
     adam_eps: float = 1e-5
     shuffle_blocks: int = 0  # 0: one block per device (see module docstring)
+    reset_slots: int = 0  # fresh resets computed per step (0: num_envs / 16; see envs.wrappers.auto_reset_batch)
 
     def __post_init__(self):
         object.__setattr__(self, "hidden_sizes", tuple(int(h) for h in self.hidden_sizes))
@@ -98,6 +100,8 @@ class PPOConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"PPOConfig: {name} must be an integer >= 1, got {v!r}")
+        if self.reset_slots < 0:
+            raise ValueError(f"PPOConfig: reset_slots must be >= 0, got {self.reset_slots}")
         if self.shuffle_blocks < 0:
             raise ValueError(f"PPOConfig: shuffle_blocks must be >= 0, got {self.shuffle_blocks}")
         if any(h < 1 for h in self.hidden_sizes):
@@ -223,20 +227,12 @@ class Trainer:
     def _reset1(self, key, env_params):
         return self._episode_env.reset(key, env_params)
 
-    def _step1(self, state, action):
-        """One unbatched step with AutoResetWrapper's semantics; also returns the final obs."""
-        s = self._episode_env.step(state, action)
-        new_key = jax.random.fold_in(raw_key(s.pipeline_state.key), _RESET_SALT)
-        r = self._reset1(new_key, getattr(s.pipeline_state, "params", None))
-        done = s.done > 0
-        pick = lambda a, b: jnp.where(done, a, b)
-        info = dict(s.info)
-        for k in r.info:
-            if k != "truncated":
-                info[k] = pick(r.info[k], s.info[k])
-        out = s.replace(pipeline_state=jax.tree_util.tree_map(pick, r.pipeline_state, s.pipeline_state),
-                        obs=jax.tree_util.tree_map(pick, r.obs, s.obs), info=info)
-        return out, s.obs
+    def _step_batch(self, state, action):
+        """Batched step with AutoResetWrapper's semantics (`auto_reset_batch`, few resets computed);
+        also returns the final obs of the step (before any reset)."""
+        s = jax.vmap(self._episode_env.step)(state, action)
+        slots = self.cfg.reset_slots or default_reset_slots(self.cfg.num_envs)
+        return auto_reset_batch(self._episode_env, s, slots), s.obs
 
     # ------------------------------------------------------------------ hparams
     def _hparams(self, hparams):
@@ -306,7 +302,7 @@ class Trainer:
             u = mean + jnp.exp(log_std) * jax.random.normal(k, mean.shape)
             logp = nets.gaussian_log_prob(u, mean, log_std)
             value = self.critic.apply(params["critic"], nobs)
-            nxt, final_obs = jax.vmap(self._step1)(env_state, nets.squash(u, cfg.distribution))
+            nxt, final_obs = self._step_batch(env_state, nets.squash(u, cfg.distribution))
             nxt = self._shard_env(nxt)
             truncated = nxt.info["truncated"].astype(jnp.float32)
             done = nxt.done.astype(jnp.float32)
