@@ -1,11 +1,15 @@
 """Environments (Brax `Env` interface), their registry and our wrappers."""
 from .base import JaxRobotEnv, State, raw_key
 from .registry import make, register, registered, default_config
+from .object_search import ObjectSearch, ObjectSearchConfig
 from .tmaze_search import TMazeSearch, TMazeSearchConfig, TMazeState
-from .wrappers import AutoResetWrapper, EpisodeWrapper, VmapWrapper, wrap
+from .wrappers import (AutoResetWrapper, EpisodeWrapper, VmapAutoResetWrapper, VmapWrapper, auto_reset_batch,
+                       default_reset_slots, wrap)
 
 register("TMazeSearch", TMazeSearch, TMazeSearchConfig())
+register("ObjectSearch", ObjectSearch, ObjectSearchConfig())
 
 __all__ = ["JaxRobotEnv", "State", "raw_key", "make", "register", "registered", "default_config",
            "TMazeSearch", "TMazeSearchConfig", "TMazeState", "AutoResetWrapper", "EpisodeWrapper",
-           "VmapWrapper", "wrap"]
+           "VmapWrapper", "VmapAutoResetWrapper", "auto_reset_batch", "default_reset_slots", "wrap",
+           "ObjectSearch", "ObjectSearchConfig"]
