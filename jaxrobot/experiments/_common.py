@@ -116,3 +116,20 @@ def write_json(path: str, obj) -> None:
 
     with open(path, "w") as f:
         json.dump(obj, f, indent=1, default=conv)
+
+
+def experiment_main(name: str, cls, run_experiment, figures, config_path: str | None, out: str | None,
+                    sets: list[str]) -> int:
+    """The CLI body shared by the behaviour experiments: parse `cls` from `config_path` + `sets`, make
+    the output folder, `run_experiment(cfg) -> (results dict, extra)`, write DIR/results.json (with
+    `wall_s`) and, if `cfg.figures`, `figures(results, extra, out)`. Returns 0."""
+    cfg = parse_config(cls, config_path, list(sets))
+    out = out_dir(out, name)
+    t0 = time.time()
+    results, extra = run_experiment(cfg)
+    results["wall_s"] = time.time() - t0
+    write_json(f"{out}/results.json", results)
+    if getattr(cfg, "figures", True):
+        figures(results, extra, out)
+    print(f"{name}: wrote {out}/results.json ({results['wall_s']:.0f} s)")
+    return 0

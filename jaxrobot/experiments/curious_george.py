@@ -38,7 +38,7 @@ import time
 
 import numpy as np
 
-from ._common import ConfigError, mean_ci, out_dir, parse_config, write_json
+from ._common import ConfigError, experiment_main, mean_ci, out_dir, parse_config, write_json
 
 COMPARISON = ("Ours, not the paper's (it reports no such table): Curious George's attention behaviour vs a "
               "frontier-only baseline (Yamauchi exploration, camera ahead, a view every frontier_view_period s) on "
@@ -293,13 +293,4 @@ def _figures(results: dict, extra: dict, out: str) -> None:
 
 def main(config_path: str | None, out: str | None, sets: list[str]) -> int:
     """CLI entry: parse the config, run, write DIR/results.json and figures. Returns 0."""
-    cfg = parse_config(CuriousGeorgeConfig, config_path, list(sets))
-    out = out_dir(out, "curious-george")
-    t0 = time.time()
-    results, extra = run_experiment(cfg)
-    results["wall_s"] = time.time() - t0
-    write_json(f"{out}/results.json", results)
-    if cfg.figures:
-        _figures(results, extra, out)
-    print(f"curious-george: wrote {out}/results.json ({results['wall_s']:.0f} s)")
-    return 0
+    return experiment_main("curious-george", CuriousGeorgeConfig, run_experiment, _figures, config_path, out, sets)

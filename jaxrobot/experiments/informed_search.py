@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from ._common import ConfigError, mean_ci, out_dir, parse_config, write_json
+from ._common import ConfigError, experiment_main, mean_ci, out_dir, parse_config, write_json
 
 PAPER = {"informed": {"correct_per_run": 1.40, "false_positives_per_run": 1.36, "correct_per_viewpoint": 0.22,
                       "viewpoints_per_s_reported": 0.80, "runs": 15},
@@ -183,13 +183,4 @@ def _figures(results: dict, extra: dict, out: str) -> None:
 
 def main(config_path: str | None, out: str | None, sets: list[str]) -> int:
     """CLI entry: parse the config, run, write DIR/results.json and figures. Returns 0."""
-    cfg = parse_config(InformedSearchConfig, config_path, list(sets))
-    out = out_dir(out, "informed-search")
-    t0 = time.time()
-    results, extra = run_experiment(cfg)
-    results["wall_s"] = time.time() - t0
-    write_json(f"{out}/results.json", results)
-    if cfg.figures:
-        _figures(results, extra, out)
-    print(f"informed-search: wrote {out}/results.json ({results['wall_s']:.0f} s)")
-    return 0
+    return experiment_main("informed-search", InformedSearchConfig, run_experiment, _figures, config_path, out, sets)
