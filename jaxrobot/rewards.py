@@ -17,8 +17,13 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+# curiosity rewards (RL-IAC item 6): defined in jaxrobot.curiosity.intrinsic, offered here with the SLAYO terms
+from .curiosity.intrinsic import (RNDConfig, RNDState, learning_progress_reward, novelty_reward,  # noqa: F401
+                                  novelty_update, rnd_error, rnd_init, rnd_reward, rnd_update)
+
 __all__ = ["SlayoWeights", "map_exp", "r_exp", "yolo_distance", "r_yolo", "r_hit", "r_step", "combine",
-           "SLAYO_SETTINGS"]
+           "SLAYO_SETTINGS",
+           "learning_progress_reward", "novelty_reward", "novelty_update", "RNDConfig", "RNDState", "rnd_init", "rnd_error", "rnd_reward", "rnd_update"]
 
 
 @struct.dataclass
