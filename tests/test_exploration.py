@@ -7,7 +7,7 @@ import numpy as np
 import jax
 import jax.numpy as jnp
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import assume, given, settings, strategies as st
 
 import jaxrobot as jr
 from jaxrobot.mapping import coverage as cov, exploration as ex
@@ -112,6 +112,7 @@ def test_coverage_counts_visible_cells(tmaze):
 @given(st.floats(0.3, 1.7), st.floats(0.3, 1.7), st.floats(-np.pi, np.pi), st.integers(1, 200))
 def test_exploration_single_update_property(x, y, th, step):
     """One update in an empty grid: each observed cell holds min(step, 255), R_exp = their sum / 255 / size."""
+    assume(min(abs(v / 0.1 - round(v / 0.1)) for v in (x, y)) > 1e-3)  # origin on a cell boundary: ambiguous
     pose = np.array([x, y, th], np.float32)
     ang = np.linspace(-0.5, 0.5, 5).astype(np.float32)
     r = np.full(5, 0.9, np.float32)

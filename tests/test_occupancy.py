@@ -6,7 +6,7 @@ import numpy as np
 import jax
 import jax.numpy as jnp
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import assume, given, settings, strategies as st
 
 import jaxrobot as jr
 from jaxrobot.mapping import occupancy as occ
@@ -231,6 +231,9 @@ def test_plain_jit_with_traced_max_range(office):
 def test_single_beam_property(x, y, th, r):
     """A single beam in an empty 2 m x 2 m grid: exactly the reference's crossed cells are free, the
     1 mm-past cell occupied (when r < max range), everything else unknown."""
+    # an origin on a cell boundary (x or y a multiple of 0.1 m) has two valid start cells: float32
+    # rounding of x / res picks one, the float64 reference the other; such measure-zero cases are skipped
+    assume(min(abs(v / 0.1 - round(v / 0.1)) for v in (x, y)) > 1e-3)
     pose = np.array([x, y, th], np.float32)
     rng = np.array([r], np.float32)
     for mode in ("hard", "soft"):
