@@ -133,3 +133,23 @@ def experiment_main(name: str, cls, run_experiment, figures, config_path: str | 
         figures(results, extra, out)
     print(f"{name}: wrote {out}/results.json ({results['wall_s']:.0f} s)")
     return 0
+
+
+def search_env(name: str, cfg, log=print):
+    """(ObjectSearch env, its config, steps, budget s) for the behaviour experiments: `cfg.env_set`
+    ("key=value" strings, YAML values) applied to ObjectSearchConfig, a bank of `cfg.runs` apartments
+    from `cfg.bank_seed`, and the step count of `cfg.time_budget` simulated seconds."""
+    from ..envs.base import apply_overrides
+    from ..envs.object_search import ObjectSearch, ObjectSearchConfig
+
+    over = {}
+    for item in cfg.env_set:
+        k, v = item.split("=", 1)  # the configs' validate() checked the form
+        over[k.strip()] = yaml.safe_load(v)
+    ecfg = apply_overrides(ObjectSearchConfig(), over, where="ObjectSearch (env_set)")
+    ecfg = dataclasses.replace(ecfg, bank_size=cfg.runs, bank_seed=cfg.bank_seed)
+    t0 = time.time()
+    env = ObjectSearch(ecfg)
+    log(f"{name}: {cfg.runs} apartments built in {time.time() - t0:.1f} s")
+    steps = max(1, int(round(cfg.time_budget / ecfg.dt)))
+    return env, ecfg, steps, steps * ecfg.dt

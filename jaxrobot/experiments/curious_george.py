@@ -38,7 +38,7 @@ import time
 
 import numpy as np
 
-from ._common import ConfigError, experiment_main, mean_ci, out_dir, parse_config, write_json
+from ._common import ConfigError, experiment_main, search_env, mean_ci, out_dir, parse_config, write_json
 
 COMPARISON = ("Ours, not the paper's (it reports no such table): Curious George's attention behaviour vs a "
               "frontier-only baseline (Yamauchi exploration, camera ahead, a view every frontier_view_period s) on "
@@ -77,16 +77,6 @@ class CuriousGeorgeConfig:
         for item in self.env_set:
             if "=" not in item:
                 raise ConfigError(f"CuriousGeorgeConfig.env_set entries must be key=value, got {item!r}")
-
-
-def _env_overrides(items) -> dict:
-    import yaml
-
-    out = {}
-    for item in items:
-        k, v = item.split("=", 1)
-        out[k.strip()] = yaml.safe_load(v)
-    return out
 
 
 @functools.lru_cache(maxsize=None)
@@ -180,17 +170,9 @@ def run_experiment(cfg: CuriousGeorgeConfig, log=print) -> tuple[dict, dict]:
     from ..agents.baselines import coverage as C
     from ..agents.baselines import frontier as F
     from ..agents.baselines._runner import rollout
-    from ..envs.base import apply_overrides
-    from ..envs.object_search import ObjectSearch, ObjectSearchConfig
 
-    ecfg = apply_overrides(ObjectSearchConfig(), _env_overrides(cfg.env_set), where="ObjectSearch (env_set)")
-    ecfg = dataclasses.replace(ecfg, bank_size=cfg.runs, bank_seed=cfg.bank_seed)
-    t0 = time.time()
-    env = ObjectSearch(ecfg)
-    log(f"curious-george: {cfg.runs} apartments built in {time.time() - t0:.1f} s")
+    env, ecfg, steps, budget = search_env("curious-george", cfg, log)
     record = _make_record(int(env.bank.worlds.obj_xy.shape[1]))
-    steps = max(1, int(round(cfg.time_budget / ecfg.dt)))
-    budget = steps * ecfg.dt
     nav = F.FrontierConfig(factor=cfg.plan_factor, view_period=cfg.frontier_view_period)
     acfg = A.config_for(env, coverage=C.CoverageConfig(nav=dataclasses.replace(nav, view_period=0.0)),
                         views_wanted=cfg.views_wanted, max_objects=cfg.max_objects)

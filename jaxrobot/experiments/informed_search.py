@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from ._common import ConfigError, experiment_main, mean_ci, out_dir, parse_config, write_json
+from ._common import ConfigError, experiment_main, search_env, mean_ci, out_dir, parse_config, write_json
 
 PAPER = {"informed": {"correct_per_run": 1.40, "false_positives_per_run": 1.36, "correct_per_viewpoint": 0.22,
                       "viewpoints_per_s_reported": 0.80, "runs": 15},
@@ -57,16 +57,6 @@ class InformedSearchConfig:
                 raise ConfigError(f"InformedSearchConfig.env_set entries must be key=value, got {item!r}")
 
 
-def _env_overrides(items) -> dict:
-    import yaml
-
-    out = {}
-    for item in items:
-        k, v = item.split("=", 1)
-        out[k.strip()] = yaml.safe_load(v)
-    return out
-
-
 def _record(state, memory, action):
     return {"pose": state.pipeline_state.robot.pose}
 
@@ -95,16 +85,8 @@ def run_experiment(cfg: InformedSearchConfig, log=print) -> tuple[dict, dict]:
     from ..agents.baselines._runner import rollout
     from ..agents.baselines.informed import InformedConfig, make_informed
     from ..agents.baselines.reactive import ReactiveConfig, make_reactive
-    from ..envs.base import apply_overrides
-    from ..envs.object_search import ObjectSearch, ObjectSearchConfig
 
-    ecfg = apply_overrides(ObjectSearchConfig(), _env_overrides(cfg.env_set), where="ObjectSearch (env_set)")
-    ecfg = dataclasses.replace(ecfg, bank_size=cfg.runs, bank_seed=cfg.bank_seed)
-    t0 = time.time()
-    env = ObjectSearch(ecfg)
-    log(f"informed-search: {cfg.runs} apartments built in {time.time() - t0:.1f} s")
-    steps = max(1, int(round(cfg.time_budget / ecfg.dt)))
-    budget = steps * ecfg.dt
+    env, ecfg, steps, budget = search_env("informed-search", cfg, log)
     behaviours = {"informed": make_informed(env, InformedConfig(plan_every_s=cfg.plan_every_s)),
                   "uninformed": make_reactive(env, ReactiveConfig(period=cfg.reactive_period))}
     keys_all = jax.random.split(jax.random.PRNGKey(cfg.seed), cfg.runs)
