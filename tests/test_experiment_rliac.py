@@ -1,7 +1,7 @@
 """`jaxrobot experiment rliac` end to end with a tiny config (rooms graph, small camera, few runs):
 the results.json contract, the untrained learner's error (1 on an evaluation set where every frame
 shows objects and nothing is predicted), the error falling for every strategy, area shares, figures;
-the sliding-window shares against a hand count; config errors."""
+the Fig. 3 proposals entry; the sliding-window shares against a hand count; config errors."""
 from __future__ import annotations
 
 import json
@@ -44,6 +44,29 @@ def test_contract_keys_and_shapes(result):
         assert np.allclose(tot[1:], 1.0, atol=1e-6)  # every later window holds frames of every run
     for png in ("error.png", "area_share.png", "regions.png"):
         assert os.path.getsize(os.path.join(out, png)) > 1000
+
+
+def test_proposals_entry(result):
+    out, res = result
+    p = res["proposals"]
+    k = len(p["n"])
+    assert p["n"] == list(range(1, 101)) and p["iou"] == 0.7
+    assert p["seg_threshold"] == 0.2 and p["edge_threshold"] == 0.01
+    assert p["frames"] == 6 and p["gt_boxes"] >= 1
+    for group in ("curves", "oracle", "untrained"):
+        for m, y in p[group].items():
+            y = np.asarray(y)
+            assert y.shape == (k,) and (y >= 0).all() and (y <= 1).all(), (group, m)
+            assert (np.diff(y) >= -1e-7).all(), (group, m)  # more proposals never detect less
+            # pooled rate over gt boxes: a multiple of 1 / (sources x gt boxes)
+    # the saliency-free curves do not depend on the saliency source
+    for m in ("EdgeBoxes", "SegBoxes (all)"):
+        assert p["curves"][m] == p["oracle"][m] == p["untrained"][m]
+    # untrained learner: 0.5 everywhere, so every SegBox passes SCscore >= 0.2: same as all SegBoxes
+    assert p["untrained"]["SegBoxes+SCscore"] == p["untrained"]["SegBoxes (all)"]
+    assert set(p["per_strategy"]) == set(STRATS)
+    assert p["per_strategy"]["RL-IAC"] == p["curves"]["EB+SegBoxes+SCscore"]
+    assert os.path.getsize(os.path.join(out, "proposals.png")) > 1000
 
 
 def test_error_starts_at_one_and_falls(result):

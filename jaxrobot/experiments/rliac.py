@@ -23,9 +23,14 @@ over robots x strategies. The error at time t uses the learner after the action 
 Area shares (Fig. 6): per robot, the learn actions (frames) per area in a sliding window of
 `window_s` seconds ending at each evaluation time, divided by the frames in the window.
 
+Box proposals (Fig. 3, `rliac_proposals`): after the simulation, the final learners' saliency on
+the evaluation frames scores SegBoxes and the EdgeBoxes substitute with the SCscore (Eq. 1); the
+detection rate against the number of proposals (top `proposals_k`) at IoU `proposals_iou` against
+the ground-truth object boxes of the renderer's labels.
+
 Outputs in DIR: results.json (per strategy: time_s, error_mean, error_ci, area_share, plus
-counts of learn and move actions), error.png (Fig. 5), area_share.png (Fig. 6) and regions.png
-(the layout of regions and areas). The box-proposal figure (Fig. 3) is not produced here.
+counts of learn and move actions; `proposals`: the Fig. 3 curves), error.png (Fig. 5),
+area_share.png (Fig. 6), proposals.png (Fig. 3) and regions.png (the layout of regions and areas).
 """
 from __future__ import annotations
 
@@ -99,10 +104,18 @@ class RliacConfig:
     batch_size: int = 128
     lr: float = 0.01
     threshold: float = 0.5
+    # box proposals (Fig. 3)
+    proposals: bool = True
+    proposals_k: int = 100  # proposals per frame
+    proposals_iou: float = 0.7
+    seg_threshold: float = 0.2  # SCscore threshold of SegBoxes (paper)
+    edge_threshold: float = 0.01  # SCscore x edge score threshold of the edge proposals (paper)
+    proposals_min_gt_px: int = 10  # an object needs this many pixels in a frame to be a ground-truth box
 
     def validate(self):
         for name in ("runs", "num_orientations", "eval_frames", "camera_width", "camera_height", "episodes",
-                     "max_steps", "vi_iters", "tau", "history", "memory", "samples_per_learn", "batch_size"):
+                     "max_steps", "vi_iters", "tau", "history", "memory", "samples_per_learn", "batch_size",
+                     "proposals_k", "proposals_min_gt_px"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"RliacConfig.{name} must be >= 1, got {getattr(self, name)}")
         for name in ("duration_s", "eval_every", "window_s", "cell_size", "speed", "turn_speed", "learn_time",
@@ -123,7 +136,7 @@ class RliacConfig:
             raise ConfigError(f"RliacConfig.learner must be 'logistic' or 'mlp', got {self.learner!r}")
         if not 0.0 <= self.gamma < 1.0:
             raise ConfigError(f"RliacConfig.gamma must be in [0, 1), got {self.gamma}")
-        for name in ("epsilon", "episode_epsilon", "threshold"):
+        for name in ("epsilon", "episode_epsilon", "threshold", "proposals_iou", "seg_threshold", "edge_threshold"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"RliacConfig.{name} must be in [0, 1], got {getattr(self, name)}")
         if self.history < self.tau + max(self.smooth, 1):
@@ -186,45 +199,68 @@ def build_world(cfg: RliacConfig):
 
 
 def _frames(world, cam, poses, chunk: int = 128):
-    """Host loop over chunks: (rgb (N, H, W, 3) uint8, seg classes (N, H, W) int8, label (N, H, W) int32)."""
+    """Host loop over chunks: (rgb (N, H, W, 3) uint8, seg classes (N, H, W) int8, label (N, H, W)
+    int32, SegBoxes (N, K, 4) int32 [x0, y0, x1, y1] pixels, SegBox valid (N, K) bool)."""
+    from ..perception.proposals import segboxes_xyxy
     from ..perception.segmentation import segment_depth
     from ..sensors.camera import render
 
     @jax.jit
     def one(p):
         f = render(world, p, cam)
-        return f.rgb, segment_depth(f.depth, cam).classes.astype(jnp.int8), f.label
+        sg = segment_depth(f.depth, cam)
+        return f.rgb, sg.classes.astype(jnp.int8), f.label, segboxes_xyxy(sg.boxes), sg.box_valid
 
     n = poses.shape[0]
     pad = (-n) % chunk
     pp = jnp.concatenate([poses, jnp.repeat(poses[-1:], pad, 0)]) if pad else poses
     outs = [one(pp[i:i + chunk]) for i in range(0, n + pad, chunk)]
-    return tuple(np.concatenate([np.asarray(o[k]) for o in outs])[:n] for k in range(3))
+    return tuple(np.concatenate([np.asarray(o[k]) for o in outs])[:n] for k in range(5))
+
+
+def _frame_key(cfg: RliacConfig):
+    return jax.random.PRNGKey(cfg.world_seed + 7919)
+
+
+def _pose_sampler(regions):
+    from ..planning.regions import sample_pose
+
+    return jax.jit(jax.vmap(lambda r, k: sample_pose(regions, r, k)))
+
+
+def build_bank(cfg: RliacConfig, world, regions):
+    """Host: the frame bank {rgb (R, F, H, W, 3) uint8, seg (R, F, H, W) int8, label (R, F, H, W),
+    pose (R, F, 3) [x m, y m, theta rad]} (F = frames_per_region), or None when F = 0."""
+    if cfg.frames_per_region <= 0:
+        return None
+    cam = _camera(cfg)
+    n, f = regions.num_regions, cfg.frames_per_region
+    rr = jnp.repeat(jnp.arange(n, dtype=jnp.int32), f)
+    poses = _pose_sampler(regions)(rr, jax.random.split(jax.random.fold_in(_frame_key(cfg), 1), n * f))
+    rgb, seg, lab, _, _ = _frames(world, cam, poses)
+    h, w = cfg.camera_height, cfg.camera_width
+    return {"rgb": rgb.reshape(n, f, h, w, 3), "seg": seg.reshape(n, f, h, w), "label": lab.reshape(n, f, h, w),
+            "pose": np.asarray(poses).reshape(n, f, -1)}
 
 
 def build_frames(cfg: RliacConfig, world, regions):
-    """Host: the frame bank {rgb (R, F, H, W, 3), seg (R, F, H, W), label (R, F, H, W)} (F =
-    frames_per_region; None when 0) and the evaluation set {rgb, seg, label, area} of `eval_frames`
-    frames drawn round-robin over the areas at random region poses with enough object pixels."""
-    from ..planning.regions import sample_pose
+    """Host: the frame bank of `build_bank` and the evaluation set of `build_eval`."""
+    return build_bank(cfg, world, regions), build_eval(cfg, world, regions)
 
+
+def build_eval(cfg: RliacConfig, world, regions):
+    """Host: the evaluation set {rgb, seg, label, area, seg_boxes, seg_box_valid} of `eval_frames`
+    frames drawn round-robin over the areas at random region poses with enough object pixels
+    (SegBoxes as [x0, y0, x1, y1] pixels, for the box proposals)."""
     cam = _camera(cfg)
-    key = jax.random.PRNGKey(cfg.world_seed + 7919)
+    key = _frame_key(cfg)
     n = regions.num_regions
-    bank = None
-    draw = jax.jit(jax.vmap(lambda r, k: sample_pose(regions, r, k)))
-    if cfg.frames_per_region > 0:
-        f = cfg.frames_per_region
-        rr = jnp.repeat(jnp.arange(n, dtype=jnp.int32), f)
-        poses = draw(rr, jax.random.split(jax.random.fold_in(key, 1), n * f))
-        rgb, seg, lab = _frames(world, cam, poses)
-        h, w = cfg.camera_height, cfg.camera_width
-        bank = {"rgb": rgb.reshape(n, f, h, w, 3), "seg": seg.reshape(n, f, h, w), "label": lab.reshape(n, f, h, w)}
+    draw = _pose_sampler(regions)
     # evaluation set: candidates in every region, keep those showing objects, round-robin over areas
     cand_per_region = max(4, int(math.ceil(8 * cfg.eval_frames / n)))
     rr = jnp.repeat(jnp.arange(n, dtype=jnp.int32), cand_per_region)
     poses = draw(rr, jax.random.split(jax.random.fold_in(key, 2), n * cand_per_region))
-    rgb, seg, lab = _frames(world, cam, poses)
+    rgb, seg, lab, sboxes, svalid = _frames(world, cam, poses)
     area = np.asarray(regions.area)[np.asarray(rr)]
     obj = (lab >= 2).reshape(len(lab), -1).sum(1)
     ok = obj >= cfg.eval_min_object_px
@@ -239,42 +275,93 @@ def build_frames(cfg: RliacConfig, world, regions):
         raise ConfigError(f"rliac: only {len(pick)} candidate frames show >= {cfg.eval_min_object_px} object pixels; "
                           "lower eval_frames or eval_min_object_px")
     pick = np.asarray(pick)
-    ev = {"rgb": rgb[pick], "seg": seg[pick], "label": lab[pick], "area": area[pick]}
-    return bank, ev
+    return {"rgb": rgb[pick], "seg": seg[pick], "label": lab[pick], "area": area[pick], "seg_boxes": sboxes[pick],
+            "seg_box_valid": svalid[pick]}
 
 
-def make_simulation(cfg: RliacConfig, world, regions, bank, ev):
-    """A jitted `sim(key) -> (errors (K + 1, S, runs) float32, counts (S, runs, bins, areas) int32,
-    learns (S, runs), moves (S, runs))` for the S = 4 strategies; K = duration_s // eval_every."""
-    from ..curiosity import frame_errors, learner_init, learner_learn, meta_init, meta_record, region_progress
-    from ..curiosity.metrics import overall_error
+def progress_of(cfg: RliacConfig, meta):
+    """(R,) learning progress per region of a `MetaState` with the config's tau / R-MAX / smoothing."""
+    from ..curiosity import region_progress
+
+    return region_progress(meta, tau=cfg.tau, rmax_samples=cfg.rmax_samples, rmax_value=cfg.rmax_value,
+                           smooth=cfg.smooth)
+
+
+@struct.dataclass
+class Act:
+    """Outcome of one action of one robot (`make_act`)."""
+
+    learner: object  # LearnerState after the action (updated only when a learn was taken)
+    meta: object  # MetaState (the region error recorded only when a learn was taken)
+    region: jax.Array  # () int32 region after the action
+    clock: jax.Array  # () float32 seconds after the action
+    learned: jax.Array  # () bool: the action was an active learn
+    err_seg: jax.Array  # () float32 region error of the frame before learning (Eq. 2)
+    rgb: jax.Array  # (H, W, 3) uint8 the frame the robot saw in its region (learnt when `learned`)
+    frame: jax.Array  # () int32 index of that frame in the region's bank (0 when rendered live)
+
+
+def make_act(cfg: RliacConfig, world, regions, bank):
+    """`act(learner, meta, region, clock, a, active, k_frame, k_learn) -> Act`: one action `a` (an
+    action slot of `regions`, () int32) of one robot, as the experiment simulates it. A move takes
+    the robot to `next_region()[region, a]` and costs `action_time()[region, a]` seconds; *learn*
+    (1 s) draws a frame of the current region (bank frame with key k_frame, or a live render),
+    measures Err = 1 - F1 against the depth segmentation (Eq. 2), records it in the meta-learner and
+    updates the learner (key k_learn). `active` false: nothing changes (clock, region, learner,
+    meta). Pure, unbatched: vmap over robots."""
+    from ..curiosity import frame_errors, learner_learn, meta_record
     from ..perception.features import rgb_features
     from ..perception.segmentation import segment_depth
-    from ..planning import rliac as P
     from ..planning.regions import LEARN, sample_pose
     from ..sensors.camera import render
 
-    lc, pc, cam = _learner_cfg(cfg), _planner_cfg(cfg), _camera(cfg)
-    n_areas = len(regions.area_names)
-    k_eval = int(cfg.duration_s // cfg.eval_every)
-    n_bins = k_eval + 1
+    lc, cam = _learner_cfg(cfg), _camera(cfg)
     nxt = regions.next_region()
     dur = regions.action_time()
-    ev_feats = rgb_features(jnp.asarray(ev["rgb"]), space=lc.space)
-    ev_label = jnp.asarray(ev["label"])
     if bank is not None:
         b_rgb, b_seg, b_lab = (jnp.asarray(bank[k]) for k in ("rgb", "seg", "label"))
-
-    def progress(meta):
-        return region_progress(meta, tau=cfg.tau, rmax_samples=cfg.rmax_samples, rmax_value=cfg.rmax_value,
-                               smooth=cfg.smooth)
 
     def frame(region, key):
         if bank is None:
             f = render(world, sample_pose(regions, region, key), cam)
-            return f.rgb, segment_depth(f.depth, cam).classes, f.label
+            return f.rgb, segment_depth(f.depth, cam).classes, f.label, jnp.int32(0)
         i = jax.random.randint(key, (), 0, b_rgb.shape[1])
-        return b_rgb[region, i], b_seg[region, i].astype(jnp.int32), b_lab[region, i]
+        return b_rgb[region, i], b_seg[region, i].astype(jnp.int32), b_lab[region, i], i
+
+    def act(learner, meta, region, clock, a, active, k_frame, k_learn) -> Act:
+        learn = a == LEARN
+        rgb, seg, lab, idx = frame(region, k_frame)
+        feats = rgb_features(rgb, space=lc.space)
+        err_seg, _ = frame_errors(lc, learner, rgb, seg, lab, cfg.threshold, feats=feats)
+        new_learner = learner_learn(lc, learner, feats, seg, k_learn)
+        do_learn = active & learn
+        learner = jax.tree.map(lambda n, o: jnp.where(do_learn, n, o), new_learner, learner)
+        meta = meta_record(meta, region, err_seg, valid=do_learn)
+        new_region = jnp.where(active, nxt[region, a], region)
+        new_clock = clock + jnp.where(active, dur[region, a], 0.0)
+        return Act(learner=learner, meta=meta, region=new_region.astype(jnp.int32),
+                   clock=new_clock.astype(jnp.float32), learned=do_learn, err_seg=err_seg, rgb=rgb, frame=idx)
+
+    return act
+
+
+def make_simulation(cfg: RliacConfig, world, regions, bank, ev):
+    """A jitted `sim(key) -> (errors (K + 1, S, runs) float32, counts (S, runs, bins, areas) int32,
+    learns (S, runs), moves (S, runs), learners)` for the S = 4 strategies; K = duration_s //
+    eval_every; learners: the final `LearnerState`s stacked over S x runs (strategy-major)."""
+    from ..curiosity import learner_init, meta_init
+    from ..planning import rliac as P
+    from ..planning.regions import LEARN
+
+    lc, pc = _learner_cfg(cfg), _planner_cfg(cfg)
+    n_areas = len(regions.area_names)
+    k_eval = int(cfg.duration_s // cfg.eval_every)
+    n_bins = k_eval + 1
+    act = make_act(cfg, world, regions, bank)
+    verr = make_overall_error(cfg, ev)
+
+    def progress(meta):
+        return progress_of(cfg, meta)
 
     def init(strategy, key):
         k1, k2, k3 = jax.random.split(key, 3)
@@ -291,17 +378,10 @@ def make_simulation(cfg: RliacConfig, world, regions, bank, ev):
         lp = progress(rb.meta)
         a = P.select_action(regions, rb.strategy, rb.strat, rb.region, lp, k1, pc)
         learn = a == LEARN
-        rgb, seg, lab = frame(rb.region, k2)
-        feats = rgb_features(rgb, space=lc.space)
-        err_seg, _ = frame_errors(lc, rb.learner, rgb, seg, lab, cfg.threshold, feats=feats)
-        new_learner = learner_learn(lc, rb.learner, feats, seg, k3)
-        do_learn = active & learn
-        learner = jax.tree.map(lambda n, o: jnp.where(do_learn, n, o), new_learner, rb.learner)
-        meta = meta_record(rb.meta, rb.region, err_seg, valid=do_learn)
+        o = act(rb.learner, rb.meta, rb.region, rb.clock, a, active, k2, k3)
+        do_learn, learner, meta, region, clock = o.learned, o.learner, o.meta, o.region, o.clock
         strat = P.strategy_update(regions, rb.strategy, rb.strat, rb.region, a, progress(meta), k4)
         strat = jax.tree.map(lambda n, o: jnp.where(active, n, o), strat, rb.strat)
-        region = jnp.where(active, nxt[rb.region, a], rb.region)
-        clock = rb.clock + jnp.where(active, dur[rb.region, a], 0.0)
         b = jnp.clip(jnp.floor(rb.clock / cfg.eval_every).astype(jnp.int32) + 1, 0, n_bins - 1)
         counts = rb.counts.at[b, jnp.maximum(regions.area[rb.region], 0)].add(do_learn.astype(jnp.int32))
         return _Robot(strategy=rb.strategy, region=region, clock=clock, key=jnp.where(active, key, rb.key),
@@ -310,7 +390,6 @@ def make_simulation(cfg: RliacConfig, world, regions, bank, ev):
                       moves=rb.moves + (active & ~learn).astype(jnp.int32))
 
     vstep = jax.vmap(step, in_axes=(0, None))
-    verr = jax.vmap(lambda ls: overall_error(lc, ls, ev_feats, ev_label, cfg.threshold))
 
     def interval(robots, k):
         t_next = (k + 1).astype(jnp.float32) * cfg.eval_every
@@ -329,9 +408,21 @@ def make_simulation(cfg: RliacConfig, world, regions, bank, ev):
         errs = jnp.concatenate([e0[None], errs]).reshape(k_eval + 1, s, cfg.runs)
         sh = (s, cfg.runs)
         return (errs, robots.counts.reshape(sh + robots.counts.shape[1:]), robots.learns.reshape(sh),
-                robots.moves.reshape(sh))
+                robots.moves.reshape(sh), robots.learner)
 
     return sim
+
+
+def make_overall_error(cfg: RliacConfig, ev):
+    """`verr(learners) -> (B,) float32`: the overall error rate (1 - F1 against the ground-truth
+    object masks, mean over the evaluation frames `ev`) of a batch of B `LearnerState`s."""
+    from ..curiosity.metrics import overall_error
+    from ..perception.features import rgb_features
+
+    lc = _learner_cfg(cfg)
+    ev_feats = rgb_features(jnp.asarray(ev["rgb"]), space=lc.space)
+    ev_label = jnp.asarray(ev["label"])
+    return jax.vmap(lambda ls: overall_error(lc, ls, ev_feats, ev_label, cfg.threshold))
 
 
 def area_shares(counts, window_bins: int):
@@ -441,7 +532,7 @@ def run(cfg: RliacConfig, out: str | None = None, verbose: bool = True) -> dict:
     bank, ev = build_frames(cfg, world, regions)
     t1 = time.time()
     sim = make_simulation(cfg, world, regions, bank, ev)
-    errs, counts, learns, moves = jax.block_until_ready(sim(jax.random.PRNGKey(cfg.seed)))
+    errs, counts, learns, moves, learners = jax.block_until_ready(sim(jax.random.PRNGKey(cfg.seed)))
     t2 = time.time()
     errs, counts = np.asarray(errs), np.asarray(counts)
     k = errs.shape[0]
@@ -457,19 +548,37 @@ def run(cfg: RliacConfig, out: str | None = None, verbose: bool = True) -> dict:
                      "area_share": {a: sh[:, j].tolist() for j, a in enumerate(regions.area_names)},
                      "error_runs_final": e[-1].tolist(),
                      "learn_actions_mean": float(np.mean(learns[s])), "move_actions_mean": float(np.mean(moves[s]))}
+    extra = {}
+    if cfg.proposals:
+        from .rliac_proposals import run_proposals
+
+        extra["proposals"] = run_proposals(_learner_cfg(cfg), ev, learners, list(STRATEGIES), world.num_objects,
+                                           k=cfg.proposals_k, iou=cfg.proposals_iou, seg_threshold=cfg.seg_threshold,
+                                           edge_threshold=cfg.edge_threshold, min_gt_px=cfg.proposals_min_gt_px)
+    t3 = time.time()
     meta = {"config": dataclasses.asdict(cfg), "num_regions": regions.num_regions,
             "area_names": list(regions.area_names), "setup_s": t1 - t0, "simulation_s": t2 - t1,
-            "device": str(jax.devices()[0])}
+            "proposals_s": t3 - t2, "device": str(jax.devices()[0])}
     if out is not None:
-        write_json(os.path.join(out, "results.json"), {**res, "meta": meta})
+        write_json(os.path.join(out, "results.json"), {**res, **extra, "meta": meta})
         _figures(out, res, regions.area_names, regions, world)
+        if cfg.proposals:
+            from .rliac_proposals import plot_proposals
+
+            plot_proposals(os.path.join(out, "proposals.png"), extra["proposals"])
     if verbose:
         print(f"rliac: {regions.num_regions} regions, setup {t1 - t0:.1f} s, simulation (incl. compile) "
               f"{t2 - t1:.1f} s on {meta['device']}")
         for name, r in res.items():
             print(f"  {name:10s} error {r['error_mean'][0]:.3f} -> {r['error_mean'][-1]:.3f} "
                   f"(learn {r['learn_actions_mean']:.0f}, moves {r['move_actions_mean']:.0f})")
-    return {**res, "meta": meta}
+        if cfg.proposals:
+            p = extra["proposals"]
+            print(f"  proposals ({t3 - t2:.1f} s): {p['frames']} frames, {p['gt_boxes']} gt boxes; detection rate "
+                  "at 10 / 100 proposals:")
+            for m, y in p["curves"].items():
+                print(f"    {m:34s} {y[min(9, len(y) - 1)]:.3f} / {y[-1]:.3f}")
+    return {**res, **extra, "meta": meta}
 
 
 def main(config_path: str | None, out: str | None, sets: list[str]) -> int:
