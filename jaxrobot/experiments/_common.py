@@ -135,14 +135,15 @@ def experiment_main(name: str, cls, run_experiment, figures, config_path: str | 
     return 0
 
 
-def search_env(name: str, cfg, log=print):
-    """(ObjectSearch env, its config, steps, budget s) for the behaviour experiments: `cfg.env_set`
-    ("key=value" strings, YAML values) applied to ObjectSearchConfig, a bank of `cfg.runs` apartments
-    from `cfg.bank_seed`, and the step count of `cfg.time_budget` simulated seconds."""
+def search_env(name: str, cfg, log=print, base: dict | None = None):
+    """(ObjectSearch env, its config, steps, budget s) for the behaviour experiments: `base` (a dict of
+    ObjectSearchConfig overrides, e.g. a trained PPO run's env section; applied first) and then
+    `cfg.env_set` ("key=value" strings, YAML values) applied to ObjectSearchConfig, a bank of
+    `cfg.runs` apartments from `cfg.bank_seed`, and the step count of `cfg.time_budget` simulated seconds."""
     from ..envs.base import apply_overrides
     from ..envs.object_search import ObjectSearch, ObjectSearchConfig
 
-    over = {}
+    over = dict(base or {})
     for item in cfg.env_set:
         k, v = item.split("=", 1)  # the configs' validate() checked the form
         over[k.strip()] = yaml.safe_load(v)

@@ -14,15 +14,38 @@ viewpoints_per_run, viewpoints_per_s, correct_per_viewpoint, classifications_per
 (each {"mean", "ci95"}), correct_per_viewpoint_pooled and the per-run lists. Figures:
 DIR/metrics.png (the four metrics with 95 % intervals and the paper's values), DIR/example_run.png
 (both behaviours' paths in run 0's apartment).
+
+Learned vs hand-designed (issue 8, item 4): `policies` lists the behaviours to run, any of
+  informed       the informed search (`agents.baselines.informed`, plan every `plan_every_s`);
+  uninformed     the reactive baseline (`agents.baselines.reactive`, turn-and-classify every
+                 `reactive_period` s);
+  frontier       Yamauchi frontier exploration with a classification every `frontier_view_period` s
+                 (`agents.baselines.frontier`, plan every `frontier_plan_every` steps);
+  ppo            the latest checkpoint of the `jaxrobot train` run `ppo_run` (ObjectSearch; see
+                 `experiments._ppo`), acting with the Gaussian mean (deterministic);
+  ppo_sampled    the same checkpoint, actions sampled from the Gaussian (as in training);
+  ppo_untrained  the same networks at that run's initialisation (iteration 0), deterministic.
+A non-empty `ppo_run` adds "ppo" to `policies` if it is not there, and makes the env the run's
+(its env section: sensors, recogniser, reward, episode_length; the bank stays the experiment's
+`runs` apartments from `bank_seed`, unseen in training when the run used another bank_seed), so every
+behaviour runs on the same worlds, starts, keys and budget. Each policy gets the same entry as
+`informed` / `uninformed`; the PPO entries add run, iteration, env_steps, deterministic and
+episode_s (the training episode in simulated seconds, which the observation's time fraction is
+relative to). results.json also has `policies` (the names run, in order).
 """
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 
 import numpy as np
 
 from ._common import ConfigError, experiment_main, search_env, mean_ci, out_dir, parse_config, write_json
+
+POLICIES = ("informed", "uninformed", "frontier", "ppo", "ppo_sampled", "ppo_untrained")
+COLOURS = {"informed": "tab:green", "uninformed": "tab:gray", "frontier": "tab:blue", "ppo": "tab:purple",
+           "ppo_sampled": "tab:olive", "ppo_untrained": "tab:pink"}
 
 PAPER = {"informed": {"correct_per_run": 1.40, "false_positives_per_run": 1.36, "correct_per_viewpoint": 0.22,
                       "viewpoints_per_s_reported": 0.80, "runs": 15},
@@ -44,6 +67,16 @@ class InformedSearchConfig:
     plan_every_s: float = 2.0  # informed: seconds between map analyses
     reactive_period: float = 4.0  # uninformed: seconds of wandering between turn-and-classify
     figures: bool = True
+    policies: tuple[str, ...] = ("informed", "uninformed")  # any of POLICIES (see the module docstring)
+    ppo_run: str = ""  # run directory of `jaxrobot train` on ObjectSearch ("" = none); adds "ppo"
+    frontier_view_period: float = 4.0  # frontier: seconds between classifications
+    frontier_plan_every: int = 4  # frontier: steps between plans
+
+    def names(self) -> tuple[str, ...]:
+        """The policies run, in order: `policies`, plus "ppo" when `ppo_run` is set and it is missing."""
+        if self.ppo_run and "ppo" not in self.policies:
+            return tuple(self.policies) + ("ppo",)
+        return tuple(self.policies)
 
     def validate(self):
         if self.runs < 1 or self.batch < 1:
@@ -55,6 +88,20 @@ class InformedSearchConfig:
         for item in self.env_set:
             if "=" not in item:
                 raise ConfigError(f"InformedSearchConfig.env_set entries must be key=value, got {item!r}")
+        if not self.policies:
+            raise ConfigError("InformedSearchConfig.policies must name at least one policy")
+        bad = [p for p in self.policies if p not in POLICIES]
+        if bad:
+            raise ConfigError(f"InformedSearchConfig.policies: unknown {bad}; known: {list(POLICIES)}")
+        if len(set(self.policies)) != len(self.policies):
+            raise ConfigError(f"InformedSearchConfig.policies lists a policy twice: {list(self.policies)}")
+        if any(p.startswith("ppo") for p in self.policies) and not self.ppo_run:
+            raise ConfigError("InformedSearchConfig.policies: 'ppo', 'ppo_sampled', 'ppo_untrained' need ppo_run=DIR "
+                              "(a `jaxrobot train` run on ObjectSearch)")
+        if self.ppo_run and not os.path.isdir(self.ppo_run):
+            raise ConfigError(f"InformedSearchConfig.ppo_run: no such directory: {self.ppo_run}")
+        if not self.frontier_view_period > 0 or self.frontier_plan_every < 1:
+            raise ConfigError("InformedSearchConfig: frontier_view_period must be > 0 s and frontier_plan_every >= 1")
 
 
 def _record(state, memory, action):
@@ -77,21 +124,58 @@ def _summary(final: dict, budget: float) -> dict:
     return out
 
 
+def make_behaviours(cfg: InformedSearchConfig, log=print) -> tuple:
+    """(env, steps, budget s, {name: Behaviour}, {name: extra result fields}, {name: PPOPolicy}) for
+    `cfg.names()`: the experiment's ObjectSearch bank (with a PPO run's env section when `cfg.ppo_run`
+    is set) and the restored PPO policies (empty without ppo_run)."""
+    from ..agents.baselines import frontier as F
+    from ..agents.baselines.informed import InformedConfig, make_informed
+    from ..agents.baselines.reactive import ReactiveConfig, make_reactive
+    from ._ppo import check_obs, load_ppo, ppo_behaviour
+
+    names = cfg.names()
+    pols = {}
+    if cfg.ppo_run:
+        for name in [n for n in names if n.startswith("ppo")]:
+            pols[name] = load_ppo(cfg.ppo_run, untrained=(name == "ppo_untrained"))
+    base = next(iter(pols.values())).env_overrides if pols else None
+    env, ecfg, steps, budget = search_env("informed-search", cfg, log, base=base)
+    extras = {}
+    behaviours = {}
+    for name in names:
+        if name == "informed":
+            behaviours[name] = make_informed(env, InformedConfig(plan_every_s=cfg.plan_every_s))
+        elif name == "uninformed":
+            behaviours[name] = make_reactive(env, ReactiveConfig(period=cfg.reactive_period))
+        elif name == "frontier":
+            nav = F.FrontierConfig(view_period=cfg.frontier_view_period)
+            behaviours[name] = F.behaviour(nav, cfg.frontier_plan_every)
+        else:
+            pol = pols[name]
+            check_obs(pol, env)
+            det = name != "ppo_sampled"
+            behaviours[name] = ppo_behaviour(pol, det, name=name)
+            episode_s = float(ecfg.episode_length * ecfg.dt)
+            extras[name] = {"run": pol.run_dir, "iteration": pol.iteration, "env_steps": pol.env_steps,
+                            "deterministic": det, "episode_s": episode_s}
+            if abs(episode_s - budget) > 1e-6:
+                log(f"  note: {name} was trained on {episode_s:.0f} s episodes; the budget here is {budget:.0f} s")
+    return env, steps, budget, behaviours, extras, pols
+
+
 def run_experiment(cfg: InformedSearchConfig, log=print) -> tuple[dict, dict]:
-    """Run both behaviours; returns (results dict, {"env", "paths"}) (paths: name -> (steps, runs, 3))."""
+    """Run every policy of `cfg.names()` on the same apartments, starts, keys and budget; returns
+    (results dict, {"env", "paths", "ppo"}) (paths: name -> (steps, runs, 3) poses x, y metres, theta
+    rad after each step; ppo: name -> the restored `_ppo.PPOPolicy`)."""
     import jax
     import jax.numpy as jnp
 
     from ..agents.baselines._runner import rollout
-    from ..agents.baselines.informed import InformedConfig, make_informed
-    from ..agents.baselines.reactive import ReactiveConfig, make_reactive
 
-    env, ecfg, steps, budget = search_env("informed-search", cfg, log)
-    behaviours = {"informed": make_informed(env, InformedConfig(plan_every_s=cfg.plan_every_s)),
-                  "uninformed": make_reactive(env, ReactiveConfig(period=cfg.reactive_period))}
+    env, steps, budget, behaviours, extras, pols = make_behaviours(cfg, log)
     keys_all = jax.random.split(jax.random.PRNGKey(cfg.seed), cfg.runs)
     results = {"runs": cfg.runs, "time_budget_s": budget, "steps": steps, "paper": PAPER,
-               "config": dataclasses.asdict(cfg)}
+               "config": dataclasses.asdict(cfg), "policies": list(behaviours)}
     paths = {}
     for name, beh in behaviours.items():
         t1 = time.time()
@@ -106,13 +190,13 @@ def run_experiment(cfg: InformedSearchConfig, log=print) -> tuple[dict, dict]:
             pos.append(np.asarray(rec["pose"])[:, :n])
         final = {k: np.concatenate([f[k] for f in finals]) for k in finals[0]}
         paths[name] = np.concatenate(pos, axis=1)
-        results[name] = _summary(final, budget)
+        results[name] = {**_summary(final, budget), **extras.get(name, {})}
         results[name]["wall_s"] = time.time() - t1
         r = results[name]
         log(f"  {name}: correct {r['correct_per_run']['mean']:.2f}, FP {r['false_positives_per_run']['mean']:.2f}, "
             f"VP {r['viewpoints_per_run']['mean']:.2f} ({r['viewpoints_per_s']['mean']:.3f}/s), "
             f"C/VP {r['correct_per_viewpoint']['mean']:.3f}  [{r['wall_s']:.0f} s]")
-    return results, {"env": env, "paths": paths}
+    return results, {"env": env, "paths": paths, "ppo": pols}
 
 
 def _figures(results: dict, extra: dict, out: str) -> None:
@@ -123,16 +207,16 @@ def _figures(results: dict, extra: dict, out: str) -> None:
 
     keys = [("correct_per_run", "correct / run"), ("false_positives_per_run", "false positives / run"),
             ("correct_per_viewpoint", "correct / viewpoint"), ("viewpoints_per_s", "viewpoints / s (sim)")]
-    fig, axes = plt.subplots(1, 4, figsize=(13, 3.2))
+    names = results.get("policies", ["informed", "uninformed"])
+    fig, axes = plt.subplots(1, 4, figsize=(13 + 1.2 * max(len(names) - 2, 0), 3.2))
     for ax, (k, title) in zip(axes, keys):
-        for x, name in enumerate(("informed", "uninformed")):
+        for x, name in enumerate(names):
             m = results[name][k]
             lo, hi = m["ci95"]
-            ax.bar(x, m["mean"], color=("tab:green", "tab:gray")[x], yerr=[[m["mean"] - lo], [hi - m["mean"]]],
-                   capsize=4)
-            if k in PAPER[name]:
+            ax.bar(x, m["mean"], color=COLOURS[name], yerr=[[m["mean"] - lo], [hi - m["mean"]]], capsize=4)
+            if k in PAPER.get(name, {}):
                 ax.plot([x - 0.35, x + 0.35], [PAPER[name][k]] * 2, "k--", lw=1.5)
-        ax.set_xticks([0, 1], ["informed", "uninformed"])
+        ax.set_xticks(range(len(names)), names, fontsize=8)
         ax.set_title(title, fontsize=10)
     fig.suptitle(f"{results['runs']} apartments, {results['time_budget_s']:.0f} s each (dashed: paper)", fontsize=10)
     fig.tight_layout()
@@ -153,7 +237,8 @@ def _figures(results: dict, extra: dict, out: str) -> None:
     for k in np.flatnonzero(valid):
         ax.scatter(*xy[k], s=90 if cls[k] >= 0 else 40, color=col[k], edgecolor="k",
                    marker="*" if cls[k] >= 0 else ("^" if like[k] >= 0 else "o"), zorder=3)
-    for name, c in (("informed", "tab:green"), ("uninformed", "tab:red")):
+    for name in names:
+        c = "tab:red" if name == "uninformed" else COLOURS[name]
         p = extra["paths"][name][:, 0]
         ax.plot(p[:, 0], p[:, 1], color=c, lw=1.2, label=name)
     ax.legend(fontsize=8)
