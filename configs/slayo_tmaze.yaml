@@ -13,7 +13,7 @@ ppo:
   gae_lambda: 0.95
   ent_coef: 0.0
   hidden_sizes: [64, 64]
-  num_iterations: 200
+  num_iterations: 120
 run:
   seed: 0
   chunk_iterations: 10

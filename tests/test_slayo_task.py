@@ -180,3 +180,28 @@ def test_image_observations_are_cnn_ready():
     np.testing.assert_allclose(img2[..., 3], np.asarray(jr.perception.saliency(frame.rgb, width=64)), atol=1e-5)
     with pytest.raises(ValueError, match="obs_images"):
         jr.make("TMazeSearch", obs_images=("thermal",))
+
+
+def test_linear_action_modes_map_commands_to_speeds():
+    """forward: speed (a+1)/2 * max_speed (a = -1 stops, 0 is half speed); signed: a * max_speed;
+    a non-finite component commands no motion."""
+    fwd = jr.make("TMazeSearch")
+    sgn = jr.make("TMazeSearch", linear_action="signed")
+    assert fwd.config.linear_action == "forward"
+    for a, want_f, want_s in (([-1.0, 0.3], [0.0, 0.3], [-1.0, 0.3]), ([0.0, -1.0], [0.5, -1.0], [0.0, -1.0]),
+                              ([1.0, 0.0], [1.0, 0.0], [1.0, 0.0]), ([np.nan, np.inf], [0.0, 0.0], [0.0, 0.0]),
+                              ([7.0, -3.0], [1.0, -1.0], [1.0, -1.0])):
+        np.testing.assert_allclose(np.asarray(fwd.drive_command(jnp.asarray(a))), want_f, atol=1e-7)
+        np.testing.assert_allclose(np.asarray(sgn.drive_command(jnp.asarray(a))), want_s, atol=1e-7)
+    s = fwd.reset(jax.random.PRNGKey(0))
+    p0 = np.asarray(s.pipeline_state.robot.pose)
+    stay = np.asarray(fwd.step(s, jnp.array([-1.0, 0.0])).pipeline_state.robot.pose)
+    half = np.asarray(fwd.step(s, jnp.array([0.0, 0.0])).pipeline_state.robot.pose)
+    back = np.asarray(sgn.step(s, jnp.array([-1.0, 0.0])).pipeline_state.robot.pose)
+    step = fwd.config.max_speed * fwd.config.dt
+    assert np.linalg.norm(stay[:2] - p0[:2]) < 1e-6
+    assert np.linalg.norm(half[:2] - p0[:2]) == pytest.approx(0.5 * step, rel=1e-4)
+    heading = np.array([np.cos(p0[2]), np.sin(p0[2])])
+    assert float(np.dot(back[:2] - p0[:2], heading)) == pytest.approx(-step, rel=1e-4)
+    with pytest.raises(ValueError, match="linear_action"):
+        jr.make("TMazeSearch", linear_action="backward")

@@ -12,7 +12,13 @@ Observation (22,) float32, in this order (the paper's state):
 With `obs_images` set (any of "depth", "rgb", "label" (target mask), "saliency"; e.g. ("depth",)),
 the observation is a dict {"vector": (22,), "image":
 (height, width, C)} with the camera's channels stacked (CNN-ready, float32 in [0, 1]).
-Action (2,): (linear, angular) in [-1, 1], scaled to the robot's max speed and turn rate.
+Action (2,): (linear, angular) in [-1, 1]. angular * max_turn is the turn rate (rad/s). With
+`linear_action="forward"` (the default) the linear command maps affinely onto forward speeds,
+(linear + 1) / 2 * max_speed in [0, max_speed] m/s: a differential-drive search robot whose camera and
+lidar look ahead, as in the paper. With "signed" it is linear * max_speed in [-max_speed, max_speed].
+The default matters for learning: a fresh Gaussian policy under "signed" random-walks in place (on
+512 random 30 s episodes it never once saw the target), under "forward" it drifts ahead and sees
+the target in about a quarter of them (docs/slayo.md).
 
 Reward (`jaxrobot.rewards`, weights in the dynamic `SlayoWeights` pytree `state.pipeline_state.params`):
   exp · R_exp (Eq. 1-2, exploration map of the mapping lidar) + yolo · R_yolo (Eq. 3-4, from the
@@ -44,6 +50,7 @@ from ..worlds.types import World
 from .base import JaxRobotEnv, State, raw_key
 
 POSE_SOURCES = ("slam", "odometry", "true")
+LINEAR_ACTIONS = ("forward", "signed")
 DETECTORS = ("geometric", "render")
 # label: 1 where the target is, else 0; saliency: Curious George's spectral-residual map in [0, 1]
 IMAGE_CHANNELS = {"depth": 1, "rgb": 3, "label": 1, "saliency": 1}
@@ -61,6 +68,7 @@ class TMazeSearchConfig:
     robot_radius: float = 0.15  # metres
     max_speed: float = 0.5  # m/s
     max_turn: float = 1.5  # rad/s
+    linear_action: str = "forward"  # "forward": speed (a+1)/2 * max_speed; "signed": a * max_speed
     dt: float = 0.1  # seconds per step
     substeps: int = 2
     odom_noise_v: float = 0.05  # relative std of the odometry's linear increment
@@ -130,6 +138,8 @@ class TMazeSearchConfig:
                              "(a sub-step could jump through a thin wall); raise substeps")
         if self.pose_source not in POSE_SOURCES:
             raise ValueError(f"TMazeSearch: pose_source must be one of {POSE_SOURCES}, got {self.pose_source!r}")
+        if self.linear_action not in LINEAR_ACTIONS:
+            raise ValueError(f"TMazeSearch: linear_action must be one of {LINEAR_ACTIONS}, got {self.linear_action!r}")
         if self.detector not in DETECTORS:
             raise ValueError(f"TMazeSearch: detector must be one of {DETECTORS}, got {self.detector!r}")
         bad = [c for c in self.obs_images if c not in IMAGE_CHANNELS]
@@ -193,6 +203,16 @@ class TMazeSearch(JaxRobotEnv):
     @property
     def action_size(self) -> int:
         return 2
+
+    def drive_command(self, action) -> jax.Array:
+        """Env action (2,) in [-1, 1] -> the robot's (linear, angular) command in [-1, 1] of
+        `jaxrobot.robot.step_robot` (see `linear_action`). A non-finite component commands no
+        motion on its axis (no speed, no turn)."""
+        raw = jnp.asarray(action, jnp.float32)
+        a = rb.sanitize_action(raw)
+        if self.config.linear_action == "forward":
+            a = a.at[0].set(jnp.where(jnp.isfinite(raw[0]), 0.5 * (a[0] + 1.0), 0.0))
+        return a
 
     def default_params(self) -> rw.SlayoWeights:
         """The config's reward weights as a `SlayoWeights` pytree."""
@@ -342,7 +362,8 @@ class TMazeSearch(JaxRobotEnv):
         ps: TMazeState = state.pipeline_state
         key, k_odom, k_scan, k_det = jax.random.split(ps.key, 4)
         world = self.bank.world(ps.world_id)
-        robot = rb.step_robot(world, ps.robot, action, self.params, key=k_odom if self._odom_noisy else None)
+        robot = rb.step_robot(world, ps.robot, self.drive_command(action), self.params,
+                              key=k_odom if self._odom_noisy else None)
         pose = robot.pose
         t = ps.t + 1
         ranges = self._scan(world, pose, k_scan)
