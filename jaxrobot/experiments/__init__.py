@@ -10,6 +10,7 @@ import importlib
 # experiment name (CLI) -> module under jaxrobot.experiments
 EXPERIMENTS = {
     "rliac": "rliac",
+    "rliac-ppo": "rliac_ppo",
     "informed-search": "informed_search",
     "curious-george": "curious_george",
 }

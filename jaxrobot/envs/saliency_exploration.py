@@ -1,0 +1,294 @@
+"""SaliencyExploration: PPO explores RL-IAC's office world to learn saliency, driven by a curiosity
+reward (RL-IAC, Craye, Filliat, Goudou, IROS 2016; issue 7, item 6).
+
+One episode is one exploration run of the RL-IAC experiment (`jaxrobot experiment rliac`) for one
+robot, with PPO choosing the actions instead of a planner. Everything physical is the experiment's
+own code (`jaxrobot.experiments.rliac`): the office world and its navigation graph of regions
+(`build_world`), the frame bank rendered and depth-segmented once (`build_bank`), and one action
+of one robot (`make_act`: a move costs its displacement time at 0.3 m/s, *learn* costs 1 s, draws
+a frame of the current region, records the region error Err = 1 - F1 against the segmentation
+(Eq. 2) in the meta-learner and updates the online saliency learner). An episode ends when the
+simulated clock reaches `budget_s` seconds.
+
+Action (8,) in [-1, 1]: decoded as the argmax over the action slots available in the current
+region (stay, up, down, left, right, ccw, cw, learn; `jaxrobot.planning.regions`), so PPO's Gaussian
+policy on the vector acts as a stochastic choice among the graph's actions.
+
+Observation (3 R + 1,) float32, R = regions: one-hot of the current region; the learning progress
+of every region (`region_progress`, R-MAX value for regions with < `rmax_samples` samples), clipped
+to [-1, 1]; min(samples, rmax_samples) / rmax_samples per region; clock / budget_s.
+
+Reward (`reward`, static; only a *learn* action earns one, every kind times `reward_scale`):
+
+* ``lp``: RL-IAC Eq. 5, r = LP_j of the region j learnt in, from the progress before the action
+  (the value the planner holds constant; `jaxrobot.curiosity.learning_progress_reward`).
+* ``rnd``: RND prediction-error curiosity (`rnd_reward`) of the learnt view (the frame mean-pooled
+  by `rnd_pool` px, RGB / 255, flattened); the RND predictor takes one Adam step on it
+  (`rnd_update`) after each learn: the RND network is per robot and trained alongside.
+* ``novelty``: count-based novelty on an exploration map of `novelty_cell` m cells over the world
+  (`novelty_reward`): beta * sum over the cells in the learnt view's footprint of 1 / sqrt(1 + n);
+  the footprint of each bank frame is precomputed on the host as the cells whose centres lie within
+  `novelty_range` m and hfov / 2 of the camera's pose (`view_footprints`; occlusion ignored);
+  counts added after.
+
+All three are computed every step (and reported as metrics reward_lp / reward_rnd /
+reward_novelty); `reward` picks the one PPO gets. Metrics: learned (1 for a learn action), err_seg
+(region error of the learnt frame, 0 for moves), clock_s, success (1 at the episode's end: the
+budget was used; PPO's evaluation counts it).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from .base import JaxRobotEnv, State, raw_key
+
+__all__ = ["SaliencyExploration", "SaliencyExplorationConfig", "SaliencyState", "REWARDS", "view_footprints",
+           "pool_view"]
+
+REWARDS = ("lp", "rnd", "novelty")
+
+# fields shared with jaxrobot.experiments.rliac.RliacConfig (same meaning, same defaults where sized alike)
+_RLIAC_FIELDS = ("world_seed", "regions", "cell_size", "num_orientations", "distance", "speed", "turn_speed",
+                 "learn_time", "frames_per_region", "camera_width", "camera_height", "camera_hfov", "camera_z",
+                 "camera_pitch", "camera_max_depth", "tau", "rmax_samples", "rmax_value", "smooth", "history",
+                 "learner", "random_features", "memory", "samples_per_learn", "steps_per_learn", "batch_size", "lr",
+                 "threshold")
+
+
+@dataclasses.dataclass(frozen=True)
+class SaliencyExplorationConfig:
+    """Settings (defaults: CPU-sized; the world / learner fields are those of `RliacConfig`)."""
+
+    reward: str = "lp"  # lp | rnd | novelty
+    reward_scale: float = 1.0
+    budget_s: float = 300.0  # simulated seconds per episode
+    episode_length: int = 400  # step limit (PPO's truncation); > budget_s / shortest action
+    dt: float = 1.0  # nominal (the clock advances by each action's own duration)
+    # world, regions, frames, meta-learner, learner: as RliacConfig
+    world_seed: int = 0
+    regions: str = "rooms"
+    cell_size: float = 2.0
+    num_orientations: int = 2
+    distance: str = "euclidean"
+    speed: float = 0.3
+    turn_speed: float = 0.5
+    learn_time: float = 1.0
+    frames_per_region: int = 4
+    camera_width: int = 32
+    camera_height: int = 24
+    camera_hfov: float = 1.0
+    camera_z: float = 1.0
+    camera_pitch: float = -0.35
+    camera_max_depth: float = 6.0
+    tau: int = 10
+    rmax_samples: int = 3
+    rmax_value: float = 1.0
+    smooth: int = 0
+    history: int = 16
+    learner: str = "logistic"
+    random_features: int = 64
+    memory: int = 1024
+    samples_per_learn: int = 128
+    steps_per_learn: int = 8
+    batch_size: int = 64
+    lr: float = 0.03
+    threshold: float = 0.5
+    # RND
+    rnd_pool: int = 4
+    rnd_features: int = 16
+    rnd_hidden: int = 32
+    rnd_lr: float = 1e-3
+    # count-based novelty
+    novelty_cell: float = 0.5
+    novelty_range: float = 3.0
+    novelty_beta: float = 1.0
+
+    def __post_init__(self):
+        if self.reward not in REWARDS:
+            raise ValueError(f"SaliencyExplorationConfig: reward must be one of {REWARDS}, got {self.reward!r}")
+        for name in ("budget_s", "novelty_cell", "novelty_range", "rnd_lr"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"SaliencyExplorationConfig: {name} must be > 0, got {getattr(self, name)}")
+        for name in ("episode_length", "rnd_pool", "rnd_features", "rnd_hidden", "frames_per_region"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"SaliencyExplorationConfig: {name} must be >= 1, got {getattr(self, name)}")
+        if self.camera_width % self.rnd_pool or self.camera_height % self.rnd_pool:
+            raise ValueError(f"SaliencyExplorationConfig: rnd_pool={self.rnd_pool} must divide the camera size "
+                             f"{self.camera_width} x {self.camera_height}")
+
+    def rliac_config(self, **extra):
+        """The `RliacConfig` of the same world, regions, frames and learner (plus `extra` fields)."""
+        from ..experiments.rliac import RliacConfig
+
+        return dataclasses.replace(RliacConfig(), **{k: getattr(self, k) for k in _RLIAC_FIELDS}, **extra)
+
+
+@struct.dataclass
+class SaliencyState:
+    """pipeline_state of SaliencyExploration (one robot)."""
+
+    region: jax.Array  # () int32
+    clock: jax.Array  # () float32 seconds
+    learner: object  # LearnerState
+    meta: object  # MetaState
+    rnd: object  # RNDState
+    counts: jax.Array  # (Hn, Wn) int32 novelty visit counts
+    key: jax.Array
+    t: jax.Array  # () int32 steps
+
+
+def pool_view(rgb, pool: int) -> jax.Array:
+    """RND input of a view: rgb (H, W, 3) uint8 -> (H / pool * W / pool * 3,) float32, the mean of
+    RGB / 255 over pool x pool blocks, row-major."""
+    rgb = jnp.asarray(rgb, jnp.float32) / 255.0
+    h, w, _ = rgb.shape
+    return rgb.reshape(h // pool, pool, w // pool, pool, 3).mean((1, 3)).reshape(-1)
+
+
+def view_footprints(poses, grid_shape, cell: float, rng: float, hfov: float) -> np.ndarray:
+    """Host: flat novelty-map cells seen from each pose. poses (..., 3) [x, y, theta] (m, rad);
+    grid_shape (Hn, Wn) of `cell` m cells (cell (i, j) centred at ((j + .5) cell, (i + .5) cell)).
+    A cell is seen when its centre is within `rng` m of (x, y) (and not exactly at it) and within
+    hfov / 2 of the heading.
+    Returns (..., M) int32 indices i * Wn + j, padded with Hn * Wn (M = the most cells any pose sees)."""
+    poses = np.asarray(poses, np.float64)
+    hn, wn = grid_shape
+    cy, cx = np.meshgrid((np.arange(hn) + 0.5) * cell, (np.arange(wn) + 0.5) * cell, indexing="ij")
+    cx, cy = cx.reshape(-1), cy.reshape(-1)
+    flat = poses.reshape(-1, 3)
+    seen = []
+    for x, y, th in flat:
+        dx, dy = cx - x, cy - y
+        d = np.hypot(dx, dy)
+        ang = np.abs((np.arctan2(dy, dx) - th + np.pi) % (2 * np.pi) - np.pi)
+        seen.append(np.flatnonzero((d > 0) & (d <= rng) & (ang <= hfov / 2)))
+    m = max(1, max(len(s) for s in seen))
+    out = np.full((len(flat), m), hn * wn, np.int32)
+    for i, s in enumerate(seen):
+        out[i, :len(s)] = s
+    return out.reshape(poses.shape[:-1] + (m,))
+
+
+class SaliencyExploration(JaxRobotEnv):
+    """Brax-style env (see module docstring). Building it renders the frame bank (host, once)."""
+
+    def __init__(self, config: SaliencyExplorationConfig = SaliencyExplorationConfig()):
+        super().__init__(config)
+        from ..curiosity import RNDConfig
+        from ..experiments import rliac as X
+
+        c = config
+        self.rcfg = c.rliac_config()
+        try:
+            self.rcfg.validate()
+        except ValueError as e:  # ConfigError: name the env
+            raise ValueError(f"SaliencyExplorationConfig: {e}") from e
+        self.world, self.regions = X.build_world(self.rcfg)
+        self.bank = X.build_bank(self.rcfg, self.world, self.regions)
+        self.lc = X._learner_cfg(self.rcfg)
+        self.act_fn = X.make_act(self.rcfg, self.world, self.regions, self.bank)
+        ww, wh = self.world.extent
+        self.grid_shape = (int(math.ceil(wh / c.novelty_cell)), int(math.ceil(ww / c.novelty_cell)))
+        self.footprints = jnp.asarray(view_footprints(self.bank["pose"], self.grid_shape, c.novelty_cell,
+                                                      c.novelty_range, c.camera_hfov))  # (R, F, M)
+        self.rnd_cfg = RNDConfig(obs_size=(c.camera_width // c.rnd_pool) * (c.camera_height // c.rnd_pool) * 3,
+                                 features=c.rnd_features, hidden=(c.rnd_hidden, c.rnd_hidden), lr=c.rnd_lr)
+        self._mask = self.regions.action_mask()
+
+    # ------------------------------------------------------------------ sizes
+    @property
+    def num_regions(self) -> int:
+        return int(self.regions.max_regions)
+
+    @property
+    def observation_size(self) -> int:
+        return 3 * self.num_regions + 1
+
+    @property
+    def action_size(self) -> int:
+        from ..planning.regions import NUM_ACTIONS
+
+        return NUM_ACTIONS
+
+    # ------------------------------------------------------------------ pieces
+    def progress(self, meta) -> jax.Array:
+        """(R,) learning progress per region of a MetaState (the experiment's tau / R-MAX)."""
+        from ..experiments.rliac import progress_of
+
+        return progress_of(self.rcfg, meta)
+
+    def decode(self, region, action) -> jax.Array:
+        """() int32 action slot: argmax of action (A,) over the slots available in `region`."""
+        a = jnp.asarray(action, jnp.float32)
+        return jnp.argmax(jnp.where(self._mask[region], a, -jnp.inf)).astype(jnp.int32)
+
+    def _obs(self, ps: SaliencyState) -> jax.Array:
+        c = self.config
+        r = self.num_regions
+        count = jnp.minimum(ps.meta.count, c.rmax_samples).astype(jnp.float32) / max(c.rmax_samples, 1)
+        return jnp.concatenate([jax.nn.one_hot(ps.region, r, dtype=jnp.float32),
+                                jnp.clip(self.progress(ps.meta), -1.0, 1.0), count,
+                                jnp.reshape(ps.clock / c.budget_s, (1,))]).astype(jnp.float32)
+
+    def rewards(self, ps: SaliencyState, out, learned):
+        """The three curiosity rewards of one step, before `reward_scale`: {"lp", "rnd", "novelty"}
+        () float32, each 0 unless `learned`. ps: the state before the action; out: its `Act`."""
+        from ..curiosity import learning_progress_reward, novelty_reward, rnd_reward
+
+        c = self.config
+        lp = learning_progress_reward(self.progress(ps.meta), ps.region, 1.0, learned)
+        view = pool_view(out.rgb, c.rnd_pool)[None]
+        rnd = jnp.where(learned, rnd_reward(self.rnd_cfg, ps.rnd, view)[0], 0.0)
+        cells = self.footprints[ps.region, out.frame]
+        nov = jnp.where(learned, novelty_reward(ps.counts, cells, c.novelty_beta), 0.0)
+        return {"lp": lp, "rnd": rnd.astype(jnp.float32), "novelty": nov.astype(jnp.float32)}
+
+    # ------------------------------------------------------------------ Brax API
+    def reset(self, rng, params=None) -> State:
+        from ..curiosity import learner_init, meta_init, rnd_init
+
+        key = raw_key(rng)
+        key, k1, k2, k3 = jax.random.split(key, 4)
+        region = jax.random.randint(k1, (), 0, self.regions.num_regions, dtype=jnp.int32)
+        ps = SaliencyState(region=region, clock=jnp.zeros((), jnp.float32), learner=learner_init(self.lc, k2),
+                           meta=meta_init(self.num_regions, self.config.history), rnd=rnd_init(self.rnd_cfg, k3),
+                           counts=jnp.zeros(self.grid_shape, jnp.int32), key=key, t=jnp.zeros((), jnp.int32))
+        zero = jnp.zeros((), jnp.float32)
+        metrics = {"learned": zero, "err_seg": zero, "clock_s": zero, "success": zero, "reward_lp": zero,
+                   "reward_rnd": zero, "reward_novelty": zero}
+        return State(pipeline_state=ps, obs=self._obs(ps), reward=zero, done=zero, metrics=metrics,
+                     info={"t": ps.t})
+
+    def step(self, state: State, action) -> State:
+        from ..curiosity import novelty_update, rnd_update
+
+        c = self.config
+        ps: SaliencyState = state.pipeline_state
+        key, k_frame, k_learn = jax.random.split(ps.key, 3)
+        a = self.decode(ps.region, action)
+        active = ps.clock < c.budget_s
+        out = self.act_fn(ps.learner, ps.meta, ps.region, ps.clock, a, active, k_frame, k_learn)
+        learned = out.learned
+        rw = self.rewards(ps, out, learned)
+        view = pool_view(out.rgb, c.rnd_pool)[None]
+        new_rnd, _ = rnd_update(self.rnd_cfg, ps.rnd, view)
+        rnd = jax.tree.map(lambda n, o: jnp.where(learned, n, o), new_rnd, ps.rnd)
+        cells = self.footprints[ps.region, out.frame]
+        counts = jnp.where(learned, novelty_update(ps.counts, cells), ps.counts)
+        t = ps.t + 1
+        nps = SaliencyState(region=out.region, clock=out.clock, learner=out.learner, meta=out.meta, rnd=rnd,
+                            counts=counts, key=key, t=t)
+        done = (out.clock >= c.budget_s).astype(jnp.float32)
+        reward = (c.reward_scale * rw[c.reward]).astype(jnp.float32)
+        lf = learned.astype(jnp.float32)
+        metrics = {"learned": lf, "err_seg": jnp.where(learned, out.err_seg, 0.0).astype(jnp.float32),
+                   "clock_s": out.clock, "success": done, "reward_lp": rw["lp"], "reward_rnd": rw["rnd"],
+                   "reward_novelty": rw["novelty"]}
+        return state.replace(pipeline_state=nps, obs=self._obs(nps), reward=reward, done=done, metrics=metrics,
+                             info={**state.info, "t": t})
