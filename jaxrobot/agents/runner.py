@@ -22,13 +22,14 @@ import math
 import os
 import sys
 import time
+from typing import Any, NamedTuple
 
 import numpy as np
 import yaml
 
 from .config import ConfigError, TrainSpec, load, validate
 
-__all__ = ["train_run", "eval_run", "load_run", "RunError"]
+__all__ = ["train_run", "eval_run", "load_run", "load_trained", "TrainedRun", "RunError"]
 
 
 class RunError(RuntimeError):
@@ -318,6 +319,40 @@ def _evaluate(trainer, state, env, ppo, run, out, train_wall, t_start, prior_wal
     return result
 
 
+class TrainedRun(NamedTuple):
+    """A restored `jaxrobot train` run: spec (TrainSpec of its config.yaml), env, ppo (PPOConfig with
+    the env's episode length), trainer (`agents.ppo.Trainer`), state (the full TrainState),
+    iteration and env_steps (training behind `state`)."""
+
+    spec: TrainSpec
+    env: Any
+    ppo: Any
+    trainer: Any
+    state: Any
+    iteration: int
+    env_steps: int
+
+
+def load_trained(out: str, untrained: bool = False) -> TrainedRun:
+    """Restore the latest checkpoint of the (single, not sweep) run directory `out`; with
+    `untrained`, the run's initial state instead (`trainer.init(PRNGKey(run.seed))`, iteration 0).
+    RunError naming the problem when `out` is not a run, is a sweep, or has no checkpoint."""
+    import jax
+
+    spec = load_run(out)
+    if spec.sweep is not None:
+        raise RunError(f"{out} is a sweep; its evaluation is in {out}/sweep_eval.json")
+    env, ppo, trainer = _build(spec)
+    state = trainer.init(jax.random.PRNGKey(spec.run["seed"]))
+    if untrained:
+        return TrainedRun(spec, env, ppo, trainer, state, 0, 0)
+    got = _restore(_checkpointer(out, spec.run["max_checkpoints"]), state, out)
+    if got is None:
+        raise RunError(f"no checkpoint in {out}/checkpoints")
+    state, meta = got
+    return TrainedRun(spec, env, ppo, trainer, state, int(meta["iteration"]), int(meta["env_steps"]))
+
+
 def eval_run(out: str, episodes: int | None = None, seed: int | None = None, log=print) -> dict:
     """Evaluate the latest checkpoint of run directory `out` on fresh episodes; writes
     DIR/eval_<seed>.json and returns its contents."""
@@ -325,22 +360,15 @@ def eval_run(out: str, episodes: int | None = None, seed: int | None = None, log
 
     from .ppo import evaluate
 
-    spec = load_run(out)
-    if spec.sweep is not None:
-        raise RunError(f"{out} is a sweep; its evaluation is in {out}/sweep_eval.json")
-    env, ppo, trainer = _build(spec)
-    mngr = _checkpointer(out, spec.run["max_checkpoints"])
-    got = _restore(mngr, trainer.init(jax.random.PRNGKey(spec.run["seed"])), out)
-    if got is None:
-        raise RunError(f"no checkpoint in {out}/checkpoints")
-    state, meta = got
+    run = load_trained(out)
+    spec, trainer, state = run.spec, run.trainer, run.state
     episodes = int(episodes or spec.run["eval_episodes"])
     if episodes < 1:
         raise RunError(f"--episodes must be >= 1, got {episodes}")
     seed = spec.run["eval_seed"] + 1 if seed is None else int(seed)
     t0 = time.perf_counter()
     ev = evaluate(trainer, state, jax.random.PRNGKey(seed), num_episodes=episodes)
-    result = {**ev, "iteration": int(meta["iteration"]), "env_steps": int(meta["env_steps"]),
+    result = {**ev, "iteration": run.iteration, "env_steps": run.env_steps,
               "eval_wall_s": time.perf_counter() - t0, "seed": seed}
     path = os.path.join(out, f"eval_{seed}.json")
     with open(path, "w") as f:

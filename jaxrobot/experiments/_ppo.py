@@ -54,21 +54,11 @@ def load_ppo(run_dir: str, untrained: bool = False) -> PPOPolicy:
     if spec.env_name != "ObjectSearch":
         raise ConfigError(f"ppo_run {run_dir} was trained on env {spec.env_name!r}; the search experiments "
                           "need an ObjectSearch run (e.g. configs/object_search.yaml)")
-    env, ppo, trainer = runner._build(spec)
-    key = jax.random.PRNGKey(spec.run["seed"])
-    if untrained:
-        state, iteration, env_steps = trainer.init(key), 0, 0
-    else:
-        mngr = runner._checkpointer(run_dir, spec.run["max_checkpoints"])
-        template = jax.eval_shape(lambda k: trainer._init(k, None), key)
-        try:
-            got = runner._restore(mngr, template, run_dir)
-        except runner.RunError as e:
-            raise ConfigError(f"ppo_run: {e}")
-        if got is None:
-            raise ConfigError(f"ppo_run {run_dir}: no checkpoint in {os.path.join(run_dir, 'checkpoints')}")
-        state, meta = got
-        iteration, env_steps = int(meta["iteration"]), int(meta["env_steps"])
+    try:
+        run = runner.load_trained(run_dir, untrained=untrained)
+    except runner.RunError as e:
+        raise ConfigError(f"ppo_run {run_dir}: {e}")
+    env, trainer, state, iteration, env_steps = run.env, run.trainer, run.state, run.iteration, run.env_steps
     over = {k: v for k, v in _coerce(dict(spec.env_overrides)).items() if k not in _BANK_KEYS}
     return PPOPolicy(trainer=trainer, policy_params=jax.device_get(state.policy_params), env_overrides=over,
                      iteration=iteration, env_steps=env_steps, run_dir=run_dir,

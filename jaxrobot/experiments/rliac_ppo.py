@@ -58,16 +58,13 @@ class RliacPPOConfig:
 
 def load_policy(run_dir: str):
     """Host: (env, trainer, TrainState) of the latest checkpoint of a PPO run directory."""
-    from ..agents.runner import RunError, _build, _checkpointer, _restore, load_run
+    from ..agents.runner import load_run, load_trained
 
     spec = load_run(run_dir)
     if spec.env_name != "SaliencyExploration":
         raise ConfigError(f"rliac-ppo: {run_dir} trained env {spec.env_name!r}, not SaliencyExploration")
-    env, _, trainer = _build(spec)
-    got = _restore(_checkpointer(run_dir, spec.run["max_checkpoints"]), trainer.init(jax.random.PRNGKey(0)), run_dir)
-    if got is None:
-        raise RunError(f"no checkpoint in {run_dir}/checkpoints")
-    return env, trainer, got[0]
+    run = load_trained(run_dir)
+    return run.env, run.trainer, run.state
 
 
 def make_policy_simulation(env, trainer, policy_params, verr, runs: int, eval_every: float, deterministic: bool,
