@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import assume, example, given, settings, strategies as st
 from scipy import ndimage
 
 from jaxrobot.perception.saliency import (bright_regions, closing, dilate, erode, mean_intensity,
@@ -226,6 +226,8 @@ _surf = jax.jit(lambda d, p, pitch, z: horizontal_surfaces(d, None, p, hfov=CAM.
 @settings(max_examples=8, deadline=None)
 @given(pitch=st.floats(-0.6, -0.15), z=st.floats(0.8, 1.6), h_top=st.floats(0.3, 0.7),
        th=st.floats(-3.0, 3.0), dist=st.floats(1.2, 2.0))
+@example(pitch=-0.4, z=1.2, h_top=0.5, th=0.3, dist=1.6)  # a plainly visible table top: always run
+@example(pitch=-0.5, z=0.8046875, h_top=0.625, th=0.0, dist=2.0)  # no top pixel in view: skipped by assume
 def test_horizontal_surfaces_on_table_scene(pitch, z, h_top, th, dist):
     cam = SimpleNamespace(hfov=CAM.hfov, z=z, pitch=pitch, yaw=0.0)
     pose = np.array([0.5, -1.0, th])
@@ -235,7 +237,9 @@ def test_horizontal_surfaces_on_table_scene(pitch, z, h_top, th, dist):
     s = _surf(jnp.asarray(depth), jnp.asarray(pose, jnp.float32), pitch, z)
     mask = np.asarray(s.mask)
     interior = ndimage.binary_erosion(on_top, np.ones((3, 3)), border_value=0)
-    assert interior.sum() > 20
+    # the scene must show the table top (a steep pitch from a low camera can look under a far
+    # table's top: hypothesis found pitch -0.5, z 0.80, top 0.625 m at 2 m, with no top pixel)
+    assume(interior.sum() > 20)
     np.testing.assert_array_equal(mask[interior], True)  # every interior table-top pixel
     assert not mask[~on_top].any()  # floor (height 0) and nothing else
     np.testing.assert_allclose(np.asarray(s.height)[on_top], h_top, atol=1e-4)
