@@ -236,16 +236,15 @@ class SaliencyExploration(JaxRobotEnv):
                                 jnp.clip(self.progress(ps.meta), -1.0, 1.0), count,
                                 jnp.reshape(ps.clock / c.budget_s, (1,))]).astype(jnp.float32)
 
-    def rewards(self, ps: SaliencyState, out, learned):
+    def rewards(self, ps: SaliencyState, view, cells, learned):
         """The three curiosity rewards of one step, before `reward_scale`: {"lp", "rnd", "novelty"}
-        () float32, each 0 unless `learned`. ps: the state before the action; out: its `Act`."""
+        () float32, each 0 unless `learned`. ps: the state before the action; view (1, D): the
+        learnt frame pooled (`pool_view`); cells (M,): its novelty-map footprint."""
         from ..curiosity import learning_progress_reward, novelty_reward, rnd_reward
 
         c = self.config
         lp = learning_progress_reward(self.progress(ps.meta), ps.region, 1.0, learned)
-        view = pool_view(out.rgb, c.rnd_pool)[None]
         rnd = jnp.where(learned, rnd_reward(self.rnd_cfg, ps.rnd, view)[0], 0.0)
-        cells = self.footprints[ps.region, out.frame]
         nov = jnp.where(learned, novelty_reward(ps.counts, cells, c.novelty_beta), 0.0)
         return {"lp": lp, "rnd": rnd.astype(jnp.float32), "novelty": nov.astype(jnp.float32)}
 
@@ -275,11 +274,11 @@ class SaliencyExploration(JaxRobotEnv):
         active = ps.clock < c.budget_s
         out = self.act_fn(ps.learner, ps.meta, ps.region, ps.clock, a, active, k_frame, k_learn)
         learned = out.learned
-        rw = self.rewards(ps, out, learned)
         view = pool_view(out.rgb, c.rnd_pool)[None]
+        cells = self.footprints[ps.region, out.frame]
+        rw = self.rewards(ps, view, cells, learned)
         new_rnd, _ = rnd_update(self.rnd_cfg, ps.rnd, view)
         rnd = jax.tree.map(lambda n, o: jnp.where(learned, n, o), new_rnd, ps.rnd)
-        cells = self.footprints[ps.region, out.frame]
         counts = jnp.where(learned, novelty_update(ps.counts, cells), ps.counts)
         t = ps.t + 1
         nps = SaliencyState(region=out.region, clock=out.clock, learner=out.learner, meta=out.meta, rnd=rnd,
