@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
+from _hyp import examples
 
 import jaxrobot as jr
 import reference as ref
@@ -25,7 +26,7 @@ CW, CH = 32, 24  # small images keep the reference cheap
 BAD_FRAC = 0.004  # pixels allowed to disagree (rays grazing an edge within float32 rounding)
 
 render_j = jax.jit(render, static_argnames=("cam",))
-PROP = settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+PROP = settings(max_examples=examples(12), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 def cam_(**kw):

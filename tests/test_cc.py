@@ -6,6 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
+from _hyp import examples
 from scipy import ndimage
 
 from jaxrobot.perception._cc import component_boxes, component_reduce, label_components
@@ -49,7 +50,7 @@ def _random_mask(seed, density):
     return ndimage.binary_opening(m) if seed % 2 else m
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=examples(25), deadline=None)
 @given(seed=st.integers(0, 10_000), density=st.floats(0.2, 0.8), conn=st.sampled_from([4, 8]))
 def test_labels_match_scipy_exactly(seed, density, conn):
     mask = _random_mask(seed, density)

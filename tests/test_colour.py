@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
+from _hyp import examples
 from scipy.stats import norm
 
 from jaxrobot.perception.colour import (back_project, colour_histogram, colour_model, detect_colour)
@@ -37,7 +38,7 @@ _hist = jax.jit(lambda im, m: colour_histogram(im, m, bins=B))
 _bp = jax.jit(back_project)
 
 
-@settings(max_examples=10, deadline=None)
+@settings(max_examples=examples(10), deadline=None)
 @given(seed=st.integers(0, 10_000))
 def test_histogram_and_backprojection_match_opencv(seed):
     img = random_image(seed)

@@ -5,6 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from hypothesis import given, settings, strategies as st
+from _hyp import examples
 
 from jaxrobot.agents.baselines import coverage as C
 from jaxrobot.agents.baselines import frontier as F
@@ -123,7 +124,7 @@ def test_greedy_gazes_iterates_with_updated_counts():
     assert float(gains[1]) <= float(gains[0]) + 1e-6
 
 
-@settings(max_examples=8, deadline=None)
+@settings(max_examples=examples(8), deadline=None)
 @given(x=st.floats(0.5, 2.0), y=st.floats(0.5, 2.0), th=st.floats(-3.0, 3.0), seen=st.integers(0, 5))
 def test_gains_scale_with_uniform_counts(x, y, th, seen):
     """Invariant: with uniform counts c, the gains are the unseen gains divided by (1 + c)."""

@@ -7,10 +7,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
+from _hyp import examples
 
 from jaxrobot.curiosity.progress import learning_progress, meta_init, meta_record, region_progress
 
-PROP = settings(max_examples=25, deadline=None)
+PROP = settings(max_examples=examples(25), deadline=None)
 
 
 def lp_ref(e):

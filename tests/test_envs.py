@@ -8,7 +8,6 @@ import pytest
 import jaxrobot as jr
 from jaxrobot.robot import RobotState
 
-ENV = jr.make("TMazeSearch")
 BRAX_KEYS = {"steps", "truncation", "first_pipeline_state", "first_obs", "episode_metrics", "episode_done"}
 
 
@@ -17,26 +16,26 @@ def _sig(tree):
         (a.shape, a.dtype, getattr(a, "weak_type", False)) for a in jax.tree_util.tree_leaves(tree)]
 
 
-def test_reset_and_step_have_identical_structure_shapes_dtypes_no_weak_types():
-    s0 = ENV.reset(jax.random.PRNGKey(0))
-    s1 = ENV.step(s0, jnp.array([0.5, 0.2]))
+def test_reset_and_step_have_identical_structure_shapes_dtypes_no_weak_types(tmaze_env):
+    s0 = tmaze_env.reset(jax.random.PRNGKey(0))
+    s1 = tmaze_env.step(s0, jnp.array([0.5, 0.2]))
     assert _sig(s0) == _sig(s1)
     assert not any(w for _, _, w in _sig(s0)[1]), "weak-typed leaves in the state"
-    assert s0.obs.shape == (ENV.observation_size,) and ENV.observation_size == 22
-    assert ENV.action_size == 2
+    assert s0.obs.shape == (tmaze_env.observation_size,) and tmaze_env.observation_size == 22
+    assert tmaze_env.action_size == 2
     assert isinstance(s0.metrics, dict) and isinstance(s0.info, dict)
     assert not (set(s0.info) & BRAX_KEYS)
     assert s0.info["t"] == 0 and s1.info["t"] == 1
 
 
-def test_step_compiles_once_whether_fed_by_reset_or_step():
+def test_step_compiles_once_whether_fed_by_reset_or_step(tmaze_env):
     @jax.jit
     @chex.assert_max_traces(n=1)
     def vstep(s, a):
-        return jax.vmap(ENV.step)(s, a)
+        return jax.vmap(tmaze_env.step)(s, a)
 
     keys = jax.random.split(jax.random.PRNGKey(1), 8)
-    s = jax.vmap(ENV.reset)(keys)
+    s = jax.vmap(tmaze_env.reset)(keys)
     a = jnp.zeros((8, 2))
     for _ in range(3):
         s = vstep(s, a)
@@ -44,15 +43,15 @@ def test_step_compiles_once_whether_fed_by_reset_or_step():
 
 
 @pytest.mark.parametrize("b", [1, 3, 4096])
-def test_vmap_batches(b):
+def test_vmap_batches(b, tmaze_env):
     keys = jax.random.split(jax.random.PRNGKey(2), b)
-    s = jax.jit(jax.vmap(ENV.reset))(keys)
+    s = jax.jit(jax.vmap(tmaze_env.reset))(keys)
     a = jax.random.uniform(jax.random.PRNGKey(3), (b, 2), minval=-1, maxval=1)
-    s = jax.jit(jax.vmap(ENV.step))(s, a)
-    assert s.obs.shape == (b, ENV.observation_size)
+    s = jax.jit(jax.vmap(tmaze_env.step))(s, a)
+    assert s.obs.shape == (b, tmaze_env.observation_size)
     assert np.isfinite(np.asarray(s.obs)).all()
     # every env's world is one of the bank's and its pose is clear of obstacles
-    assert set(np.unique(np.asarray(s.pipeline_state.world_id))) <= set(range(ENV.bank.size))
+    assert set(np.unique(np.asarray(s.pipeline_state.world_id))) <= set(range(tmaze_env.bank.size))
 
 
 def _rollout(env, key, steps=40):
@@ -69,13 +68,13 @@ def _rollout(env, key, steps=40):
     return jax.tree_util.tree_map(np.asarray, run(key))
 
 
-def test_same_key_gives_bitwise_identical_trajectories_and_typed_keys_agree():
-    a = _rollout(ENV, jax.random.PRNGKey(7))
-    b = _rollout(ENV, jax.random.PRNGKey(7))
-    c = _rollout(ENV, jax.random.key(7))  # typed key: same stream
+def test_same_key_gives_bitwise_identical_trajectories_and_typed_keys_agree(tmaze_env):
+    a = _rollout(tmaze_env, jax.random.PRNGKey(7))
+    b = _rollout(tmaze_env, jax.random.PRNGKey(7))
+    c = _rollout(tmaze_env, jax.random.key(7))  # typed key: same stream
     for x, y, z in zip(a, b, c):
         assert np.array_equal(x, y) and np.array_equal(x, z)
-    d = _rollout(ENV, jax.random.PRNGKey(8))
+    d = _rollout(tmaze_env, jax.random.PRNGKey(8))
     assert not np.array_equal(a[2], d[2])
 
 
@@ -94,37 +93,37 @@ def _state_near_target(env, gap, heading_offset=0.0, wid=1):
     return s.replace(pipeline_state=ps)
 
 
-def test_reaching_the_target_gives_success_done_and_hit_reward():
-    s = _state_near_target(ENV, gap=0.04)
-    s1 = ENV.step(s, jnp.array([1.0, 0.0]))  # 0.05 m forward: stops at contact
+def test_reaching_the_target_gives_success_done_and_hit_reward(tmaze_env):
+    s = _state_near_target(tmaze_env, gap=0.04)
+    s1 = tmaze_env.step(s, jnp.array([1.0, 0.0]))  # 0.05 m forward: stops at contact
     assert float(s1.metrics["success"]) == 1.0 and float(s1.done) == 1.0
-    assert float(s1.metrics["r_hit"]) == ENV.config.hit_reward
+    assert float(s1.metrics["r_hit"]) == tmaze_env.config.hit_reward
     terms = sum(float(s1.metrics[k]) for k in ("r_exp", "r_yolo", "r_hit", "r_step"))
     assert abs(float(s1.reward) - terms) < 1e-6
     gap = float(s1.metrics["target_distance"])
-    assert 0 <= gap <= ENV.config.contact_tolerance  # touching, never overlapping
+    assert 0 <= gap <= tmaze_env.config.contact_tolerance  # touching, never overlapping
 
 
-def test_no_success_when_driving_away_or_far():
-    s = _state_near_target(ENV, gap=0.3)
-    s1 = ENV.step(s, jnp.array([1.0, 0.0]))  # 0.05 m: still 0.25 m away
+def test_no_success_when_driving_away_or_far(tmaze_env):
+    s = _state_near_target(tmaze_env, gap=0.3)
+    s1 = tmaze_env.step(s, jnp.array([1.0, 0.0]))  # 0.05 m: still 0.25 m away
     assert float(s1.metrics["success"]) == 0.0 and float(s1.done) == 0.0
-    assert float(s1.metrics["r_hit"]) == 0.0 and abs(float(s1.metrics["r_step"]) + ENV.config.step_penalty) < 1e-9
+    assert float(s1.metrics["r_hit"]) == 0.0 and abs(float(s1.metrics["r_step"]) + tmaze_env.config.step_penalty) < 1e-9
     terms = sum(float(s1.metrics[k]) for k in ("r_exp", "r_yolo", "r_hit", "r_step"))
     assert abs(float(s1.reward) - terms) < 1e-7
-    s2 = ENV.step(_state_near_target(ENV, gap=0.04), jnp.array([-1.0, 0.0]))
+    s2 = tmaze_env.step(_state_near_target(tmaze_env, gap=0.04), jnp.array([-1.0, 0.0]))
     assert float(s2.metrics["success"]) == 0.0
 
 
-def test_nonfinite_and_huge_actions_keep_everything_finite():
-    s = ENV.reset(jax.random.PRNGKey(4))
-    step = jax.jit(ENV.step)
+def test_nonfinite_and_huge_actions_keep_everything_finite(tmaze_env):
+    s = tmaze_env.reset(jax.random.PRNGKey(4))
+    step = jax.jit(tmaze_env.step)
     for a in ([np.nan, 0.0], [np.inf, -np.inf], [1e30, -1e30], [np.nan, np.nan], [-np.inf, 1.0]):
         s = step(s, jnp.asarray(a, jnp.float32))
         for leaf in jax.tree_util.tree_leaves((s.obs, s.reward, s.metrics)):
             assert np.isfinite(np.asarray(leaf)).all()
     r: RobotState = s.pipeline_state.robot
-    assert float(jr.robot.clearance(ENV.world(s.pipeline_state), r.pose[:2])) >= ENV.config.robot_radius - 1e-5
+    assert float(jr.robot.clearance(tmaze_env.world(s.pipeline_state), r.pose[:2])) >= tmaze_env.config.robot_radius - 1e-5
 
 
 def test_registry_errors_name_the_problem():
@@ -147,8 +146,8 @@ def test_other_worlds_plug_in():
     assert np.isfinite(np.asarray(s.obs)).all()
 
 
-def test_episode_wrapper_truncates_and_auto_reset_draws_fresh_worlds():
-    env = jr.envs.wrap(ENV, episode_length=5)
+def test_episode_wrapper_truncates_and_auto_reset_draws_fresh_worlds(tmaze_env):
+    env = jr.envs.wrap(tmaze_env, episode_length=5)
     keys = jax.random.split(jax.random.PRNGKey(5), 64)
     s = jax.jit(env.reset)(keys)
     first_pose = np.asarray(s.pipeline_state.robot.pose)
@@ -169,34 +168,34 @@ def test_episode_wrapper_truncates_and_auto_reset_draws_fresh_worlds():
     assert float(s.done.max()) == 0.0 and np.all(np.asarray(s.info["t"]) == 1)
 
 
-def test_auto_reset_on_success_starts_a_new_episode():
-    env = jr.envs.AutoResetWrapper(ENV)
-    s = _state_near_target(ENV, gap=0.04)
+def test_auto_reset_on_success_starts_a_new_episode(tmaze_env):
+    env = jr.envs.AutoResetWrapper(tmaze_env)
+    s = _state_near_target(tmaze_env, gap=0.04)
     s1 = env.step(s, jnp.array([1.0, 0.0]))
     assert float(s1.done) == 1.0 and float(s1.metrics["success"]) == 1.0
     assert int(s1.pipeline_state.t) == 0
-    gap = float(ENV._target_gap(ENV.world(s1.pipeline_state), s1.pipeline_state.robot.pose[:2]))
+    gap = float(tmaze_env._target_gap(tmaze_env.world(s1.pipeline_state), s1.pipeline_state.robot.pose[:2]))
     assert gap > 1.0  # back at the foot of the T
 
 
-def test_brax_training_wrappers_accept_the_env():
+def test_brax_training_wrappers_accept_the_env(tmaze_env):
     from brax.envs.wrappers import training
 
-    env = training.wrap(ENV, episode_length=10)
+    env = training.wrap(tmaze_env, episode_length=10)
     s = jax.jit(env.reset)(jax.random.split(jax.random.PRNGKey(0), 4))
     s = jax.jit(env.step)(s, jnp.zeros((4, 2)))
-    assert s.obs.shape == (4, ENV.observation_size)
+    assert s.obs.shape == (4, tmaze_env.observation_size)
     assert "steps" in s.info and "t" in s.info
 
 
 @pytest.mark.parametrize("slots", [2, 64])
-def test_sparse_auto_reset_equals_dense(slots):
+def test_sparse_auto_reset_equals_dense(slots, tmaze_env):
     """auto_reset_batch with few reset slots gives exactly the states of vmap(AutoResetWrapper):
     with staggered episode lengths (few done per step: the sparse path) and with the whole batch
     truncated together (more done than slots: the whole-batch path)."""
     from jaxrobot.envs import wrappers as W
 
-    ep = W.EpisodeWrapper(ENV, 6)
+    ep = W.EpisodeWrapper(tmaze_env, 6)
     dense = W.VmapWrapper(W.AutoResetWrapper(ep))
     sparse = W.VmapAutoResetWrapper(ep, reset_slots=slots)
     s0 = jax.jit(dense.reset)(jax.random.split(jax.random.PRNGKey(3), 16))

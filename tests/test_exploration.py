@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import pytest
 from hypothesis import assume, given, settings, strategies as st
+from _hyp import examples
 
 import jaxrobot as jr
 from jaxrobot.mapping import coverage as cov, exploration as ex
@@ -108,7 +109,7 @@ def test_coverage_counts_visible_cells(tmaze):
     assert np.all(mine[:, :5] == 0)
 
 
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=examples(15), deadline=None)
 @given(st.floats(0.3, 1.7), st.floats(0.3, 1.7), st.floats(-np.pi, np.pi), st.integers(1, 200))
 def test_exploration_single_update_property(x, y, th, step):
     """One update in an empty grid: each observed cell holds min(step, 255), R_exp = their sum / 255 / size."""

@@ -8,10 +8,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
+from _hyp import examples
 
 from jaxrobot.perception.features import NUM_FEATURES, box_mean, feature_params, rgb_features, rgb_to_lab
 
-PROP = settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+PROP = settings(max_examples=examples(10), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 H, W = 24, 40
 feat_j = jax.jit(rgb_features, static_argnames=("radius", "shift", "space"))
 

@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
+from _hyp import examples
 
 from jaxrobot.agents.baselines import frontier as F
 from jaxrobot.mapping.frontiers import frontiers
@@ -125,7 +126,7 @@ def test_min_size_skips_small_frontiers():
     assert int(g_big[1]) >= 14
 
 
-@settings(max_examples=10, deadline=None)
+@settings(max_examples=examples(10), deadline=None)
 @given(f=st.sampled_from([1, 2, 3]), seed=st.integers(0, 1000))
 def test_planning_grid_matches_numpy(f, seed):
     rng = np.random.default_rng(seed)

@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import pytest
 from hypothesis import given, settings, strategies as st
+from _hyp import examples
 from scipy import ndimage
 
 import jaxrobot as jr
@@ -60,7 +61,7 @@ def test_frontiers_of_a_lidar_map():
     assert int(np.sum(f.valid)) >= 3
 
 
-@settings(max_examples=10, deadline=None)
+@settings(max_examples=examples(10), deadline=None)
 @given(st.integers(0, 10_000))
 def test_random_maps_match_scipy(seed):
     rng = np.random.default_rng(seed)

@@ -4,6 +4,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
+from _hyp import examples
 
 from jaxrobot.curiosity.intrinsic import (RNDConfig, learning_progress_reward, novelty_reward,
                                           novelty_update, rnd_error, rnd_init, rnd_reward, rnd_update)
@@ -84,7 +85,7 @@ def test_novelty_duplicates_and_padding():
     assert new.sum() == counts.astype(int).sum() + 3  # cell 16 saturated
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(st.lists(st.integers(0, 255), min_size=H * W, max_size=H * W),
        st.lists(st.integers(0, H * W), min_size=M, max_size=M),
        st.floats(0.1, 3.0))

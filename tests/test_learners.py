@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
+from _hyp import examples
 
 from jaxrobot.curiosity.learners import (LearnerConfig, learner_init, learner_learn, learner_predict,
                                          saliency_map)
@@ -54,7 +55,7 @@ def test_f1_vs_counts():
     assert float(f1(~z, ~z, ~z)) == 1.0
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=examples(20), deadline=None)
 @given(st.lists(st.tuples(st.booleans(), st.booleans(), st.booleans()), min_size=1, max_size=40))
 def test_f1_property(rows):
     p, t, m = (np.array(c) for c in zip(*rows))

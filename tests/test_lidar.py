@@ -3,7 +3,6 @@ gradient / noise / error behaviour and hypothesis properties."""
 from __future__ import annotations
 
 import math
-import os
 
 import jax
 import jax.numpy as jnp
@@ -11,6 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings, strategies as st
 from hypothesis.extra import numpy as hnp
+from _hyp import examples
 
 import jaxrobot as jr
 import reference as ref
@@ -29,8 +29,7 @@ assert ANG64[32] == 0.0 and ANG64[48] == np.float32(np.pi / 2) and ANG64[16] == 
 
 lidar_j = jax.jit(jr.sensors.lidar, static_argnames=("noise_std", "dropout"))
 
-# JR_HYPOTHESIS_EXAMPLES raises the example count for a longer soak run
-PROP = settings(max_examples=int(os.environ.get("JR_HYPOTHESIS_EXAMPLES", 30)), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+PROP = settings(max_examples=examples(30), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 def make_world(occ, heights=None, colors=None, objects=None, res=RES, max_boxes=MAXB, max_objects=MAXO):

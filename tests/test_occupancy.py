@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import pytest
 from hypothesis import assume, given, settings, strategies as st
+from _hyp import examples
 
 import jaxrobot as jr
 from jaxrobot.mapping import occupancy as occ
@@ -226,7 +227,7 @@ def test_plain_jit_with_traced_max_range(office):
     assert np.hypot(*(np.asarray(ph[:2]) - np.asarray(p[:2]))) < 0.01
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=examples(20), deadline=None)
 @given(st.floats(0.05, 1.95), st.floats(0.05, 1.95), st.floats(-np.pi, np.pi), st.floats(0.0, 3.0))
 def test_single_beam_property(x, y, th, r):
     """A single beam in an empty 2 m x 2 m grid: exactly the reference's crossed cells are free, the

@@ -7,11 +7,12 @@ import cv2
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
+from _hyp import examples
 
 from jaxrobot.viz.panels import (LABEL_PALETTE, SEG_COLORS, TITLE_H, camera_panels, compose, depth_panel,
                                  draw_boxes, label_panel, layout, rgb_panel, saliency_panel, segmentation_panel)
 
-PROP = settings(max_examples=25, deadline=None)
+PROP = settings(max_examples=examples(25), deadline=None)
 
 
 def test_depth_panel():

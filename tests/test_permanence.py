@@ -5,6 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from hypothesis import given, settings, strategies as st
+from _hyp import examples
 
 from jaxrobot.agents.baselines import frontier as F
 from jaxrobot.agents.baselines import permanence as P
@@ -60,7 +61,7 @@ def _ref_spread(a):
     return 2 * np.pi - gaps.max()
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=examples(30), deadline=None)
 @given(st.lists(st.floats(-10, 10), min_size=0, max_size=6))
 def test_angle_spread_matches_reference(vals):
     a = np.zeros(6, np.float32)

@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
+from _hyp import examples
 from scipy import stats
 
 sys.path.insert(0, os.path.dirname(__file__))
@@ -48,7 +49,7 @@ def _gae_jit(r, v, lv, fv, term, done, trunc, gamma, lam):
     return gae(r, v, next_values(v, lv, trunc, fv), term, done, gamma, lam)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=examples(25), deadline=None)
 @given(st.integers(0, 10_000), st.floats(0.5, 1.0), st.floats(0.0, 1.0))
 def test_gae_matches_loop_reference_with_terminations_and_truncations(seed, gamma, lam):
     rng = np.random.default_rng(seed)
@@ -98,7 +99,7 @@ def _ppo_ref(logp, logp_old, adv, v, v_old, tgt, ent, eps, vf, ec, clip_value, n
     return pl + vf * vl - ec * ent.mean(), pl, vl, kl, cf
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=examples(20), deadline=None)
 @given(st.integers(0, 10_000), st.booleans(), st.booleans())
 def test_ppo_loss_matches_loop_reference(seed, clip_value, norm_adv):
     rng = np.random.default_rng(seed)
@@ -139,7 +140,7 @@ def test_log_probs_and_entropy_match_scipy():
         nets.squash(jnp.zeros(2), "beta")
 
 
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=examples(15), deadline=None)
 @given(st.integers(0, 10_000), st.lists(st.sampled_from([1, 5, 40]), min_size=1, max_size=5))
 def test_normalizer_merge_equals_moments_of_all_samples(seed, sizes):
     rng = np.random.default_rng(seed)
@@ -172,9 +173,15 @@ def test_config_validation_names_the_problem():
 # ------------------------------------------------------------------ trainer semantics
 SMALL = PPOConfig(num_envs=8, rollout_length=8, num_minibatches=2, update_epochs=2, hidden_sizes=(16,),
                   num_iterations=4, episode_length=6, lr_schedule="linear", learning_rate=3e-3)
-TR = make_train(SMALL, PointGoal())
-# count traces of the trainer's run loop from the start (chex): one per distinct length
-TR._run_jit = jax.jit(chex.assert_max_traces(TR._run, n=1), static_argnums=1, donate_argnums=0)
+
+
+@pytest.fixture(scope="module")
+def TR():
+    """The small trainer on the tiny env, shared by this module's trainer tests (built on first use)."""
+    tr = make_train(SMALL, PointGoal())
+    # count traces of the trainer's run loop from the start (chex): one per distinct length
+    tr._run_jit = jax.jit(chex.assert_max_traces(tr._run, n=1), static_argnums=1, donate_argnums=0)
+    return tr
 
 
 HP0 = {"learning_rate": jnp.float32(3e-3), "env_params": {"goal_bonus": jnp.float32(1), "progress_scale": jnp.float32(1)}}
@@ -184,7 +191,7 @@ def _leaves(tree):
     return [np.asarray(x) for x in jax.tree_util.tree_leaves(tree)]
 
 
-def test_autoreset_matches_lead_wrapper_and_keeps_final_obs():
+def test_autoreset_matches_lead_wrapper_and_keeps_final_obs(TR):
     from jaxrobot.envs.wrappers import AutoResetWrapper, EpisodeWrapper, VmapWrapper
 
     env = TR.env
@@ -209,7 +216,7 @@ def test_autoreset_matches_lead_wrapper_and_keeps_final_obs():
     assert saw_trunc
 
 
-def test_chunked_runs_equal_one_program_and_run_compiles_once():
+def test_chunked_runs_equal_one_program_and_run_compiles_once(TR):
     key = jax.random.PRNGKey(0)
     s4, m4 = TR.train(key, HP0)  # init + 4 iterations in one program
     s_a, m_a = TR.run(TR.init(key, HP0), 2)
@@ -230,7 +237,7 @@ def test_chunked_runs_equal_one_program_and_run_compiles_once():
     assert st_.key.dtype == jnp.uint32 and int(st_.iteration) == 8
 
 
-def test_vmapped_sweep_equals_individual_runs_including_env_params():
+def test_vmapped_sweep_equals_individual_runs_including_env_params(TR):
     seeds = jnp.array([0, 0, 1, 1])
     lrs = jnp.array([1e-3, 3e-3, 1e-3, 3e-3], jnp.float32)
     bonus = jnp.array([1.0, 2.0, 1.0, 2.0], jnp.float32)

@@ -10,6 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from hypothesis import given, settings, strategies as st
+from _hyp import examples
 
 from jaxrobot.perception.proposals import (box_iou_matrix, candidate_boxes, detection_rate, edge_map,
                                            edge_proposals, edge_scores, gt_boxes, rank_proposals, sc_score,
@@ -70,7 +71,7 @@ def test_sc_score_random_vs_brute_force():
     np.testing.assert_allclose(g2[1], [sc_ref(1 - s, b) for b in boxes], atol=2e-5)
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=examples(20), deadline=None)
 @given(st.integers(0, 15), st.integers(0, 11), st.integers(1, 16), st.integers(1, 12), st.floats(0.1, 3.0))
 def test_sc_score_properties(x0, y0, bw, bh, c):
     s = np.random.default_rng(x0 * 100 + y0).random((12, 16)).astype(np.float32)

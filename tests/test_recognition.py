@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
+from _hyp import examples
 
 from jaxrobot.perception.recognition import (RecognitionConfig, classify, object_stats,
                                              recognition_probability)
@@ -99,7 +100,7 @@ def test_gates():
     assert not bool(rec.present[0]) and not bool(rec.false_positive)
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=examples(30), deadline=None)
 @given(n=st.floats(0, 500), d=st.floats(0.1, 6.0), a=st.floats(0, 1.0), dn=st.floats(0, 100), dd=st.floats(0, 2))
 def test_monotone(n, d, a, dn, dd):
     cfg = RecognitionConfig(hfov=HFOV)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 from hypothesis import HealthCheck, given, settings, strategies as st
+from _hyp import examples
 from scipy.sparse.csgraph import dijkstra
 
 from jaxrobot.planning.regions import (LEARN, NUM_MOVES, grid_regions, office_regions, region_of, room_regions,
@@ -18,7 +19,7 @@ from jaxrobot.planning.regions import (LEARN, NUM_MOVES, grid_regions, office_re
 from jaxrobot.worlds.generators import Office
 from jaxrobot.worlds.grid import from_grid
 
-PROP = settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+PROP = settings(max_examples=examples(20), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 STAY, UP, DOWN, LEFT, RIGHT, CCW, CW = range(7)
 V = 0.3  # m/s
 

@@ -11,13 +11,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
+from _hyp import examples
 
 from jaxrobot.planning import rliac as P
 from jaxrobot.planning.regions import LEARN, NUM_ACTIONS, grid_regions
 from jaxrobot.worlds.grid import from_grid
 
 N = 8  # chain length (one static shape for every test)
-PROP = settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+PROP = settings(max_examples=examples(12), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 LEFT, RIGHT, STAY = 3, 4, 0
 
 

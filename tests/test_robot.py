@@ -2,7 +2,6 @@
 odometry and jit behaviour."""
 from __future__ import annotations
 
-import os
 import math
 
 import chex
@@ -10,6 +9,7 @@ import jax
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings, strategies as st
+from _hyp import examples
 
 import jaxrobot as jr
 import reference as ref
@@ -23,8 +23,7 @@ RB, RO = 6, 2
 T = 40
 P0 = RobotParams()
 
-# JR_HYPOTHESIS_EXAMPLES raises the example count for a longer soak run
-PROP = settings(max_examples=int(os.environ.get("JR_HYPOTHESIS_EXAMPLES", 30)), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+PROP = settings(max_examples=examples(30), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 def make_world(occ, objects=None):

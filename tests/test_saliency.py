@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import assume, example, given, settings, strategies as st
+from _hyp import examples
 from scipy import ndimage
 
 from jaxrobot.perception.saliency import (bright_regions, closing, dilate, erode, mean_intensity,
@@ -85,7 +86,7 @@ def blob_image(seed=0, blobs=((12, 14, (220, 40, 40)), (30, 44, (40, 200, 60)), 
 _sal = jax.jit(saliency, static_argnames=("width",))
 
 
-@settings(max_examples=6, deadline=None)
+@settings(max_examples=examples(6), deadline=None)
 @given(seed=st.integers(0, 1000))
 def test_saliency_matches_numpy_reference(seed):
     rng = np.random.default_rng(seed)
@@ -186,7 +187,7 @@ def test_salient_regions_downsampled_batch_shrink():
 
 
 # ---------------------------------------------------------------- obstacle map, morphology
-@settings(max_examples=10, deadline=None)
+@settings(max_examples=examples(10), deadline=None)
 @given(seed=st.integers(0, 1000), size=st.sampled_from([3, 5]))
 def test_morphology_matches_opencv(seed, size):
     m = np.random.default_rng(seed).random((H, W)) < 0.5
@@ -223,7 +224,7 @@ def test_backprojection_and_obstacle_map():
 _surf = jax.jit(lambda d, p, pitch, z: horizontal_surfaces(d, None, p, hfov=CAM.hfov, z=z, pitch=pitch))
 
 
-@settings(max_examples=8, deadline=None)
+@settings(max_examples=examples(8), deadline=None)
 @given(pitch=st.floats(-0.6, -0.15), z=st.floats(0.8, 1.6), h_top=st.floats(0.3, 0.7),
        th=st.floats(-3.0, 3.0), dist=st.floats(1.2, 2.0))
 @example(pitch=-0.4, z=1.2, h_top=0.5, th=0.3, dist=1.6)  # a plainly visible table top: always run

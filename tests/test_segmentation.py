@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
 from types import SimpleNamespace
 
 import jax
@@ -11,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
+from _hyp import examples
 from scipy import ndimage
 
 from jaxrobot.perception.segmentation import (INVALID, NOT_SALIENT, SALIENT, UNDETERMINED, SegConfig,
@@ -19,7 +19,7 @@ from jaxrobot.perception.segmentation import (INVALID, NOT_SALIENT, SALIENT, UND
 W, H = 128, 96
 CAM = SimpleNamespace(width=W, height=H, hfov=math.radians(90.0), z=1.5, pitch=-0.6)
 seg_j = jax.jit(segment_depth, static_argnums=1)
-PROP = settings(max_examples=int(os.environ.get("JR_HYPOTHESIS_EXAMPLES", 8)), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+PROP = settings(max_examples=examples(8), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 class _Cam(SimpleNamespace):

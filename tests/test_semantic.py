@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
+from _hyp import examples
 
 import reference as ref
 from jaxrobot.mapping.semantic import (SeamCamera, SeamParams, box_far_limit, detection_cones, init_seam,
@@ -21,7 +22,7 @@ H = W = 80  # 8 m x 8 m
 CAM = SeamCamera(hfov=1.0, vfov=0.78, width=160.0, z=0.6, pitch=0.1, near=0.3, far=5.0,
                  object_size=0.2, min_pixels=3.0)
 P = SeamParams()
-PROP = settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+PROP = settings(max_examples=examples(12), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 cones_j = jax.jit(lambda occ, pose, b, v: detection_cones(occ, pose, b, v, CAM, RES, P))
 cones_raw_j = jax.jit(lambda occ, pose, b, v: detection_cones(occ, pose, b, v, CAM, RES, P, occlusion=False))

@@ -8,11 +8,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
+from _hyp import examples
 
 import jaxrobot as jr
 from jaxrobot import rewards as rw
 
-ENV = jr.make("TMazeSearch")
 
 
 def _f_ref(box):
@@ -25,7 +25,7 @@ def _f_ref(box):
     return 1e-3 / (1 + 10 ** (4 * d - 2))
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(st.lists(st.floats(0, 1), min_size=4, max_size=4))
 def test_r_yolo_matches_eq_3_4(v):
     box = np.array([min(v[0], v[2]), min(v[1], v[3]), max(v[0], v[2]), max(v[1], v[3])], np.float32)
@@ -61,15 +61,15 @@ def _rollout(env, n, key=0, params=None, policy=None):
     return out
 
 
-def test_observation_layout_and_incremental_exploration():
-    traj = _rollout(ENV, 30)
+def test_observation_layout_and_incremental_exploration(tmaze_env):
+    traj = _rollout(tmaze_env, 30)
     for s in traj:
         o = np.asarray(s.obs)
         ps = s.pipeline_state
         assert o.shape == (22,)
         np.testing.assert_array_equal(o[:4], np.asarray(ps.box))
         np.testing.assert_allclose(o[4:7], np.asarray(ps.robot.odom_pose), atol=1e-6)  # CPU default
-        np.testing.assert_allclose(o[7:20], np.asarray(ps.ranges) / ENV.config.lidar_max_range, atol=1e-6)
+        np.testing.assert_allclose(o[7:20], np.asarray(ps.ranges) / tmaze_env.config.lidar_max_range, atol=1e-6)
         assert np.all((o[7:20] >= 0) & (o[7:20] <= 1 + 1e-6))
     # R_exp (Eq. 2) summed over the episode equals Map_exp (Eq. 1) of the final map minus the first
     r = sum(float(s.metrics["r_exp"]) for s in traj[1:])
@@ -87,14 +87,14 @@ def test_observation_layout_and_incremental_exploration():
         assert abs(float(s.metrics["r_yolo"]) - _f_ref(np.asarray(s.pipeline_state.box))) < 1e-9
 
 
-def test_dynamic_weights_are_vmappable_and_kept_by_auto_reset():
+def test_dynamic_weights_are_vmappable_and_kept_by_auto_reset(tmaze_env):
     w = jax.tree_util.tree_map(lambda *x: jnp.stack(x), rw.SlayoWeights.make(exp=0.0, yolo=0.0),
                                rw.SlayoWeights.make(exp=5.0, yolo=1.0))
     keys = jax.random.split(jax.random.PRNGKey(1), 2)
-    s = jax.vmap(ENV.reset)(keys, w)
-    s = jax.vmap(ENV.step)(s, jnp.ones((2, 2)) * jnp.array([1.0, 0.0]))
+    s = jax.vmap(tmaze_env.reset)(keys, w)
+    s = jax.vmap(tmaze_env.step)(s, jnp.ones((2, 2)) * jnp.array([1.0, 0.0]))
     assert float(s.metrics["r_exp"][0]) == 0.0 and float(s.metrics["r_exp"][1]) > 0.0
-    env = jr.envs.wrap(ENV, episode_length=2)
+    env = jr.envs.wrap(tmaze_env, episode_length=2)
     s = env.reset(keys, rw.SlayoWeights.make(exp=7.0))
     for _ in range(3):
         s = env.step(s, jnp.zeros((2, 2)))
@@ -127,26 +127,26 @@ def _facing_target_state(env, dist=1.0):
     return s.replace(pipeline_state=s.pipeline_state.replace(robot=robot)), k
 
 
-def test_detector_sees_the_target_and_render_path_agrees():
-    s, k = _facing_target_state(ENV, 1.0)
-    s1 = ENV.step(s, jnp.zeros(2))
+def test_detector_sees_the_target_and_render_path_agrees(tmaze_env):
+    s, k = _facing_target_state(tmaze_env, 1.0)
+    s1 = tmaze_env.step(s, jnp.zeros(2))
     box = np.asarray(s1.obs[:4])
     assert np.all(box[2:] > box[:2]) and 0.3 < (box[0] + box[2]) / 2 < 0.7
     assert float(s1.metrics["r_yolo"]) > 0
     env_r = jr.make("TMazeSearch", detector="render")
     s1r = env_r.step(s, jnp.zeros(2))
-    world = ENV.world(s1.pipeline_state)
-    exact = jr.perception.detect(world, s1.pipeline_state.robot.pose, ENV.camera, 2 + k)
+    world = tmaze_env.world(s1.pipeline_state)
+    exact = jr.perception.detect(world, s1.pipeline_state.robot.pose, tmaze_env.camera, 2 + k)
     np.testing.assert_allclose(np.asarray(s1r.obs[:4]), np.asarray(exact), atol=1e-6)
     assert float(jr.perception.box_iou(s1r.obs[:4], s1.obs[:4])) > 0.7
     # looking away: nothing
     s_away = s.replace(pipeline_state=s.pipeline_state.replace(
         robot=jr.robot.init_robot(np.asarray(s.pipeline_state.robot.pose) + np.array([0, 0, np.pi], np.float32))))
-    assert not np.any(np.asarray(ENV.step(s_away, jnp.zeros(2)).obs[:4]))
+    assert not np.any(np.asarray(tmaze_env.step(s_away, jnp.zeros(2)).obs[:4]))
 
 
-def test_detector_noise_model_miss_rate_and_jitter():
-    s, _ = _facing_target_state(ENV, 1.0)
+def test_detector_noise_model_miss_rate_and_jitter(tmaze_env):
+    s, _ = _facing_target_state(tmaze_env, 1.0)
     env = jr.make("TMazeSearch", det_miss_rate=0.3, det_jitter=0.05)
     keys = jax.random.split(jax.random.PRNGKey(5), 400)
     states = jax.vmap(lambda k: s.replace(pipeline_state=s.pipeline_state.replace(key=k)))(keys)
@@ -154,7 +154,7 @@ def test_detector_noise_model_miss_rate_and_jitter():
     boxes = np.asarray(out.obs[:, :4])
     miss = np.mean(~np.any(boxes != 0, -1))
     assert abs(miss - 0.3) < 0.08
-    clean = np.asarray(ENV.step(s, jnp.zeros(2)).obs[:4])
+    clean = np.asarray(tmaze_env.step(s, jnp.zeros(2)).obs[:4])
     seen = boxes[np.any(boxes != 0, -1)]
     assert seen.std(0).max() > 1e-3 and np.abs(seen.mean(0) - clean).max() < 0.03
     with pytest.raises(ValueError, match="det_miss_rate"):

@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
+from _hyp import examples
 from scipy import ndimage
 
 from jaxrobot.planning.viewpoints import farthest_point_init, kmeans, ring_cells, viewpoints
@@ -16,7 +17,7 @@ from jaxrobot.planning.wavefront import inflate, point_mask, wavefront
 
 RES = 0.1
 H = W = 60  # 6 m x 6 m
-PROP = settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+PROP = settings(max_examples=examples(15), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 N, K = 200, 5
 
 kmeans_j = jax.jit(lambda p, v, c: kmeans(p, v, c, iters=8))

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 from hypothesis import HealthCheck, given, settings, strategies as st
+from _hyp import examples
 from scipy.sparse.csgraph import dijkstra
 
 import jaxrobot as jr
@@ -20,7 +21,7 @@ from jaxrobot.robot import RobotParams, init_robot, step_robot
 
 RES = 0.1
 H, W = 24, 32
-PROP = settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+PROP = settings(max_examples=examples(15), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 wave8 = jax.jit(lambda f, g: wavefront(f, g, RES))
 wave4 = jax.jit(lambda f, g: wavefront(f, g, RES, connectivity=4))

@@ -1,7 +1,6 @@
 """Worlds: from_grid's merged boxes, add_objects validation and ordering, from_png."""
 from __future__ import annotations
 
-import os
 import importlib.util
 from pathlib import Path
 
@@ -9,13 +8,13 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 from hypothesis.extra import numpy as hnp
+from _hyp import examples
 
 import jaxrobot as jr
 import reference as ref
 from jaxrobot.worlds.types import FAR
 
-# JR_HYPOTHESIS_EXAMPLES raises the example count for a longer soak run
-PROP = settings(max_examples=int(os.environ.get("JR_HYPOTHESIS_EXAMPLES", 30)), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+PROP = settings(max_examples=examples(30), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 def rasterise_boxes(world):

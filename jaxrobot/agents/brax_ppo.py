@@ -33,7 +33,8 @@ from typing import Any
 
 import jax
 import numpy as np
-from brax.envs.base import Wrapper
+
+from ..envs.core import Wrapper
 
 __all__ = ["train"]
 

@@ -1,4 +1,4 @@
-"""Brax-compatible base class of jaxrobot environments, and config handling."""
+"""Base class of jaxrobot environments (Brax's `Env` interface), and config handling."""
 from __future__ import annotations
 
 import dataclasses
@@ -6,8 +6,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-from brax.envs.base import Env as BraxEnv
-from brax.envs.base import State
+from .core import Env, State
 
 __all__ = ["JaxRobotEnv", "State", "raw_key", "apply_overrides"]
 
@@ -43,7 +42,7 @@ def apply_overrides(config, overrides: dict[str, Any], where: str):
     return dataclasses.replace(config, **overrides)
 
 
-class JaxRobotEnv(BraxEnv):
+class JaxRobotEnv(Env):
     """A jaxrobot environment: Brax's `Env` interface (`reset(key) -> State`, `step(state, action)`).
 
     All per-episode state lives in `state.pipeline_state`; `state.info` holds only our own keys

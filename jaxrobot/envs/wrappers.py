@@ -1,6 +1,6 @@
 """Our wrappers: episode length, auto-reset to a *fresh* random world and start, and vmap.
 
-They keep Brax's interface (each is a `brax.envs.base.Wrapper`) but write only our own `info`
+They keep Brax's interface (each is a `Wrapper`, Brax's `brax.envs.base.Wrapper` interface) but write only our own `info`
 keys (`truncated`), never Brax's (`steps`, `truncation`, `first_*`, `episode_*`), so Brax's own
 training wrappers can still be stacked on top.
 """
@@ -8,9 +8,8 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-from brax.envs.base import Env, State, Wrapper
-
 from .base import raw_key
+from .core import Env, State, Wrapper
 
 _RESET_SALT = 0x5EED
 

@@ -1,0 +1,66 @@
+"""Test tiers, Hypothesis profiles, per-test time limits and shared, cached set-up.
+
+Tiers: `python -m pytest` runs the fast tier (everything not marked `slow`); `python -m pytest -m slow`
+runs the slow tier: the end-to-end runs, and every Hypothesis property test again at its full example
+count (the `thorough` profile). Markers are registered in pyproject.toml (strict: a typo is an error).
+
+Time limits (pytest-timeout): `FAST_TIMEOUT` seconds per fast-tier test and `SLOW_TIMEOUT` per slow one
+(a `@pytest.mark.timeout(...)` on a test wins); a test that hangs fails with its name.
+
+Shared set-up: session-scoped fixtures build the envs and trainers that several test files use, once,
+on first use (never at import or collection time).
+"""
+from __future__ import annotations
+
+import os
+
+import pytest
+from hypothesis import HealthCheck, settings
+
+FAST_TIMEOUT = 240  # seconds per fast-tier test
+SLOW_TIMEOUT = 1500  # seconds per slow-tier test
+
+_COMMON = dict(deadline=None, database=None, print_blob=True,
+               suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+settings.register_profile("fast", max_examples=10, derandomize=True, **_COMMON)
+settings.register_profile("thorough", max_examples=100, **_COMMON)
+
+
+def _selects_slow(markexpr: str) -> bool:
+    """Whether a `-m` expression selects the slow tier (`slow`, `slow and ...`; not `not slow`)."""
+    e = " ".join(markexpr.split())
+    return "slow" in e and "not slow" not in e
+
+
+def pytest_configure(config):
+    """Pick the Hypothesis profile before any test module is imported (`examples(N)` reads it)."""
+    if _selects_slow(config.getoption("markexpr") or "") and "JR_HYPOTHESIS_PROFILE" not in os.environ:
+        os.environ["JR_HYPOTHESIS_PROFILE"] = "thorough"
+    import _hyp
+
+    settings.load_profile(_hyp.profile())
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Under the thorough profile, property tests belong to the slow tier; every test gets its tier's
+    time limit unless it sets its own. Runs before `-m` deselects."""
+    import _hyp
+
+    thorough = _hyp.profile() == "thorough"
+    for item in items:
+        fn = getattr(item, "obj", None)
+        if thorough and getattr(fn, "is_hypothesis_test", False):
+            item.add_marker(pytest.mark.slow)
+        if item.get_closest_marker("timeout") is None:
+            slow = item.get_closest_marker("slow") is not None
+            item.add_marker(pytest.mark.timeout(SLOW_TIMEOUT if slow else FAST_TIMEOUT))
+
+
+# ------------------------------------------------------------------ shared set-up (built on first use)
+@pytest.fixture(scope="session")
+def tmaze_env():
+    """The default `TMazeSearch` env (unbatched, unwrapped), shared by the env and task tests."""
+    import jaxrobot as jr
+
+    return jr.make("TMazeSearch")
