@@ -64,3 +64,19 @@ def tmaze_env():
     import jaxrobot as jr
 
     return jr.make("TMazeSearch")
+
+
+@pytest.fixture(scope="session")
+def tmaze_step(tmaze_env):
+    """`jax.jit(tmaze_env.step)`, one compiled program shared by every test that steps one state."""
+    import jax
+
+    return jax.jit(tmaze_env.step)
+
+
+@pytest.fixture(scope="session")
+def tmaze_vmapped(tmaze_env):
+    """(`jit(vmap(reset))`, `jit(vmap(step))`) of the default TMazeSearch, compiled once per batch size."""
+    import jax
+
+    return jax.jit(jax.vmap(tmaze_env.reset)), jax.jit(jax.vmap(tmaze_env.step))

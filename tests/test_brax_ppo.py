@@ -10,6 +10,7 @@ import jaxrobot as jr
 from jaxrobot.agents import brax_ppo
 
 
+@pytest.mark.slow
 def test_brax_ppo_trains_on_tmaze_and_restores_jax():
     assert not hasattr(jax, "device_put_replicated")
     env = jr.make("TMazeSearch")

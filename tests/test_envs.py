@@ -42,30 +42,38 @@ def test_step_compiles_once_whether_fed_by_reset_or_step(tmaze_env):
     assert vstep._cache_size() == 1
 
 
-@pytest.mark.parametrize("b", [1, 3, 4096])
-def test_vmap_batches(b, tmaze_env):
+@pytest.mark.parametrize("b", [1, 3, pytest.param(4096, marks=pytest.mark.slow)])
+def test_vmap_batches(b, tmaze_env, tmaze_vmapped):
+    vreset, vstep = tmaze_vmapped
     keys = jax.random.split(jax.random.PRNGKey(2), b)
-    s = jax.jit(jax.vmap(tmaze_env.reset))(keys)
+    s = vreset(keys)
     a = jax.random.uniform(jax.random.PRNGKey(3), (b, 2), minval=-1, maxval=1)
-    s = jax.jit(jax.vmap(tmaze_env.step))(s, a)
+    s = vstep(s, a)
     assert s.obs.shape == (b, tmaze_env.observation_size)
     assert np.isfinite(np.asarray(s.obs)).all()
     # every env's world is one of the bank's and its pose is clear of obstacles
     assert set(np.unique(np.asarray(s.pipeline_state.world_id))) <= set(range(tmaze_env.bank.size))
 
 
+_ROLLOUTS = {}
+
+
+def _rollout_body(env, key, steps):
+    s = env.reset(key)
+
+    def f(s, k):
+        s = env.step(s, jax.random.uniform(k, (2,), minval=-1, maxval=1))
+        return s, (s.obs, s.reward, s.pipeline_state.robot.pose)
+
+    return jax.lax.scan(f, s, jax.random.split(key, steps))[1]
+
+
 def _rollout(env, key, steps=40):
-    @jax.jit
-    def run(key):
-        s = env.reset(key)
-
-        def f(s, k):
-            s = env.step(s, jax.random.uniform(k, (2,), minval=-1, maxval=1))
-            return s, (s.obs, s.reward, s.pipeline_state.robot.pose)
-
-        return jax.lax.scan(f, s, jax.random.split(key, steps))[1]
-
-    return jax.tree_util.tree_map(np.asarray, run(key))
+    """(obs, reward, pose) of `steps` random-action steps from `env.reset(key)`; one jitted program per
+    (env, steps), shared by the calls."""
+    if (env, steps) not in _ROLLOUTS:
+        _ROLLOUTS[(env, steps)] = jax.jit(lambda k: _rollout_body(env, k, steps))
+    return jax.tree_util.tree_map(np.asarray, _ROLLOUTS[(env, steps)](key))
 
 
 def test_same_key_gives_bitwise_identical_trajectories_and_typed_keys_agree(tmaze_env):
@@ -93,9 +101,9 @@ def _state_near_target(env, gap, heading_offset=0.0, wid=1):
     return s.replace(pipeline_state=ps)
 
 
-def test_reaching_the_target_gives_success_done_and_hit_reward(tmaze_env):
+def test_reaching_the_target_gives_success_done_and_hit_reward(tmaze_env, tmaze_step):
     s = _state_near_target(tmaze_env, gap=0.04)
-    s1 = tmaze_env.step(s, jnp.array([1.0, 0.0]))  # 0.05 m forward: stops at contact
+    s1 = tmaze_step(s, jnp.array([1.0, 0.0]))  # 0.05 m forward: stops at contact
     assert float(s1.metrics["success"]) == 1.0 and float(s1.done) == 1.0
     assert float(s1.metrics["r_hit"]) == tmaze_env.config.hit_reward
     terms = sum(float(s1.metrics[k]) for k in ("r_exp", "r_yolo", "r_hit", "r_step"))
@@ -104,20 +112,20 @@ def test_reaching_the_target_gives_success_done_and_hit_reward(tmaze_env):
     assert 0 <= gap <= tmaze_env.config.contact_tolerance  # touching, never overlapping
 
 
-def test_no_success_when_driving_away_or_far(tmaze_env):
+def test_no_success_when_driving_away_or_far(tmaze_env, tmaze_step):
     s = _state_near_target(tmaze_env, gap=0.3)
-    s1 = tmaze_env.step(s, jnp.array([1.0, 0.0]))  # 0.05 m: still 0.25 m away
+    s1 = tmaze_step(s, jnp.array([1.0, 0.0]))  # 0.05 m: still 0.25 m away
     assert float(s1.metrics["success"]) == 0.0 and float(s1.done) == 0.0
     assert float(s1.metrics["r_hit"]) == 0.0 and abs(float(s1.metrics["r_step"]) + tmaze_env.config.step_penalty) < 1e-9
     terms = sum(float(s1.metrics[k]) for k in ("r_exp", "r_yolo", "r_hit", "r_step"))
     assert abs(float(s1.reward) - terms) < 1e-7
-    s2 = tmaze_env.step(_state_near_target(tmaze_env, gap=0.04), jnp.array([-1.0, 0.0]))
+    s2 = tmaze_step(_state_near_target(tmaze_env, gap=0.04), jnp.array([-1.0, 0.0]))
     assert float(s2.metrics["success"]) == 0.0
 
 
-def test_nonfinite_and_huge_actions_keep_everything_finite(tmaze_env):
+def test_nonfinite_and_huge_actions_keep_everything_finite(tmaze_env, tmaze_step):
     s = tmaze_env.reset(jax.random.PRNGKey(4))
-    step = jax.jit(tmaze_env.step)
+    step = tmaze_step
     for a in ([np.nan, 0.0], [np.inf, -np.inf], [1e30, -1e30], [np.nan, np.nan], [-np.inf, 1.0]):
         s = step(s, jnp.asarray(a, jnp.float32))
         for leaf in jax.tree_util.tree_leaves((s.obs, s.reward, s.metrics)):
@@ -188,6 +196,9 @@ def test_brax_training_wrappers_accept_the_env(tmaze_env):
     assert "steps" in s.info and "t" in s.info
 
 
+_DENSE = {}
+
+
 @pytest.mark.parametrize("slots", [2, 64])
 def test_sparse_auto_reset_equals_dense(slots, tmaze_env):
     """auto_reset_batch with few reset slots gives exactly the states of vmap(AutoResetWrapper):
@@ -196,12 +207,15 @@ def test_sparse_auto_reset_equals_dense(slots, tmaze_env):
     from jaxrobot.envs import wrappers as W
 
     ep = W.EpisodeWrapper(tmaze_env, 6)
-    dense = W.VmapWrapper(W.AutoResetWrapper(ep))
     sparse = W.VmapAutoResetWrapper(ep, reset_slots=slots)
-    s0 = jax.jit(dense.reset)(jax.random.split(jax.random.PRNGKey(3), 16))
+    if tmaze_env not in _DENSE:  # the dense reference, compiled once for both slot counts
+        dense = W.VmapWrapper(W.AutoResetWrapper(W.EpisodeWrapper(tmaze_env, 6)))
+        _DENSE[tmaze_env] = (jax.jit(dense.reset), jax.jit(dense.step))
+    dense_reset, fd = _DENSE[tmaze_env]
+    s0 = dense_reset(jax.random.split(jax.random.PRNGKey(3), 16))
     # stagger: env i starts at step i % 6 of its episode
     s0 = s0.replace(info={**s0.info, "t": jnp.arange(16, dtype=s0.info["t"].dtype) % 6})
-    fd, fs = jax.jit(dense.step), jax.jit(sparse.step)
+    fs = jax.jit(sparse.step)
     a = jax.random.uniform(jax.random.PRNGKey(4), (9, 16, 2), minval=-1, maxval=1)
     sd = ss = s0
     dones = []

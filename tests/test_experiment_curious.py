@@ -37,6 +37,7 @@ def test_gpu_config_loads():
     assert cfg.runs >= 1000 and cfg.runs % cfg.batch == 0
 
 
+@pytest.mark.slow
 def test_tiny_experiment_writes_contract(tmp_path):
     out = tmp_path / "cg"
     rc = cg.main(None, str(out), ["runs=2", "batch=2", "time_budget=3.0", "saliency_reps=1",

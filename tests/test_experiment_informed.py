@@ -14,6 +14,7 @@ from jaxrobot.experiments.informed_search import InformedSearchConfig
 KEYS = ("correct_per_run", "false_positives_per_run", "viewpoints_per_s", "correct_per_viewpoint")
 
 
+@pytest.mark.slow
 def test_tiny_experiment(tmp_path):
     out = str(tmp_path / "out")
     rc = run("informed-search", None, out, ["runs=2", "batch=2", "time_budget=6", "reactive_period=1.0"])

@@ -27,6 +27,7 @@ def result(tmp_path_factory):
         return out, json.load(f)
 
 
+@pytest.mark.slow
 def test_contract_keys_and_shapes(result):
     out, res = result
     for s in STRATS:
@@ -46,6 +47,7 @@ def test_contract_keys_and_shapes(result):
         assert os.path.getsize(os.path.join(out, png)) > 1000
 
 
+@pytest.mark.slow
 def test_proposals_entry(result):
     out, res = result
     p = res["proposals"]
@@ -69,6 +71,7 @@ def test_proposals_entry(result):
     assert os.path.getsize(os.path.join(out, "proposals.png")) > 1000
 
 
+@pytest.mark.slow
 def test_error_starts_at_one_and_falls(result):
     _, res = result
     for s in STRATS:

@@ -54,8 +54,9 @@ def test_frontiers_of_a_lidar_map():
     world, starts = jr.worlds.make_generator("apartment").make(2)
     ang = uniform_angles(90)
     g = occ.init(world.shape, world.resolution)
+    scan_update = jax.jit(lambda g, p: occ.update(g, p, lidar(world, p, ang, 3.0), ang, 3.0, mode="hard"))
     for p in starts[:2]:
-        g = occ.update(g, p, lidar(world, p, ang, 3.0), ang, 3.0, mode="hard")
+        g = scan_update(g, p)
     prob = np.asarray(occ.occupancy_probability(g))
     f = _check(prob, world.resolution)
     assert int(np.sum(f.valid)) >= 3

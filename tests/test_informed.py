@@ -57,6 +57,7 @@ def _rec_informed(state, mem, action):
             "classifications": state.pipeline_state.classifications, "n_frontier": mem.n_frontier}
 
 
+@pytest.mark.slow
 def test_informed_state_machine(env, informed):
     keys = jax.random.split(jax.random.PRNGKey(0), 2)
     st, mem, r = rollout(env, informed, keys, 160, record=_rec_informed, mode="loop",

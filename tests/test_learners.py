@@ -72,8 +72,9 @@ def test_frame_errors_vs_numpy():
     s = learner_init(cfg, jax.random.PRNGKey(0))
     feats = feats_j(rgb)
     s = learn_j(cfg, s, feats[0], cls[0], jax.random.PRNGKey(1))
-    es, eg = jax.jit(frame_errors, static_argnums=0)(cfg, s, rgb, cls, label, 0.5)
-    sal = np.asarray(jax.jit(saliency_map, static_argnums=0)(cfg, s, rgb))
+    fe, sm = jax.jit(frame_errors, static_argnums=0), jax.jit(saliency_map, static_argnums=0)
+    es, eg = fe(cfg, s, rgb, cls, label, 0.5)
+    sal = np.asarray(sm(cfg, s, rgb))
     for i in range(2):
         pr = sal[i] > 0.5
         want_s = 1 - f1_ref(pr, cls[i] == SALIENT, (cls[i] == SALIENT) | (cls[i] == NOT_SALIENT))
@@ -82,8 +83,8 @@ def test_frame_errors_vs_numpy():
     np.testing.assert_allclose(jax.jit(overall_error, static_argnums=0)(cfg, s, feats, label), np.mean(np.asarray(eg)), atol=1e-6)
     # an untrained learner predicts 0.5 everywhere: nothing is above the threshold
     s0 = learner_init(cfg, jax.random.PRNGKey(0))
-    np.testing.assert_allclose(saliency_map(cfg, s0, rgb), 0.5)
-    es0, _ = frame_errors(cfg, s0, rgb, cls, label)
+    np.testing.assert_allclose(sm(cfg, s0, rgb), 0.5)
+    es0, _ = fe(cfg, s0, rgb, cls, label)
     np.testing.assert_allclose(es0, 1.0)  # every frame here has salient pixels: F1 = 0
 
 

@@ -91,6 +91,7 @@ def _independent_counts(env, pol, keys, world_ids, steps: int) -> dict:
     return {"correct": correct, "false_positives": fp, "classifications": cls, "viewpoints": vp, "start": start}
 
 
+@pytest.mark.slow
 def test_ppo_entry_matches_an_independent_count(tmp_path):
     run_dir = str(tmp_path / "run")
     spec, saved, init = _write_run(run_dir)

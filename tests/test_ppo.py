@@ -256,6 +256,7 @@ def test_vmapped_sweep_equals_individual_runs_including_env_params(TR):
     assert not np.allclose(_leaves(vs.params)[0][0], _leaves(vs.params)[0][1])
 
 
+@pytest.mark.slow
 def test_training_improves_return_on_tiny_env():
     cfg = PPOConfig(num_envs=32, rollout_length=32, num_minibatches=4, update_epochs=4, learning_rate=2e-3,
                     num_iterations=20, episode_length=40, hidden_sizes=(32, 32))
@@ -299,6 +300,7 @@ def test_image_observations_train_one_iteration():
     assert s.normalizer.mean.shape == (4,)
 
 
+@pytest.mark.slow
 def test_integration_tmaze_search_few_iterations():
     env = jr.make("TMazeSearch")
     cfg = PPOConfig(num_envs=8, rollout_length=8, num_minibatches=2, update_epochs=1, hidden_sizes=(32,),

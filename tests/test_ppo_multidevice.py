@@ -6,6 +6,8 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
 _SCRIPT = textwrap.dedent(r"""
     import json, os, sys
     sys.path.insert(0, sys.argv[1])
@@ -44,6 +46,7 @@ _SCRIPT = textwrap.dedent(r"""
 """)
 
 
+@pytest.mark.slow
 def test_sharded_training_on_four_devices_learns_and_matches_one_device():
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
     here = os.path.dirname(os.path.abspath(__file__))

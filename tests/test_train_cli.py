@@ -75,6 +75,7 @@ def _final_params(out):
     return meta, jax.tree_util.tree_leaves(jax.device_get(state.params))
 
 
+@pytest.mark.slow
 def test_train_writes_run_dir_and_resume_matches_uninterrupted(tmp_path):
     sets = TINY + ["ppo.num_iterations=4", "run.chunk_iterations=1"]
     a = tmp_path / "a"
@@ -109,6 +110,7 @@ def test_train_writes_run_dir_and_resume_matches_uninterrupted(tmp_path):
     assert ev["iteration"] == 4 and 0 <= ev["success_rate"] <= 1 and (a / "eval_3.json").exists()
 
 
+@pytest.mark.slow
 def test_corrupt_checkpoint_is_a_clear_error(tmp_path):
     d = tmp_path / "c"
     runner.train_run(C.load(None, TINY + ["ppo.num_iterations=1"]), str(d), log=lambda *x: None)
@@ -123,6 +125,7 @@ def test_corrupt_checkpoint_is_a_clear_error(tmp_path):
     assert steps[0].exists()  # left untouched
 
 
+@pytest.mark.slow
 def test_cli_kill_and_resume_subprocess(tmp_path):
     """A real SIGKILL in the middle of `jaxrobot train`, then `--resume`, from another directory."""
     out = tmp_path / "run"
@@ -161,6 +164,7 @@ def test_cli_errors_exit_cleanly(tmp_path):
         cli.main(["eval", "--run", str(tmp_path)])
 
 
+@pytest.mark.slow
 def test_sweep_trains_settings_x_seeds_in_one_program(tmp_path):
     """The ablation path: 2 settings x 2 seeds vmapped; outputs, and each run equals its solo run."""
     import jax
