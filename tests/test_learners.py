@@ -210,6 +210,7 @@ def office_stream():
     return feats, cls, np.asarray(fr.label), has[:20], has[20:]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["logistic", "mlp"])
 def test_f1_rises_on_office_stream(office_stream, kind):
     """Learning 20 frames one by one: the region error (1 - F1 against the segmentation) on held-out

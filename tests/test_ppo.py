@@ -237,6 +237,7 @@ def test_chunked_runs_equal_one_program_and_run_compiles_once(TR):
     assert st_.key.dtype == jnp.uint32 and int(st_.iteration) == 8
 
 
+@pytest.mark.slow
 def test_vmapped_sweep_equals_individual_runs_including_env_params(TR):
     seeds = jnp.array([0, 0, 1, 1])
     lrs = jnp.array([1e-3, 3e-3, 1e-3, 3e-3], jnp.float32)
@@ -283,6 +284,7 @@ def test_training_improves_return_on_tiny_env():
     assert not np.allclose(np.asarray(act), np.asarray(sampled))
 
 
+@pytest.mark.slow
 def test_image_observations_train_one_iteration():
     cfg = PPOConfig(num_envs=2, rollout_length=2, num_minibatches=1, update_epochs=1, hidden_sizes=(8,),
                     num_iterations=1, episode_length=8)

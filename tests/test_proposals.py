@@ -16,6 +16,12 @@ from jaxrobot.perception.proposals import (box_iou_matrix, candidate_boxes, dete
                                            edge_proposals, edge_scores, gt_boxes, rank_proposals, sc_score,
                                            segboxes_xyxy, top_proposals)
 
+# the library functions under jit: one compile per input shape (op-by-op dispatch is slow on the CPU)
+detection_rate = jax.jit(detection_rate)
+edge_scores = jax.jit(edge_scores)
+top_proposals = jax.jit(top_proposals, static_argnames=("k", "nms_iou"))
+rank_proposals = jax.jit(rank_proposals, static_argnames=("k",))
+
 
 def clip(b, h, w):
     x0, y0, x1, y1 = (int(round(v)) for v in b)

@@ -3,6 +3,7 @@ displacement times and fastest paths are worked out by hand; the office world's 
 invariants against scipy's Dijkstra; poses drawn in a region lie in it (property test)."""
 from __future__ import annotations
 
+import functools
 import math
 
 import jax
@@ -33,10 +34,20 @@ def two_rooms():
 
 
 WORLD = two_rooms()
-REG = grid_regions(WORLD, cell_size=1.0, num_orientations=1, robot_radius=0.0, speed=V,
-                   areas={"west": (0, 0, 2.0, 2.0), "east": (2.1, 0, 4.0, 2.0)})
-REG2 = grid_regions(WORLD, cell_size=1.0, num_orientations=2, robot_radius=0.0, speed=V, turn_speed=0.5,
-                    max_regions=20)
+
+
+@functools.cache
+def _regions():
+    """The two rooms' 1-orientation regions (built on first use, shared by the tests)."""
+    return grid_regions(WORLD, cell_size=1.0, num_orientations=1, robot_radius=0.0, speed=V,
+                        areas={"west": (0, 0, 2.0, 2.0), "east": (2.1, 0, 4.0, 2.0)})
+
+
+@functools.cache
+def _regions2():
+    """The two rooms' 2-orientation regions (built on first use)."""
+    return grid_regions(WORLD, cell_size=1.0, num_orientations=2, robot_radius=0.0, speed=V, turn_speed=0.5,
+                        max_regions=20)
 
 
 def b(ci, cj):
@@ -50,14 +61,14 @@ CENT = {b(0, 0): (0.5, 0.5), b(0, 1): (1.5, 0.5), b(0, 2): (X02, 0.5), b(0, 3): 
 
 
 def test_centroids_by_hand():
-    assert REG.num_regions == 8
-    c = np.asarray(REG.centroid)
+    assert _regions().num_regions == 8
+    c = np.asarray(_regions().centroid)
     for k, xy in CENT.items():
         assert np.allclose(c[k], xy, atol=1e-5), k
 
 
 def test_adjacency_and_slots_by_hand():
-    nbr = np.asarray(REG.nbr)
+    nbr = np.asarray(_regions().nbr)
     expect = {  # (up, down, left, right)
         b(0, 0): (b(1, 0), -1, -1, b(0, 1)),
         b(0, 1): (b(1, 1), -1, b(0, 0), b(0, 2)),  # the door joins (0, 1) and (0, 2)
@@ -75,34 +86,34 @@ def test_adjacency_and_slots_by_hand():
 
 
 def test_displacement_times_by_hand():
-    mt = np.asarray(REG.move_time, np.float64)
+    mt = np.asarray(_regions().move_time, np.float64)
     assert mt[b(0, 0), RIGHT] == pytest.approx(1.0 / V, rel=1e-5)
     assert mt[b(0, 1), RIGHT] == pytest.approx((X02 - 1.5) / V, rel=1e-5)
     assert mt[b(0, 2), UP] == pytest.approx(math.hypot(2.55 - X02, 1.0) / V, rel=1e-5)
-    assert REG.learn_time == 1.0
-    assert np.asarray(REG.action_time())[0, LEARN] == 1.0
+    assert _regions().learn_time == 1.0
+    assert np.asarray(_regions().action_time())[0, LEARN] == 1.0
     # stay: mean distance between two random floor points of a 1 m square is 0.5214 m
     assert mt[b(0, 0), STAY] == pytest.approx(0.5214 / V, rel=0.12)
     # fastest path (1, 1) -> (1, 2) goes round through the door: down, right, up
-    pt = np.asarray(REG.path_time, np.float64)
+    pt = np.asarray(_regions().path_time, np.float64)
     hand = (1.0 + (X02 - 1.5) + math.hypot(2.55 - X02, 1.0)) / V
     assert pt[b(1, 1), b(1, 2)] == pytest.approx(hand, rel=1e-5)
-    assert np.asarray(REG.first_move)[b(1, 1), b(1, 2)] == DOWN
-    assert np.asarray(REG.first_move)[b(1, 2), b(1, 2)] == STAY
+    assert np.asarray(_regions().first_move)[b(1, 1), b(1, 2)] == DOWN
+    assert np.asarray(_regions().first_move)[b(1, 2), b(1, 2)] == STAY
 
 
 def test_areas_and_orientations():
-    names = REG.area_names
-    area = np.asarray(REG.area)
+    names = _regions().area_names
+    area = np.asarray(_regions().area)
     assert names == ("west", "east")
     for (ci, cj) in [(0, 0), (0, 1), (1, 0), (1, 1)]:
         assert names[area[b(ci, cj)]] == "west"
     for (ci, cj) in [(0, 2), (0, 3), (1, 2), (1, 3)]:
         assert names[area[b(ci, cj)]] == "east"
     # two orientation bins: region = base * 2 + bin; turns switch the bin in pi / 0.5 = 2 pi seconds
-    assert REG2.num_regions == 16 and REG2.max_regions == 20
-    nbr = np.asarray(REG2.nbr)
-    mt = np.asarray(REG2.move_time)
+    assert _regions2().num_regions == 16 and _regions2().max_regions == 20
+    nbr = np.asarray(_regions2().nbr)
+    mt = np.asarray(_regions2().move_time)
     for base in range(8):
         for o in range(2):
             r = base * 2 + o
@@ -111,13 +122,13 @@ def test_areas_and_orientations():
             # translations keep the bin
             up = nbr[r, UP]
             assert up == -1 or up % 2 == o
-    assert np.allclose(np.asarray(REG2.theta)[:2], [-math.pi / 2, math.pi / 2], atol=1e-6)
-    assert not np.asarray(REG2.valid)[16:].any()
+    assert np.allclose(np.asarray(_regions2().theta)[:2], [-math.pi / 2, math.pi / 2], atol=1e-6)
+    assert not np.asarray(_regions2().valid)[16:].any()
     assert (nbr[16:, 1:] == -1).all()
 
 
 def test_path_times_match_scipy_dijkstra():
-    for reg in (REG, REG2):
+    for reg in (_regions(), _regions2()):
         n = reg.num_regions
         nbr = np.asarray(reg.nbr)[:n]
         mt = np.asarray(reg.move_time, np.float64)[:n]
@@ -187,8 +198,8 @@ def test_office_grid_regions_cover_all_areas_and_are_connected():
 @PROP
 @given(st.integers(0, 15), st.integers(0, 2 ** 31 - 1))
 def test_sampled_poses_lie_in_their_region(r, seed):
-    pose = sample_pose(REG2, jnp.int32(r), jax.random.PRNGKey(seed))
-    assert int(region_of(REG2, pose)) == r
+    pose = sample_pose(_regions2(), jnp.int32(r), jax.random.PRNGKey(seed))
+    assert int(region_of(_regions2(), pose)) == r
     assert not WORLD.occupancy[int(pose[1] / 0.1), int(pose[0] / 0.1)]
 
 

@@ -4,6 +4,7 @@ modest progress and a far region of high progress as the hops (or, time-aware, t
 time) grow; Bellman residual property; the RND / IAC / RND+learn / RL-IAC strategies, batched."""
 from __future__ import annotations
 
+import functools
 import itertools
 
 import jax
@@ -29,7 +30,12 @@ def chain(cell=1.0, speed=0.3):
                         speed=speed)
 
 
-REG = chain()
+
+
+@functools.cache
+def _chain():
+    """The default chain's regions (built on first use, shared by the tests)."""
+    return chain()
 vi = jax.jit(P.value_iteration, static_argnames="cfg")
 ql = jax.jit(P.q_learning, static_argnames="cfg")
 
@@ -69,12 +75,12 @@ def lp_near_far(start, near, far, a=0.2, b=5.0):
 
 
 def test_chain_graph_is_a_chain():
-    nbr = np.asarray(REG.nbr)
+    nbr = np.asarray(_chain().nbr)
     for r in range(N):
         assert nbr[r, STAY] == r
         assert nbr[r, LEFT] == (r - 1 if r > 0 else -1)
         assert nbr[r, RIGHT] == (r + 1 if r < N - 1 else -1)
-    assert np.allclose(np.asarray(REG.move_time)[1:-1, [LEFT, RIGHT]], 1.0 / 0.3, rtol=1e-5)
+    assert np.allclose(np.asarray(_chain().move_time)[1:-1, [LEFT, RIGHT]], 1.0 / 0.3, rtol=1e-5)
 
 
 @pytest.mark.parametrize("k", [1, 2, 3])
@@ -84,7 +90,7 @@ def test_near_vs_far_crossover_per_action(k):
     so with gamma = 0.1: go right iff b gamma^k > a gamma, i.e. for k = 1, 2 and not k = 3."""
     cfg = P.PlannerConfig(gamma=0.1)
     lp = lp_near_far(1, 0, 1 + k)
-    q = np.asarray(vi(REG, lp, cfg))[1]
+    q = np.asarray(vi(_chain(), lp, cfg))[1]
     g = 0.1
     expect_right = 5.0 * g ** k / (1 - g)
     expect_left = 0.2 * g / (1 - g)
@@ -92,11 +98,11 @@ def test_near_vs_far_crossover_per_action(k):
     assert q[LEFT] == pytest.approx(expect_left, rel=1e-4)
     best = RIGHT if k <= 2 else LEFT
     assert int(np.argmax(q)) == best
-    bf = brute_force(REG, lp, 1, g, False, depth=k + 5)
+    bf = brute_force(_chain(), lp, 1, g, False, depth=k + 5)
     assert int(np.argmax(bf)) == best
     fin = np.isfinite(bf)
     assert np.allclose(q[fin], bf[fin], rtol=1e-3, atol=1e-5 * 5)
-    qq = np.asarray(ql(REG, lp, 1, jax.random.PRNGKey(k), P.PlannerConfig(gamma=0.1, episodes=1000)))[1]
+    qq = np.asarray(ql(_chain(), lp, 1, jax.random.PRNGKey(k), P.PlannerConfig(gamma=0.1, episodes=1000)))[1]
     assert int(np.argmax(qq)) == best
     assert np.allclose(qq[fin], q[fin], rtol=2e-3, atol=1e-6)
 
@@ -142,9 +148,9 @@ def test_value_iteration_bellman_and_brute_force(lp, gamma, time_aware):
     within its truncation bound gamma_max^depth * max|LP| / (1 - gamma_max)."""
     lp = jnp.asarray(lp, jnp.float32)
     cfg = P.PlannerConfig(gamma=gamma, time_aware=time_aware, vi_iters=400)
-    q = np.asarray(vi(REG, lp, cfg), np.float64)
-    nbr = np.asarray(REG.nbr)
-    mt = np.asarray(REG.move_time, np.float64)
+    q = np.asarray(vi(_chain(), lp, cfg), np.float64)
+    nbr = np.asarray(_chain().nbr)
+    mt = np.asarray(_chain().move_time, np.float64)
     v = q.max(1)
     for s in range(N):
         for a in range(NUM_ACTIONS):
@@ -160,7 +166,7 @@ def test_value_iteration_bellman_and_brute_force(lp, gamma, time_aware):
     dmax = gamma
     depth = 6
     bound = dmax ** depth * float(np.max(np.abs(lp))) / (1 - dmax) + 1e-5
-    bf = brute_force(REG, lp, 3, gamma, time_aware, depth)
+    bf = brute_force(_chain(), lp, 3, gamma, time_aware, depth)
     fin = np.isfinite(bf)
     assert np.all(np.abs(bf[fin] - q[3, fin]) <= bound)
 
@@ -168,8 +174,8 @@ def test_value_iteration_bellman_and_brute_force(lp, gamma, time_aware):
 def test_q_learning_matches_value_iteration_time_aware():
     lp = lp_near_far(2, 1, 4, a=0.2, b=1.0)
     cfg = P.PlannerConfig(gamma=0.8, time_aware=True, episodes=1000)
-    qv = np.asarray(vi(REG, lp, P.PlannerConfig(gamma=0.8, time_aware=True, vi_iters=400)))[2]
-    qq = np.asarray(ql(REG, lp, 2, jax.random.PRNGKey(0), cfg))[2]
+    qv = np.asarray(vi(_chain(), lp, P.PlannerConfig(gamma=0.8, time_aware=True, vi_iters=400)))[2]
+    qq = np.asarray(ql(_chain(), lp, 2, jax.random.PRNGKey(0), cfg))[2]
     fin = np.isfinite(qv)
     assert int(np.argmax(qq)) == int(np.argmax(qv))
     assert np.allclose(qq[fin], qv[fin], rtol=0.05)
@@ -179,7 +185,7 @@ def test_q_learning_horizon_limits_the_lookahead():
     """With a horizon shorter than the trip, Q-learning never sees the far region's reward."""
     lp = lp_near_far(1, 0, 3, a=0.2, b=5.0)
     cfg = P.PlannerConfig(gamma=0.9, horizon_s=5.0, episodes=300)  # two moves take 6.7 s
-    q = np.asarray(ql(REG, lp, 1, jax.random.PRNGKey(1), cfg))
+    q = np.asarray(ql(_chain(), lp, 1, jax.random.PRNGKey(1), cfg))
     assert q[3, LEARN] == 0.0  # region 3 never reached: its learn pair was never updated
     assert int(np.argmax(q[1])) == LEFT
 
@@ -188,22 +194,22 @@ def test_rliac_action_epsilon_and_batching():
     lp = lp_near_far(1, 0, 2)
     cfg = P.PlannerConfig(planner="vi", epsilon=0.0)
     keys = jax.random.split(jax.random.PRNGKey(0), 64)
-    act = jax.jit(jax.vmap(lambda r, k: P.rliac_action(REG, lp, r, k, cfg)))
+    act = jax.jit(jax.vmap(lambda r, k: P.rliac_action(_chain(), lp, r, k, cfg)))
     a = np.asarray(act(jnp.full(64, 1, jnp.int32), keys))
     assert (a == RIGHT).all()  # 5 g / (1 - g) beats 0.2 g / (1 - g) and learning here (LP 0)
     a2 = np.asarray(act(jnp.full(64, 2, jnp.int32), keys))
     assert (a2 == LEARN).all()
     cfg_e = P.PlannerConfig(planner="vi", epsilon=1.0)
-    a3 = np.asarray(jax.jit(jax.vmap(lambda r, k: P.rliac_action(REG, lp, r, k, cfg_e)))(
+    a3 = np.asarray(jax.jit(jax.vmap(lambda r, k: P.rliac_action(_chain(), lp, r, k, cfg_e)))(
         jnp.full(64, 2, jnp.int32), keys))
     assert set(a3.tolist()) <= {STAY, LEFT, RIGHT} and len(set(a3.tolist())) == 3  # random moves only
 
 
 _CFG_VI = P.PlannerConfig(planner="vi")
-_init = jax.jit(jax.vmap(lambda st, lp, k: P.strategy_init(REG, st, lp, k), in_axes=(None, None, 0)))
-_sel = jax.jit(jax.vmap(lambda st, s, r, lp, k: P.select_action(REG, st, s, r, lp, k, _CFG_VI),
+_init = jax.jit(jax.vmap(lambda st, lp, k: P.strategy_init(_chain(), st, lp, k), in_axes=(None, None, 0)))
+_sel = jax.jit(jax.vmap(lambda st, s, r, lp, k: P.select_action(_chain(), st, s, r, lp, k, _CFG_VI),
                         in_axes=(None, 0, 0, None, 0)))
-_upd = jax.jit(jax.vmap(lambda st, s, r, a, lp, k: P.strategy_update(REG, st, s, r, a, lp, k),
+_upd = jax.jit(jax.vmap(lambda st, s, r, a, lp, k: P.strategy_update(_chain(), st, s, r, a, lp, k),
                         in_axes=(None, 0, 0, 0, None, 0)))
 
 
@@ -216,7 +222,7 @@ def _run_strategy(strategy, lp, start, steps, key):
     state = _init(st_, lp, jax.random.split(key, b))
     sel = lambda s, r, k: _sel(st_, s, r, lp, k)  # noqa: E731
     upd = lambda s, r, a, k: _upd(st_, s, r, a, lp, k)  # noqa: E731
-    nxt = np.asarray(REG.next_region())
+    nxt = np.asarray(_chain().next_region())
     region = np.full(b, start, np.int32)
     regs, acts, targets = [], [], []
     for t in range(steps):
@@ -267,4 +273,4 @@ def test_bad_inputs():
     with pytest.raises(ValueError, match="planner"):
         P.PlannerConfig(planner="astar")
     with pytest.raises(ValueError, match="progress"):
-        P.value_iteration(REG, jnp.zeros(N + 1))
+        P.value_iteration(_chain(), jnp.zeros(N + 1))

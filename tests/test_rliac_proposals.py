@@ -4,10 +4,13 @@ mean saliency in a box, SCscore x h for edge boxes, the paper's thresholds 0.2 /
 ranked first, IoU 0.7)."""
 from __future__ import annotations
 
+import jax
 import numpy as np
 import pytest
 
 from jaxrobot.experiments.rliac_proposals import METHODS, proposal_curves
+
+_proposal_curves = jax.jit(proposal_curves, static_argnames="k")  # one compile per input shape
 
 H, W = 30, 40
 G1 = [2, 2, 12, 12]  # [x0, y0, x1, y1]
@@ -33,7 +36,7 @@ def frame():
 
 def curves(sal_sources, **kw):
     sal, bu, seg, seg_v, edge, h, gt, gt_v = frame()
-    c, n = proposal_curves(np.asarray(sal_sources)[:, None], bu[None], seg[None], seg_v[None], edge[None], h[None],
+    c, n = _proposal_curves(np.asarray(sal_sources)[:, None], bu[None], seg[None], seg_v[None], edge[None], h[None],
                            np.ones((1, 4), bool), gt[None], gt_v[None], k=4, **kw)
     return {m: np.asarray(v) for m, v in c.items()}, {m: float(v) for m, v in n.items()}
 

@@ -1,0 +1,141 @@
+"""Time to success against batch size: wall time (compile included) and env steps until the policy
+reaches a target success rate on fresh episodes, for several batch sizes and seeds.
+
+    python3 train/time_to_success.py --batch 256 1024 4096 16384 65536 --seeds 0 1 2 \
+        [--config configs/slayo_gpu.yaml] [--set env.pose_source=slam ...] [--recipe scaled] \
+        [--target 0.95] [--eval-episodes 4096] [--chunk 2] [--max-wall 120] [--out DIR]
+
+Every batch size uses the same env (the config's `env` section). Per (B, seed): build the trainer,
+then alternate `trainer.run(state, chunk)` (timed: the first call includes compilation) and an
+evaluation on `--eval-episodes` fresh episodes (not timed: its time is left out of the wall clock),
+until the success rate reaches `--target` or the timed wall exceeds `--max-wall` seconds (at least
+one chunk runs).
+
+Recipes (`--recipe`): `config` uses the config's `ppo` section as written, with only `num_envs`
+changed; `scaled` keeps about `--minibatch` samples per minibatch (num_minibatches =
+num_envs * rollout_length / minibatch, at least the config's) and scales the learning rate by
+sqrt(minibatch / (config's samples per minibatch)), capped at `--lr-max`, so large batches take
+more gradient steps per iteration instead of fewer, bigger ones.
+
+Prints one line per run and a table (median over seeds) of wall seconds, compile seconds and env
+steps to the target; writes everything to DIR/time_to_success.json.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import statistics
+import time
+
+import jax
+import numpy as np
+
+from jaxrobot.agents import config as C
+from jaxrobot.agents.ppo import evaluate, make_train
+
+
+def recipe(ppo, batch: int, name: str, minibatch: int, lr_max: float):
+    """The PPOConfig for `batch` envs under recipe `name` ("config" or "scaled", module docstring)."""
+    if batch < 1:
+        raise ValueError(f"batch must be >= 1, got {batch}")
+    if name == "config":
+        return dataclasses.replace(ppo, num_envs=batch)
+    if name != "scaled":
+        raise ValueError(f"unknown recipe {name!r}; known: config, scaled")
+    samples = batch * ppo.rollout_length
+    base_mb = ppo.num_envs * ppo.rollout_length / ppo.num_minibatches
+    n_mb = max(ppo.num_minibatches, samples // max(minibatch, 1))
+    while samples % n_mb:
+        n_mb -= 1
+    mb = samples / n_mb
+    lr = min(lr_max, ppo.learning_rate * math.sqrt(mb / base_mb))
+    return dataclasses.replace(ppo, num_envs=batch, num_minibatches=int(n_mb), learning_rate=float(lr))
+
+
+def time_to_success(spec, batch: int, seed: int, args, log=print) -> dict:
+    """One run: {"batch", "seed", "reached", "wall_s" (timed: init + training), "init_s" (init, its
+    compile included), "compile_s" (the training program's compile), "env_steps", "evals": [...]}."""
+    env = spec.make_env()
+    ppo = recipe(dataclasses.replace(spec.ppo, episode_length=int(env.config.episode_length)), batch,
+                 args.recipe, args.minibatch, args.lr_max)
+    trainer = make_train(ppo, env)
+    t0 = time.perf_counter()
+    state = trainer.init(jax.random.PRNGKey(seed))
+    jax.block_until_ready(state)
+    init_s = time.perf_counter() - t0  # compiles and runs the batched reset
+    wall, compile_s, evals = init_s, None, []
+    reached = False
+    while not evals or wall < args.max_wall:
+        t = time.perf_counter()
+        state, _ = trainer.run(state, args.chunk)
+        jax.block_until_ready(state)
+        dt = time.perf_counter() - t
+        if compile_s is None:  # the first call compiles; a second one of the same length does not
+            t = time.perf_counter()
+            state, _ = trainer.run(state, args.chunk)
+            jax.block_until_ready(state)
+            run_s = time.perf_counter() - t
+            compile_s = max(dt - run_s, 0.0)
+            dt += run_s
+        wall += dt
+        steps = int(state.iteration) * ppo.steps_per_iteration
+        ev = evaluate(trainer, state, jax.random.PRNGKey(10_000 + seed), num_episodes=args.eval_episodes)
+        evals.append({"wall_s": wall, "env_steps": steps, "success_rate": ev["success_rate"]})
+        log(f"  B={batch} seed={seed} it={int(state.iteration)} steps={steps:.3g} wall={wall:.1f}s "
+            f"success={ev['success_rate']:.3f}")
+        if ev["success_rate"] >= args.target:
+            reached = True
+            break
+    last = evals[-1] if evals else {"wall_s": wall, "env_steps": 0}
+    return {"batch": batch, "seed": seed, "reached": reached, "wall_s": last["wall_s"],
+            "init_s": init_s, "compile_s": compile_s, "env_steps": last["env_steps"], "evals": evals,
+            "ppo": dataclasses.asdict(ppo), "device": jax.devices()[0].device_kind}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--batch", type=int, nargs="+", default=[256, 1024, 4096, 16384, 65536])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--config", default="configs/slayo_gpu.yaml")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--recipe", default="scaled", choices=["config", "scaled"])
+    ap.add_argument("--minibatch", type=int, default=32768, help="samples per minibatch (scaled recipe)")
+    ap.add_argument("--lr-max", type=float, default=1e-3)
+    ap.add_argument("--target", type=float, default=0.95)
+    ap.add_argument("--eval-episodes", type=int, default=4096)
+    ap.add_argument("--chunk", type=int, default=2, help="iterations between evaluations")
+    ap.add_argument("--max-wall", type=float, default=120.0, help="timed seconds per run before giving up")
+    ap.add_argument("--out", default=os.environ.get("OUT", "runs/time_to_success"))
+    args = ap.parse_args(argv)
+    for name in ("chunk", "eval_episodes", "minibatch"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name.replace('_', '-')} must be >= 1")
+    if not 0 < args.target <= 1:
+        ap.error("--target must be in (0, 1]")
+    spec = C.load(args.config, args.set)
+    print(f"device {jax.devices()[0].device_kind}; env {spec.env_name} {spec.env_overrides}; recipe {args.recipe}")
+    runs = []
+    for b in args.batch:
+        for s in args.seeds:
+            r = time_to_success(spec, b, s, args)
+            runs.append(r)
+            print(f"B={b:6d} seed={s} reached={r['reached']} wall={r['wall_s']:.1f}s "
+                  f"init={r['init_s']:.1f}s compile={r['compile_s'] or 0:.1f}s env_steps={r['env_steps']:.3g}", flush=True)
+    print("\n| B | seeds reached | median wall to target (s) | median compile (s) | median env steps |")
+    print("|---|---|---|---|---|")
+    for b in args.batch:
+        rs = [r for r in runs if r["batch"] == b]
+        ok = [r for r in rs if r["reached"]]
+        med = (lambda k: statistics.median(r[k] for r in ok)) if ok else (lambda k: float("nan"))
+        comp = statistics.median(r["compile_s"] or 0.0 for r in rs)
+        print(f"| {b} | {len(ok)}/{len(rs)} | {med('wall_s'):.1f} | {comp:.1f} | {med('env_steps'):.3g} |")
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "time_to_success.json"), "w") as f:
+        json.dump({"args": vars(args), "runs": runs}, f, indent=1, default=lambda o: np.asarray(o).tolist())
+
+
+if __name__ == "__main__":
+    main()
