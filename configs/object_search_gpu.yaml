@@ -2,7 +2,7 @@
 # configs/object_search.yaml; an episode is the GPU informed-search budget (120 s = 480 steps at dt 0.25 s).
 # Training worlds: 256 apartments from bank_seed 0 (the experiment's apartments, bank_seed 1000, are unseen).
 #   jaxrobot train --config configs/object_search_gpu.yaml --out DIR
-#   jaxrobot experiment informed-search --config jaxrobot/configs/informed_search_gpu.yaml --set ppo_run=DIR
+#   jaxrobot experiment informed-search --config configs/informed_search_gpu.yaml --set ppo_run=DIR
 # Not yet run (no GPU session so far); sizes follow the ObjectSearch GPU experiments (batch 1024-2048).
 env:
   name: ObjectSearch

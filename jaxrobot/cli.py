@@ -2,70 +2,80 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
-
-import yaml
 
 RENDER_KEYS = {"env", "steps", "seed", "out", "scale", "fps", "overrides"}
 
 
+@dataclasses.dataclass(frozen=True)
+class RenderConfig:
+    """Settings of `jaxrobot render` (the packaged `configs/render.yaml` holds the defaults)."""
+
+    env: str = "TMazeSearch"  # registered environment
+    steps: int = 200  # maximum steps
+    seed: int = 0
+    out: str = "out/episode.gif"  # .gif or .mp4; the last frame is also written as .png beside it
+    scale: float = 60.0  # pixels per metre
+    fps: float = 10.0
+    overrides: dict = dataclasses.field(default_factory=dict)  # env config overrides
+
+    def __post_init__(self):
+        if self.steps < 1:
+            raise ValueError(f"steps must be >= 1, got {self.steps}")
+        if os.path.splitext(self.out)[1].lower() not in (".gif", ".mp4"):
+            raise ValueError(f"--out must end in .gif or .mp4, got {self.out!r}")
+
+
 def load_config(path: str | None, name: str) -> dict:
-    """A YAML config (default: the packaged `jaxrobot/configs/<name>.yaml`); errors name the file."""
-    from .agents.config import ConfigError, read_config
+    """A YAML config (default: the packaged `configs/<name>.yaml`); errors name the file."""
+    from .config import ConfigError, read_mapping
 
     try:
-        return read_config(path, name)[0]
+        return read_mapping(path, name)[0]
     except ConfigError as e:
         raise SystemExit(f"error: {e}")
 
 
 def _parse_set(items: list[str]) -> dict:
-    out = {}
-    for it in items:
-        if "=" not in it:
-            raise SystemExit(f"error: --set expects key=value, got {it!r}")
-        k, v = it.split("=", 1)
-        out[k] = yaml.safe_load(v)
-    return out
+    """`--set key.sub=value` items as a nested mapping (`jaxrobot.config.parse_sets`)."""
+    from .config import ConfigError, parse_sets
+
+    try:
+        return parse_sets(items)
+    except ConfigError as e:
+        raise SystemExit(f"error: {e}")
 
 
 def cmd_render(args) -> int:
     import jax
 
     import jaxrobot as jr
+    from .config import ConfigError, build, merge
 
-    cfg = load_config(args.config, "render")
-    bad = sorted(set(cfg) - RENDER_KEYS)
-    if bad:
-        raise SystemExit(f"error: unknown key(s) {bad} in render config; known: {sorted(RENDER_KEYS)}")
+    raw = load_config(args.config, "render")
     for k in ("env", "steps", "seed", "out"):
         v = getattr(args, k)
         if v is not None:
-            cfg[k] = v
-    overrides = {**(cfg.get("overrides") or {}), **_parse_set(args.set)}
-    out = cfg.get("out", "out/episode.gif")
-    if os.path.splitext(str(out))[1].lower() not in (".gif", ".mp4"):
-        raise SystemExit(f"error: --out must end in .gif or .mp4, got {out!r}")
+            raw[k] = v
     try:
-        steps = int(cfg.get("steps", 200))
-        seed = int(cfg.get("seed", 0))
-    except (TypeError, ValueError):
-        raise SystemExit(f"error: steps and seed must be integers, got {cfg.get('steps')!r}, {cfg.get('seed')!r}")
-    if steps < 1:
-        raise SystemExit(f"error: steps must be >= 1, got {steps}")
+        cfg = build(RenderConfig, raw, "render config")
+    except ConfigError as e:
+        raise SystemExit(f"error: {e}")
+    overrides = merge(cfg.overrides, _parse_set(args.set))
     try:
-        env = jr.make(cfg.get("env", "TMazeSearch"), **overrides)
+        env = jr.make(cfg.env, **overrides)
     except (KeyError, ValueError) as e:
         raise SystemExit(f"error: {e.args[0] if e.args else e}")
     except TypeError as e:
         raise SystemExit(f"error: an override has a value of the wrong type ({sorted(overrides)}): {e}")
-    frames, summary = jr.viz.episode_frames(env, jax.random.PRNGKey(seed), steps,
-                                            scale=float(cfg.get("scale", 60)))
-    jr.viz.save_video(frames, out, fps=float(cfg.get("fps", 10)))
+    frames, summary = jr.viz.episode_frames(env, jax.random.PRNGKey(cfg.seed), cfg.steps, scale=cfg.scale)
+    out = cfg.out
+    jr.viz.save_video(frames, out, fps=cfg.fps)
     png = os.path.splitext(out)[0] + ".png"
     jr.viz.save_png(frames[-1], png)
-    print(f"{cfg.get('env', 'TMazeSearch')}: {summary['steps']} steps, return {summary['return']:.3f}, "
+    print(f"{cfg.env}: {summary['steps']} steps, return {summary['return']:.3f}, "
           f"success {summary['success']:.0f}, collisions {summary['collisions']:.0f}")
     print(f"wrote {out} ({len(frames)} frames) and {png}")
     return 0
@@ -118,7 +128,7 @@ def cmd_eval(args) -> int:
 
 
 def cmd_experiment(args) -> int:
-    from .agents.config import ConfigError
+    from .config import ConfigError
     from .experiments import run
 
     try:

@@ -32,7 +32,7 @@ def test_config_errors():
 
 
 def test_gpu_config_loads():
-    path = os.path.join(os.path.dirname(cg.__file__), "..", "configs", "curious_george_gpu.yaml")
+    path = os.path.join(os.path.dirname(cg.__file__), "..", "..", "configs", "curious_george_gpu.yaml")
     cfg = cg.parse_config(cg.CuriousGeorgeConfig, path, [])
     assert cfg.runs >= 1000 and cfg.runs % cfg.batch == 0
 

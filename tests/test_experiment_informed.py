@@ -44,7 +44,7 @@ def test_tiny_experiment(tmp_path):
 
 def test_gpu_config_loads_and_errors():
     here = os.path.dirname(os.path.dirname(__file__))
-    cfg = parse_config(InformedSearchConfig, os.path.join(here, "jaxrobot", "configs", "informed_search_gpu.yaml"), [])
+    cfg = parse_config(InformedSearchConfig, os.path.join(here, "configs", "informed_search_gpu.yaml"), [])
     assert cfg.runs >= 1000 and cfg.rollout_mode == "scan"
     with pytest.raises(ConfigError, match="rollout_mode"):
         parse_config(InformedSearchConfig, None, ["rollout_mode=fast"])

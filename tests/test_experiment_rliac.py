@@ -108,6 +108,6 @@ def test_config_errors(tmp_path):
 def test_gpu_config_loads():
     from jaxrobot.experiments._common import parse_config
 
-    path = os.path.join(os.path.dirname(X.__file__), "..", "configs", "rliac_gpu.yaml")
+    path = os.path.join(os.path.dirname(X.__file__), "..", "..", "configs", "rliac_gpu.yaml")
     cfg = parse_config(X.RliacConfig, path, [])
     assert cfg.runs >= 32 and cfg.planner == "qlearning" and cfg.episodes == 1000

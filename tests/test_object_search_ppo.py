@@ -187,7 +187,7 @@ def test_shipped_configs(name):
     ecfg = apply_overrides(default_config("ObjectSearch"), _coerce(spec.env_overrides), "test")
     # an episode is the informed-search budget of the matching experiment config
     budget = IS.InformedSearchConfig().time_budget if name == "object_search" else parse_config(
-        IS.InformedSearchConfig, str(ROOT / "jaxrobot" / "configs" / "informed_search_gpu.yaml"), []).time_budget
+        IS.InformedSearchConfig, str(ROOT / "configs" / "informed_search_gpu.yaml"), []).time_budget
     assert ecfg.episode_length * ecfg.dt == pytest.approx(budget)
     # training worlds are not the experiment's apartments
     assert ecfg.bank_seed != IS.InformedSearchConfig().bank_seed

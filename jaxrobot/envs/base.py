@@ -1,11 +1,11 @@
 """Base class of jaxrobot environments (Brax's `Env` interface), and config handling."""
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import jax
 import jax.numpy as jnp
+from .. import config as _config
 from .core import Env, State
 
 __all__ = ["JaxRobotEnv", "State", "raw_key", "apply_overrides"]
@@ -22,24 +22,12 @@ def raw_key(key) -> jax.Array:
 
 
 def apply_overrides(config, overrides: dict[str, Any], where: str):
-    """`dataclasses.replace(config, **overrides)` with an error naming any unknown key or any value
-    whose type does not match the default's (numbers are converted to the default's type)."""
-    overrides = dict(overrides)
-    fields = {f.name: f for f in dataclasses.fields(config)}
-    bad = sorted(set(overrides) - set(fields))
-    if bad:
-        raise KeyError(f"unknown config key(s) {bad} for {where}; known keys: {sorted(fields)}")
-    for k, v in overrides.items():
-        old = getattr(config, k)
-        if isinstance(old, (int, float)) and not isinstance(old, bool):
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise ValueError(f"config key {k!r} of {where} must be a number, got {v!r}")
-            if isinstance(old, int) and not isinstance(old, bool) and isinstance(v, float) and not float(v).is_integer():
-                raise ValueError(f"config key {k!r} of {where} must be an integer, got {v!r}")
-            overrides[k] = type(old)(v)
-        elif isinstance(old, str) and not isinstance(v, str):
-            raise ValueError(f"config key {k!r} of {where} must be a string, got {v!r}")
-    return dataclasses.replace(config, **overrides)
+    """`config` (a frozen dataclass) with `overrides` applied by the type rules of `jaxrobot.config`
+    (numbers in any YAML spelling, lists to tuples, nested dataclass fields from mappings).
+    Unknown keys raise `jaxrobot.config.UnknownKeyError` (a KeyError) listing the known ones; a
+    value of the wrong type, or one the config's own checks reject, a ConfigError (a ValueError)
+    naming `where` and the key."""
+    return _config.replace(config, dict(overrides), where)
 
 
 class JaxRobotEnv(Env):

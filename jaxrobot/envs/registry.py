@@ -4,6 +4,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, Callable
 
+from ..config import UnknownKeyError
 from .base import apply_overrides
 
 _REGISTRY: dict[str, tuple[Callable[[Any], Any], Any]] = {}
@@ -29,10 +30,12 @@ def default_config(name: str):
 
 def _check(name: str) -> None:
     if name not in _REGISTRY:
-        raise KeyError(f"unknown environment {name!r}; registered: {registered()}")
+        raise UnknownKeyError(f"unknown environment {name!r}; registered: {registered()}")
 
 
 def _coerce(overrides: dict[str, Any]) -> dict[str, Any]:
+    """`overrides` with a `world_options` mapping as sorted (key, value) pairs (what the type rules of
+    `jaxrobot.config` do for every bare-tuple field; kept for callers that build configs directly)."""
     out = {}
     for k, v in overrides.items():
         if k == "world_options" and isinstance(v, dict):
@@ -43,9 +46,11 @@ def _coerce(overrides: dict[str, Any]) -> dict[str, Any]:
 
 def make(name: str, config_overrides: dict[str, Any] | None = None, **overrides):
     """The unbatched, unwrapped environment `name` with its default config updated by
-    `config_overrides` and keyword `overrides`. Unknown names or keys raise KeyError naming them."""
+    `config_overrides` and keyword `overrides` (by the type rules of `jaxrobot.config`: `1e-3` or
+    "1e-3" for a float, a mapping for a nested dataclass or for `world_options`). Unknown names or
+    keys raise a KeyError naming them and listing the known ones; bad values a ValueError."""
     _check(name)
     env_cls, cfg = _REGISTRY[name]
     merged = {**(config_overrides or {}), **overrides}
-    cfg = apply_overrides(cfg, _coerce(merged), where=f"environment {name!r}")
+    cfg = apply_overrides(cfg, merged, where=f"environment {name!r}")
     return env_cls(cfg)

@@ -1,7 +1,7 @@
 """The papers' experiments, run as `jaxrobot experiment NAME [--config F] [--out DIR] [--set key=value ...]`.
 
 Each experiment is a module here with a frozen dataclass config (defaults sized for a 2-core CPU;
-a packaged `jaxrobot/configs/<name>_gpu.yaml` for a GPU) and `main(config_path, out, sets) -> int`.
+a packaged `configs/<name>_gpu.yaml` for a GPU) and `main(config_path, out, sets) -> int`.
 """
 from __future__ import annotations
 

@@ -1,99 +1,40 @@
-"""Shared plumbing of the experiments: config parsing with clear errors, output folders, intervals."""
+"""Shared plumbing of the experiments: config parsing (`jaxrobot.config`) with clear errors, output
+folders that record the resolved config, intervals."""
 from __future__ import annotations
 
 import dataclasses
 import json
 import os
 import time
-import typing
 
 import numpy as np
-import yaml
 
-from ..agents.config import ConfigError, packaged_config
-
-
-def _check_type(cls_name: str, key: str, value, typ):
-    """`value` converted to the field type `typ` (int, float, bool, str, tuple[...]); ConfigError if it is not one."""
-    origin = typing.get_origin(typ)
-    if typ is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{cls_name}.{key} must be true/false, got {value!r}")
-        return value
-    if typ is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{cls_name}.{key} must be an integer, got {value!r}")
-        return value
-    if typ is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{cls_name}.{key} must be a number, got {value!r}")
-        return float(value)
-    if typ is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{cls_name}.{key} must be a string, got {value!r}")
-        return value
-    if origin is tuple:
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{cls_name}.{key} must be a list, got {value!r}")
-        args = typing.get_args(typ)
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_check_type(cls_name, key, v, args[0]) for v in value)
-        if len(args) != len(value):
-            raise ConfigError(f"{cls_name}.{key} must have {len(args)} entries, got {value!r}")
-        return tuple(_check_type(cls_name, key, v, a) for v, a in zip(value, args))
-    return value
+from ..config import ConfigError, apply_sets, build, dump_yaml, read_mapping
 
 
 def parse_config(cls, path: str | None, sets: list[str], default: str | None = None):
     """An instance of the frozen dataclass `cls` from YAML file `path` (or packaged config `default`,
-    or the class defaults when both are None) with `key=value` overrides `sets` applied.
+    or the class defaults when both are None) with `key=value` overrides `sets` applied (dotted keys
+    reach into nested dataclass fields).
 
-    Unknown keys, wrong types and values the class's `validate()` (if any) rejects raise ConfigError
-    naming the key. Field annotations must be plain types (int, float, bool, str, tuple[...])."""
-    cfg: dict = {}
-    src = "defaults"
-    if path is not None:
-        if not os.path.isfile(path):
-            raise ConfigError(f"config file not found: {path}")
-        with open(path) as f:
-            text, src = f.read(), path
-    elif default is not None:
-        text, src = packaged_config(default), f"<packaged {default}.yaml>"
-    else:
-        text = ""
-    try:
-        cfg = yaml.safe_load(text) or {} if text else {}
-    except yaml.YAMLError as e:
-        raise ConfigError(f"config {src} is not valid YAML: {e}")
-    if not isinstance(cfg, dict):
-        raise ConfigError(f"config {src} must be a mapping of key: value")
-    for item in sets:
-        if "=" not in item:
-            raise ConfigError(f"--set expects key=value, got {item!r}")
-        k, v = item.split("=", 1)
-        try:
-            cfg[k.strip()] = yaml.safe_load(v)
-        except yaml.YAMLError as e:
-            raise ConfigError(f"--set {k}: value {v!r} is not valid YAML: {e}")
-    hints = typing.get_type_hints(cls)
-    names = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(cfg) - set(names))
-    if unknown:
-        raise ConfigError(f"unknown key(s) {unknown} for {cls.__name__} (from {src}); known: {names}")
-    kw = {k: _check_type(cls.__name__, k, v, hints[k]) for k, v in cfg.items()}
-    obj = cls(**kw)
-    if hasattr(obj, "validate"):
-        obj.validate()
-    return obj
+    Loading, `--set` and the type rules are `jaxrobot.config`'s: unknown keys, wrong types, empty or
+    unreadable files and values the class's `validate()` (if any) rejects raise ConfigError naming
+    the key or the file."""
+    cfg, _ = read_mapping(path, default)
+    return build(cls, apply_sets(cfg, list(sets)), cls.__name__)
 
 
-def out_dir(out: str | None, name: str) -> str:
-    """The output folder (created; `runs/<name>-<time>` when `out` is None); it must be empty or new."""
+def out_dir(out: str | None, name: str, config=None) -> str:
+    """The output folder (created; `runs/<name>-<time>` when `out` is None); it must be empty or new.
+    With `config` (a dataclass), its fully resolved fields are written to DIR/config.yaml, which
+    `parse_config(type(config), "DIR/config.yaml", [])` reads back as an equal config."""
     if out is None:
         out = os.path.join("runs", f"{name}-{time.strftime('%Y%m%d-%H%M%S')}")
     if os.path.exists(out) and (not os.path.isdir(out) or os.listdir(out)):
         raise ConfigError(f"--out {out} exists and is not an empty directory")
     os.makedirs(out, exist_ok=True)
+    if config is not None:
+        dump_yaml(config, os.path.join(out, "config.yaml"))
     return out
 
 
@@ -124,7 +65,7 @@ def experiment_main(name: str, cls, run_experiment, figures, config_path: str | 
     the output folder, `run_experiment(cfg) -> (results dict, extra)`, write DIR/results.json (with
     `wall_s`) and, if `cfg.figures`, `figures(results, extra, out)`. Returns 0."""
     cfg = parse_config(cls, config_path, list(sets))
-    out = out_dir(out, name)
+    out = out_dir(out, name, cfg)
     t0 = time.time()
     results, extra = run_experiment(cfg)
     results["wall_s"] = time.time() - t0
@@ -143,10 +84,7 @@ def search_env(name: str, cfg, log=print, base: dict | None = None):
     from ..envs.base import apply_overrides
     from ..envs.object_search import ObjectSearch, ObjectSearchConfig
 
-    over = dict(base or {})
-    for item in cfg.env_set:
-        k, v = item.split("=", 1)  # the configs' validate() checked the form
-        over[k.strip()] = yaml.safe_load(v)
+    over = apply_sets(base, cfg.env_set)  # the configs' validate() checked the form
     ecfg = apply_overrides(ObjectSearchConfig(), over, where="ObjectSearch (env_set)")
     ecfg = dataclasses.replace(ecfg, bank_size=cfg.runs, bank_seed=cfg.bank_seed)
     t0 = time.time()

@@ -584,7 +584,7 @@ def run(cfg: RliacConfig, out: str | None = None, verbose: bool = True) -> dict:
 def main(config_path: str | None, out: str | None, sets: list[str]) -> int:
     """CLI entry: `jaxrobot experiment rliac [--config F] [--out DIR] [--set key=value ...]`."""
     cfg = parse_config(RliacConfig, config_path, sets)
-    d = out_dir(out, NAME)
+    d = out_dir(out, NAME, cfg)
     run(cfg, d)
     print(f"rliac: results in {d}")
     return 0

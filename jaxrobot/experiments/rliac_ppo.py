@@ -199,7 +199,7 @@ def _figure(path, res, budget):
 def main(config_path: str | None, out: str | None, sets: list[str]) -> int:
     """CLI entry: `jaxrobot experiment rliac-ppo [--config F] [--out DIR] [--set key=value ...]`."""
     cfg = parse_config(RliacPPOConfig, config_path, sets)
-    d = out_dir(out, "rliac_ppo")
+    d = out_dir(out, "rliac_ppo", cfg)
     run(cfg, d)
     print(f"rliac-ppo: results in {d}")
     return 0

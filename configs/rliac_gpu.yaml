@@ -1,4 +1,4 @@
-# jaxrobot experiment rliac --config jaxrobot/configs/rliac_gpu.yaml
+# jaxrobot experiment rliac --config configs/rliac_gpu.yaml
 # GPU-sized RL-IAC experiment (Craye et al. 2016, Sec. IV-B): more runs, a longer exploration, the
 # paper's episodic Q-learning planner (1000 simulated episodes per decision, horizon 3600 s,
 # gamma 0.1 per action), finer regions (2 m cells x 4 orientations) and a bigger frame bank.

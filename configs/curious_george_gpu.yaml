@@ -1,4 +1,4 @@
-# jaxrobot experiment curious-george --config jaxrobot/configs/curious_george_gpu.yaml
+# jaxrobot experiment curious-george --config configs/curious_george_gpu.yaml
 # GPU-sized run: 2048 apartments (one episode of each behaviour in each), 120 s of simulated time.
 runs: 2048
 batch: 512

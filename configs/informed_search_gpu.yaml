@@ -1,5 +1,5 @@
 # informed-search on a GPU: thousands of apartments, both behaviours on the same worlds.
-# jaxrobot experiment informed-search --config jaxrobot/configs/informed_search_gpu.yaml --out DIR
+# jaxrobot experiment informed-search --config configs/informed_search_gpu.yaml --out DIR
 runs: 2048            # apartments (one episode of each behaviour in each)
 batch: 1024           # robots per rollout call (two calls per behaviour)
 time_budget: 120.0    # simulated seconds per run (480 steps at dt 0.25 s)
