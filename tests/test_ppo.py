@@ -199,7 +199,7 @@ def test_autoreset_matches_lead_wrapper_and_keeps_final_obs(TR):
     s = w.reset(jax.random.split(jax.random.PRNGKey(3), 8))
     step = jax.jit(TR._step_batch)
     wstep = jax.jit(w.step)
-    inner = jax.jit(jax.vmap(TR._episode_env.step))
+    inner = jax.jit(jax.vmap(TR.episode_env.step))
     a = jnp.full((8, 2), 0.3)
     saw_trunc = False
     for _ in range(8):

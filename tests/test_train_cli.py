@@ -69,17 +69,23 @@ def _final_params(out):
     import jax
 
     spec = runner.load_run(str(out))
-    env, ppo, trainer = runner._build(spec)
-    mngr = runner._checkpointer(str(out), 2)
-    state, meta = runner._restore(mngr, trainer.init(jax.random.PRNGKey(0)), str(out))
+    env, ppo, trainer = runner.build(spec)
+    ck = runner.checkpointer(str(out), 2)
+    state, meta = runner.restore_checkpoint(ck, trainer.init(jax.random.PRNGKey(0)), str(out))
     return meta, jax.tree_util.tree_leaves(jax.device_get(state.params))
 
 
+@pytest.mark.slow
 def test_train_writes_run_dir_and_resume_matches_uninterrupted(tmp_path):
     sets = TINY + ["ppo.num_iterations=4", "run.chunk_iterations=1"]
     a = tmp_path / "a"
     os.makedirs(a)  # an existing empty directory is accepted
-    res = runner.train_run(C.load(None, sets), str(a), log=lambda *x: None)
+    progress = []
+    res = runner.train_run(C.load(None, sets), str(a), log=lambda *x: None,
+                           progress_fn=lambda step, m: progress.append((step, m)))
+    # Brax-style progress_fn(env steps, last metrics) once per chunk
+    assert [s for s, _ in progress] == [i * 16 * 8 for i in (1, 2, 3, 4)]
+    assert all(isinstance(m["mean_reward"], float) for _, m in progress)
     for k in ("success_rate", "mean_return", "mean_episode_length", "episode_length", "env_steps", "wall_s",
               "env_steps_per_s"):
         assert k in res
@@ -87,6 +93,11 @@ def test_train_writes_run_dir_and_resume_matches_uninterrupted(tmp_path):
     assert on_disk["env_steps"] == 4 * 16 * 8 and on_disk["episode_length"] == 40
     rows = [json.loads(x) for x in (a / "metrics.jsonl").read_text().splitlines()]
     assert [r["iteration"] for r in rows] == [1, 2, 3, 4]
+    assert [r["mean_reward"] for r in rows] == [m["mean_reward"] for _, m in progress]
+    # the recorded config is the fully resolved one and reads back equal
+    again = runner.load_run(str(a))
+    spec = C.load(None, sets)
+    assert again.raw == spec.raw and again.env_config == spec.env_config and again.ppo == spec.ppo
     # interrupted after 2 chunks, then resumed
     b = tmp_path / "b"
     out = runner.train_run(C.load(None, sets + ["run.stop_after_chunks=2"]), str(b), log=lambda *x: None)
@@ -109,6 +120,7 @@ def test_train_writes_run_dir_and_resume_matches_uninterrupted(tmp_path):
     assert ev["iteration"] == 4 and 0 <= ev["success_rate"] <= 1 and (a / "eval_3.json").exists()
 
 
+@pytest.mark.slow
 def test_corrupt_checkpoint_is_a_clear_error(tmp_path):
     d = tmp_path / "c"
     runner.train_run(C.load(None, TINY + ["ppo.num_iterations=1"]), str(d), log=lambda *x: None)
@@ -123,6 +135,7 @@ def test_corrupt_checkpoint_is_a_clear_error(tmp_path):
     assert steps[0].exists()  # left untouched
 
 
+@pytest.mark.slow
 def test_cli_kill_and_resume_subprocess(tmp_path):
     """A real SIGKILL in the middle of `jaxrobot train`, then `--resume`, from another directory."""
     out = tmp_path / "run"
@@ -161,6 +174,7 @@ def test_cli_errors_exit_cleanly(tmp_path):
         cli.main(["eval", "--run", str(tmp_path)])
 
 
+@pytest.mark.slow
 def test_sweep_trains_settings_x_seeds_in_one_program(tmp_path):
     """The ablation path: 2 settings x 2 seeds vmapped; outputs, and each run equals its solo run."""
     import jax
@@ -175,6 +189,7 @@ def test_sweep_trains_settings_x_seeds_in_one_program(tmp_path):
     for f in ("curves_reward.png", "curves_episode_length.png", "final_eval.png", "ablation.md", "sweep_eval.json"):
         assert (tmp_path / "sw" / f).is_file(), f
     assert len(res["per_run"]["success_rate"]) == 4
+    assert runner.load_run(str(tmp_path / "sw")).raw == spec.raw  # the recorded config reads back equal
     s = res["summary"]["a"]["mean_return"]
     assert s["ci_low"] <= s["mean"] <= s["ci_high"]
     # setting b's learning rate (a vmapped hyperparameter) is ~0: its policy never moves, a's does

@@ -21,7 +21,7 @@ import dataclasses
 from typing import Any
 
 from .. import config as _cfg
-from .._errors import ConfigError
+from ..config import ConfigError
 
 __all__ = ["ConfigError", "RunConfig", "RUN_DEFAULTS", "TrainSpec", "validate", "load", "read_config",
            "apply_sets", "packaged_config", "SECTIONS", "HPARAM_KEYS", "WEIGHT_KEYS"]

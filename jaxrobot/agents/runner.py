@@ -2,7 +2,8 @@
 bar, `metrics.jsonl`, TensorBoard logs, orbax checkpoints, `--resume`, evaluation on fresh episodes
 (`eval.json`), learning-curve plots and a GIF of the trained policy.
 
-    DIR/config.yaml      the validated config of the run (what `--resume` and `jaxrobot eval` read)
+    DIR/config.yaml      the fully resolved config of the run, every field (what `--resume` and
+                         `jaxrobot eval` read; `load_run` gives back an equal TrainSpec)
     DIR/metrics.jsonl    one JSON object per PPO iteration (env steps, wall seconds, losses, env metrics)
     DIR/tb/              TensorBoard event files (tensorboardX)
     DIR/checkpoints/     orbax checkpoints of the whole TrainState, numbered by iteration
@@ -13,42 +14,38 @@ bar, `metrics.jsonl`, TensorBoard logs, orbax checkpoints, `--resume`, evaluatio
 
 Training runs in chunks of `run.chunk_iterations` PPO iterations, each one compiled call; chunking
 does not change the result (the TrainState carries every key), so a run resumed from a checkpoint
-ends with the same parameters as an uninterrupted one with the same seed.
+ends with the same parameters as an uninterrupted one with the same seed. `train_loop` is that
+chunked loop (callbacks after each chunk, checkpoints, early stop); `train_run` and
+`agents.sweep.sweep_run` both use it, with `agents.checkpoint` and `agents.logging`.
 """
 from __future__ import annotations
 
 import json
-import math
 import os
 import sys
 import time
-from typing import Any, NamedTuple
+from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
-import yaml
 
+from .. import config as _cfg
+from .checkpoint import Checkpointer, CheckpointError
 from .config import ConfigError, TrainSpec, load, validate
+from .logging import MetricsLog, ProgressBar, TensorBoardLog, jsonable, metric_rows, progress_callback
 
-__all__ = ["train_run", "eval_run", "load_run", "load_trained", "TrainedRun", "RunError"]
+__all__ = ["train_run", "eval_run", "load_run", "load_trained", "TrainedRun", "RunError", "train_loop", "Chunk",
+           "prepare_dir", "build", "checkpointer", "restore_checkpoint", "plot_curves"]
 
 
 class RunError(RuntimeError):
     """A run directory cannot be used (not empty, no checkpoint, corrupt checkpoint, ...)."""
 
 
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        return None if not math.isfinite(float(x)) else float(x)
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    return x
+_jsonable = jsonable  # the name older callers use
 
 
-def _prepare_dir(out: str, resume: bool) -> None:
+def prepare_dir(out: str, resume: bool) -> None:
+    """Create run directory `out`; RunError when it is a file, or (without `resume`) not empty."""
     if os.path.exists(out) and not os.path.isdir(out):
         raise RunError(f"--out {out} exists and is not a directory")
     os.makedirs(out, exist_ok=True)
@@ -57,94 +54,77 @@ def _prepare_dir(out: str, resume: bool) -> None:
                        "new or empty directory")
 
 
-def _checkpointer(out: str, max_to_keep: int):
-    import orbax.checkpoint as ocp
-
-    opts = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True)
-    return ocp.CheckpointManager(os.path.abspath(os.path.join(out, "checkpoints")), options=opts)
+def checkpointer(out: str, max_to_keep: int) -> Checkpointer:
+    """The Checkpointer of run directory `out` (DIR/checkpoints)."""
+    return Checkpointer(os.path.join(out, "checkpoints"), max_to_keep)
 
 
-def _save(mngr, state, meta: dict) -> None:
-    import orbax.checkpoint as ocp
-
-    step = int(meta["iteration"])
-    mngr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(state),
-                                            meta=ocp.args.JsonSave(_jsonable(meta))), force=True)
-
-
-def _restore(mngr, template, where: str):
-    """(state, meta) of the latest checkpoint, or None when there is none; RunError if unreadable."""
-    import jax
-    import orbax.checkpoint as ocp
-
-    step = mngr.latest_step()
-    if step is None:
-        return None
-    abstract = jax.tree_util.tree_map(ocp.utils.to_shape_dtype_struct, template)
+def restore_checkpoint(ck: Checkpointer, template, where: str):
+    """(state, meta) of the latest checkpoint, or None when there is none; RunError naming the
+    checkpoint when it is unreadable (it is left untouched)."""
     try:
-        got = mngr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
-                                                         meta=ocp.args.JsonRestore()))
-    except Exception as e:  # orbax raises many kinds; all mean the same to a user
-        raise RunError(f"checkpoint {where}/checkpoints/{step} is unreadable or does not match this "
-                       f"config ({type(e).__name__}: {str(e)[:300]}); it was left untouched") from e
-    return got["state"], dict(got["meta"])
+        return ck.restore(template)
+    except CheckpointError as e:
+        raise RunError(f"{e} (run {where})") from e
 
 
-def _progress(enabled: bool, total: int, done: int):
-    """A rich progress bar on stderr (a no-op object when disabled)."""
-    if not enabled:
-        class _Null:
-            def __enter__(self):
-                return self
-
-            def __exit__(self, *a):
-                return False
-
-            def update(self, *a, **k):
-                pass
-        return _Null(), None
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    prog = Progress(TextColumn("train"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[info]}"),
-                    TimeElapsedColumn(), console=Console(stderr=True), transient=False)
-    task = prog.add_task("train", total=total, completed=done, info="compiling")
-    return prog, task
+# names older callers use
+_prepare_dir, _checkpointer, _restore = prepare_dir, checkpointer, restore_checkpoint
 
 
-def _rows(metrics: dict, wall_s: float) -> list[dict]:
-    m = {k: np.asarray(v) for k, v in metrics.items()}
-    n = len(next(iter(m.values())))
-    rows = []
-    for i in range(n):
-        r = {k: _jsonable(v[i].item()) for k, v in m.items()}
-        r["wall_s"] = wall_s
-        rows.append(r)
-    return rows
+def _save(ck: Checkpointer, state, meta: dict) -> None:
+    ck.save(int(meta["iteration"]), state, meta)
 
 
-def _read_metrics(out: str) -> list[dict]:
-    path = os.path.join(out, "metrics.jsonl")
-    if not os.path.exists(path):
-        return []
-    rows = []
-    with open(path) as f:
-        for line in f:
-            line = line.strip()
-            if line:
-                try:
-                    rows.append(json.loads(line))
-                except json.JSONDecodeError:
-                    break  # a line cut by a kill: drop it and what follows
-    return rows
+class Chunk(NamedTuple):
+    """What a `train_loop` callback receives after each chunk: iteration (iterations done after
+    it), n (iterations in it), metrics (host numpy dict, leaves (..., n): (n,) for one run, (R, n)
+    for a batch), wall_s (seconds since the run started, resumed time included), index (chunks
+    done in this call, from 1)."""
+
+    iteration: int
+    n: int
+    metrics: dict
+    wall_s: float
+    index: int
 
 
-def _write_metrics(out: str, rows: list[dict]) -> None:
-    tmp = os.path.join(out, "metrics.jsonl.tmp")
-    with open(tmp, "w") as f:
-        for r in rows:
-            f.write(json.dumps(r) + "\n")
-    os.replace(tmp, os.path.join(out, "metrics.jsonl"))
+def train_loop(run_chunk: Callable, state, iteration: int, total_iterations: int, chunk_iterations: int,
+               callbacks: Sequence[Callable[[Chunk], Any]] = (), ckpt: Checkpointer | None = None,
+               checkpoint_every: int = 1, stop_after_chunks: int = 0,
+               meta: Callable[[int, float], dict] | None = None, wall_s: float = 0.0):
+    """The chunked training loop: `run_chunk(state, n) -> (state, metrics)` (one compiled call of n
+    iterations, e.g. `trainer.run` or `trainer.run_batch`) until `total_iterations` are done, from
+    `iteration`. After each chunk: the metrics are fetched to the host, every callback gets a
+    `Chunk`, and the state is checkpointed as step `iteration` with `meta(iteration, wall_s)` (default
+    {"iteration", "wall_s"}) after every `checkpoint_every` chunks (0: only the last) and after the
+    last one. With `stop_after_chunks` > 0 the loop stops early after that many chunks (as if
+    killed; for tests of resuming). `wall_s`: seconds already spent (a resumed run).
+    Returns (state, iteration, finished: bool)."""
+    import jax
+
+    meta = meta or (lambda it, wall: {"iteration": it, "wall_s": wall})
+    t0 = time.perf_counter() - wall_s
+    chunks = 0
+    while iteration < total_iterations:
+        n = min(chunk_iterations, total_iterations - iteration)
+        state, metrics = run_chunk(state, n)
+        metrics = {k: np.asarray(v) for k, v in jax.device_get(metrics).items()}
+        iteration += n
+        chunks += 1
+        chunk = Chunk(iteration, n, metrics, time.perf_counter() - t0, chunks)
+        for cb in callbacks:
+            cb(chunk)
+        final = iteration >= total_iterations
+        if ckpt is not None and (final or (checkpoint_every and chunks % checkpoint_every == 0)):
+            ckpt.save(iteration, state, meta(iteration, chunk.wall_s))
+        if stop_after_chunks and chunks >= stop_after_chunks and not final:
+            if ckpt is not None:
+                ckpt.wait()
+            return state, iteration, False
+    if ckpt is not None:
+        ckpt.wait()
+    return state, iteration, True
 
 
 def plot_curves(rows: list[dict], path: str, title: str = "") -> str:
@@ -191,17 +171,16 @@ def load_run(out: str) -> TrainSpec:
     path = os.path.join(out, "config.yaml")
     if not os.path.isfile(path):
         raise RunError(f"{out} is not a run directory (no config.yaml)")
-    with open(path) as f:
-        try:
-            cfg = yaml.safe_load(f)
-        except yaml.YAMLError as e:
-            raise RunError(f"{path} is not valid YAML: {e}")
-    cfg = dict(cfg or {})
-    cfg.get("ppo", {}).pop("episode_length", None)  # written by the run; it is the env's limit
+    try:
+        cfg = _cfg.load_yaml(path)
+    except ConfigError as e:
+        raise RunError(str(e)) from e
+    cfg.get("ppo", {}).pop("episode_length", None)  # written by older runs; it is the env's limit
     return validate(cfg)
 
 
-def _build(spec: TrainSpec):
+def build(spec: TrainSpec):
+    """(env, PPOConfig with the env's episode length, Trainer) of a TrainSpec."""
     import dataclasses
 
     from .ppo import make_train
@@ -211,83 +190,71 @@ def _build(spec: TrainSpec):
     return env, ppo, make_train(ppo, env)
 
 
-def train_run(spec: TrainSpec, out: str, resume: bool = False, log=print) -> dict:
+_build = build  # the name older callers use
+
+
+def train_run(spec: TrainSpec, out: str, resume: bool = False, log=print, progress_fn=None) -> dict:
     """Train one PPO run described by `spec` into directory `out` (see module docstring).
     Returns the contents of eval.json. With `resume`, continues from the latest checkpoint in `out`
-    (the config saved there wins; `spec` must then be that config)."""
+    (the config saved there wins; `spec` must then be that config). `progress_fn(env_steps,
+    metrics)` (Brax style), if given, is called after every chunk with the last iteration's metrics."""
     import jax
 
     if spec.sweep is not None:
         from .sweep import sweep_run
 
-        return sweep_run(spec, out, resume=resume, log=log)
-    _prepare_dir(out, resume)
+        return sweep_run(spec, out, resume=resume, log=log, progress_fn=progress_fn)
+    prepare_dir(out, resume)
     if resume and os.path.exists(os.path.join(out, "config.yaml")):
         spec = load_run(out)
     t_start = time.perf_counter()
-    env, ppo, trainer = _build(spec)
+    env, ppo, trainer = build(spec)
     run = spec.run
-    with open(os.path.join(out, "config.yaml"), "w") as f:
-        yaml.safe_dump(_jsonable(spec.raw), f, sort_keys=False)
-    mngr = _checkpointer(out, run["max_checkpoints"])
+    _cfg.dump_yaml(jsonable(spec.raw), os.path.join(out, "config.yaml"))
+    ck = checkpointer(out, run["max_checkpoints"])
     state = trainer.init(jax.random.PRNGKey(run["seed"]))
     prior_wall = 0.0
-    rows: list[dict] = []
+    done_it = None
     if resume:
-        got = _restore(mngr, state, out)
+        got = restore_checkpoint(ck, state, out)
         if got is None:
             log(f"resume: no checkpoint in {out}/checkpoints; starting from scratch")
         else:
             state, meta = got
             prior_wall = float(meta.get("wall_s", 0.0))
             done_it = int(meta["iteration"])
-            rows = [r for r in _read_metrics(out) if r.get("iteration", 0) <= done_it]
             log(f"resume: continuing from iteration {done_it} of {ppo.num_iterations}")
-    _write_metrics(out, rows)
-    tb = None
-    if run["tensorboard"]:
-        from tensorboardX import SummaryWriter
-
-        tb = SummaryWriter(os.path.join(out, "tb"))
+    mlog = MetricsLog(os.path.join(out, "metrics.jsonl"))
+    rows = mlog.resume(done_it)
+    tb = TensorBoardLog(os.path.join(out, "tb")) if run["tensorboard"] else None
     it = int(state.iteration)
-    chunks = 0
-    prog, task = _progress(run["progress"], ppo.num_iterations, it)
+    prog = ProgressBar(run["progress"], ppo.num_iterations, it)
     t_loop = time.perf_counter()
     steps_at_loop = it * ppo.steps_per_iteration
+
+    def on_chunk(c) -> None:
+        new = metric_rows(c.metrics, c.wall_s, c.iteration - c.n + 1)
+        rows.extend(new)
+        mlog.append(new)
+        if tb is not None:
+            tb.write(new)
+        sps = (c.iteration * ppo.steps_per_iteration - steps_at_loop) / max(time.perf_counter() - t_loop, 1e-9)
+        last = new[-1]
+        prog.update(c.iteration, f"{sps:,.0f} env steps/s  return {last.get('mean_return')}  "
+                                 f"success {last.get('success_rate')}")
+
+    callbacks = [on_chunk] + ([progress_callback(progress_fn, ppo.steps_per_iteration)] if progress_fn else [])
     with prog:
-        while it < ppo.num_iterations:
-            n = min(run["chunk_iterations"], ppo.num_iterations - it)
-            state, metrics = trainer.run(state, n)
-            metrics = jax.device_get(metrics)
-            it = int(state.iteration)
-            wall = prior_wall + time.perf_counter() - t_start
-            new = _rows(metrics, wall)
-            for j, r in enumerate(new):
-                r["iteration"] = it - n + j + 1
-            rows.extend(new)
-            with open(os.path.join(out, "metrics.jsonl"), "a") as f:
-                for r in new:
-                    f.write(json.dumps(r) + "\n")
-            if tb is not None:
-                for r in new:
-                    for k, v in r.items():
-                        if isinstance(v, (int, float)) and k not in ("iteration",):
-                            tb.add_scalar(k, v, int(r.get("env_steps", r["iteration"])))
-                tb.flush()
-            chunks += 1
-            sps = (it * ppo.steps_per_iteration - steps_at_loop) / max(time.perf_counter() - t_loop, 1e-9)
-            last = new[-1]
-            info = (f"{sps:,.0f} env steps/s  return {last.get('mean_return')}  "
-                    f"success {last.get('success_rate')}")
-            prog.update(task, completed=it, info=info)
-            final = it >= ppo.num_iterations
-            if final or (run["checkpoint_every"] and chunks % run["checkpoint_every"] == 0):
-                _save(mngr, state, {"iteration": it, "wall_s": wall, "env_steps": it * ppo.steps_per_iteration})
-            if run["stop_after_chunks"] and chunks >= run["stop_after_chunks"] and not final:
-                mngr.wait_until_finished()
-                log(f"stopped after {chunks} chunk(s) at iteration {it} (run.stop_after_chunks)")
-                return {"stopped_at_iteration": it}
-    mngr.wait_until_finished()
+        state, it, finished = train_loop(
+            trainer.run, state, it, ppo.num_iterations, run["chunk_iterations"], callbacks, ck,
+            run["checkpoint_every"], run["stop_after_chunks"],
+            meta=lambda i, wall: {"iteration": i, "wall_s": wall, "env_steps": i * ppo.steps_per_iteration},
+            wall_s=prior_wall + time.perf_counter() - t_start)
+    if not finished:
+        log(f"stopped after {run['stop_after_chunks']} chunk(s) at iteration {it} (run.stop_after_chunks)")
+        if tb is not None:
+            tb.close()
+        return {"stopped_at_iteration": it}
     train_wall = prior_wall + time.perf_counter() - t_start
     result = _evaluate(trainer, state, env, ppo, run, out, train_wall, t_start, prior_wall, rows, log)
     if tb is not None:
@@ -306,7 +273,7 @@ def _evaluate(trainer, state, env, ppo, run, out, train_wall, t_start, prior_wal
     result = {**ev, "env_steps": env_steps, "wall_s": wall, "train_wall_s": train_wall,
               "env_steps_per_s": env_steps / max(train_wall, 1e-9)}
     with open(os.path.join(out, "eval.json"), "w") as f:
-        json.dump(_jsonable(result), f, indent=2)
+        json.dump(jsonable(result), f, indent=2)
     if run["plots"] and rows:
         plot_curves(rows, os.path.join(out, "curves.png"), title=f"{type(env).__name__} PPO")
     if run["video"]:
@@ -342,11 +309,11 @@ def load_trained(out: str, untrained: bool = False) -> TrainedRun:
     spec = load_run(out)
     if spec.sweep is not None:
         raise RunError(f"{out} is a sweep; its evaluation is in {out}/sweep_eval.json")
-    env, ppo, trainer = _build(spec)
+    env, ppo, trainer = build(spec)
     state = trainer.init(jax.random.PRNGKey(spec.run["seed"]))
     if untrained:
         return TrainedRun(spec, env, ppo, trainer, state, 0, 0)
-    got = _restore(_checkpointer(out, spec.run["max_checkpoints"]), state, out)
+    got = restore_checkpoint(checkpointer(out, spec.run["max_checkpoints"]), state, out)
     if got is None:
         raise RunError(f"no checkpoint in {out}/checkpoints")
     state, meta = got
@@ -372,7 +339,7 @@ def eval_run(out: str, episodes: int | None = None, seed: int | None = None, log
               "eval_wall_s": time.perf_counter() - t0, "seed": seed}
     path = os.path.join(out, f"eval_{seed}.json")
     with open(path, "w") as f:
-        json.dump(_jsonable(result), f, indent=2)
+        json.dump(jsonable(result), f, indent=2)
     log(f"{out}: iteration {result['iteration']}, {episodes} fresh episodes: success_rate "
         f"{result['success_rate']:.3f}, mean_return {result['mean_return']:.3f}, mean_episode_length "
         f"{result['mean_episode_length']:.1f}; wrote {path}")

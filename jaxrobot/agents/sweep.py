@@ -19,7 +19,9 @@ import os
 import time
 
 import numpy as np
-import yaml
+
+from ..config import dump_yaml
+from .logging import MetricsLog, ProgressBar, jsonable, metric_rows, progress_callback
 
 __all__ = ["sweep_run", "bootstrap_ci"]
 
@@ -50,19 +52,21 @@ def _weights(spec, names):
     return env, rows
 
 
-def sweep_run(spec, out: str, resume: bool = False, log=print) -> dict:
+def sweep_run(spec, out: str, resume: bool = False, log=print, progress_fn=None) -> dict:
     """Train every (setting, seed) of `spec.sweep` in one vmapped program into `out`; returns the
-    contents of sweep_eval.json."""
+    contents of sweep_eval.json. `progress_fn(env_steps_per_run, metrics)` (Brax style), if given,
+    is called after every chunk (each metric a list over the runs)."""
     import dataclasses
 
     import jax
     import jax.numpy as jnp
 
     from . import runner
+    from .config import HPARAM_KEYS
     from .ppo import make_train
-    from .ppo.evaluate import _episodes
+    from .ppo.evaluate import episodes
 
-    runner._prepare_dir(out, resume)
+    runner.prepare_dir(out, resume)
     if resume and os.path.exists(os.path.join(out, "config.yaml")):
         spec = runner.load_run(out)
     t_start = time.perf_counter()
@@ -72,76 +76,57 @@ def sweep_run(spec, out: str, resume: bool = False, log=print) -> dict:
     ppo = dataclasses.replace(spec.ppo, episode_length=int(env.config.episode_length))
     trainer = make_train(ppo, env, devices=jax.local_devices()[:1])
     run = spec.run
-    with open(os.path.join(out, "config.yaml"), "w") as f:
-        yaml.safe_dump(runner._jsonable(spec.raw), f, sort_keys=False)
+    dump_yaml(jsonable(spec.raw), os.path.join(out, "config.yaml"))
     # runs ordered setting-major: run r = s * n_seeds + seed
     weights = jax.tree_util.tree_map(lambda *x: jnp.repeat(jnp.stack(x), n_seeds, 0), *ws)
     keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(run["seed"]), i))(jnp.arange(n_seeds))
     keys = jnp.tile(keys, (len(names), 1))
     hparams = {"env_params": weights}
-    from .config import HPARAM_KEYS
-
     for k in sorted(HPARAM_KEYS & {k for n in names for k in spec.sweep["settings"][n]}):
         vals = [float(spec.sweep["settings"][n].get(k, getattr(ppo, k))) for n in names]
         hparams[k] = jnp.repeat(jnp.asarray(vals, jnp.float32), n_seeds)
-    init = jax.jit(jax.vmap(lambda k, hp: trainer._init(k, hp)))
-    state = init(keys, hparams)
-    mngr = runner._checkpointer(out, run["max_checkpoints"])
-    rows: list[dict] = []
+    state = trainer.init_batch(keys, hparams)
+    ck = runner.checkpointer(out, run["max_checkpoints"])
     prior_wall = 0.0
+    done_it = None
     if resume:
-        got = runner._restore(mngr, state, out)
+        got = runner.restore_checkpoint(ck, state, out)
         if got is not None:
             state, meta = got
             prior_wall = float(meta.get("wall_s", 0.0))
-            rows = [r for r in runner._read_metrics(out) if r.get("iteration", 0) <= int(meta["iteration"])]
-            log(f"resume: continuing the sweep from iteration {int(meta['iteration'])}")
-    runner._write_metrics(out, rows)
-    runs = {}
-
-    def chunk_fn(n):
-        if n not in runs:
-            runs[n] = jax.jit(jax.vmap(lambda s: trainer._run(s, n)), donate_argnums=0)
-        return runs[n]
-
+            done_it = int(meta["iteration"])
+            log(f"resume: continuing the sweep from iteration {done_it}")
+    mlog = MetricsLog(os.path.join(out, "metrics.jsonl"))
+    rows = mlog.resume(done_it)
     it = int(np.asarray(state.iteration)[0])
-    chunks = 0
     R = len(names) * n_seeds
-    prog, task = runner._progress(run["progress"], ppo.num_iterations, it)
+    prog = ProgressBar(run["progress"], ppo.num_iterations, it)
     t_loop = time.perf_counter()
     it0 = it
+
+    def on_chunk(c) -> None:
+        new = []
+        for r in range(R):
+            for row in metric_rows({k: v[r] for k, v in c.metrics.items()}, c.wall_s, c.iteration - c.n + 1):
+                row.update(setting=names[r // n_seeds], seed=r % n_seeds)
+                new.append(row)
+        rows.extend(new)
+        mlog.append(new)
+        sps = R * (c.iteration - it0) * ppo.steps_per_iteration / max(time.perf_counter() - t_loop, 1e-9)
+        prog.update(c.iteration, f"{R} runs, {sps:,.0f} env steps/s")
+
+    callbacks = [on_chunk] + ([progress_callback(progress_fn, ppo.steps_per_iteration)] if progress_fn else [])
     with prog:
-        while it < ppo.num_iterations:
-            n = min(run["chunk_iterations"], ppo.num_iterations - it)
-            state, m = chunk_fn(n)(state)
-            m = {k: np.asarray(v) for k, v in jax.device_get(m).items()}  # (R, n)
-            it = int(np.asarray(state.iteration)[0])
-            wall = prior_wall + time.perf_counter() - t_start
-            new = []
-            for r in range(R):
-                for j in range(n):
-                    row = {k: runner._jsonable(v[r, j].item()) for k, v in m.items()}
-                    row.update(iteration=it - n + j + 1, setting=names[r // n_seeds], seed=r % n_seeds, wall_s=wall)
-                    new.append(row)
-            rows.extend(new)
-            with open(os.path.join(out, "metrics.jsonl"), "a") as f:
-                for row in new:
-                    f.write(json.dumps(row) + "\n")
-            chunks += 1
-            sps = R * (it - it0) * ppo.steps_per_iteration / max(time.perf_counter() - t_loop, 1e-9)
-            prog.update(task, completed=it, info=f"{R} runs, {sps:,.0f} env steps/s")
-            final = it >= ppo.num_iterations
-            if final or (run["checkpoint_every"] and chunks % run["checkpoint_every"] == 0):
-                runner._save(mngr, state, {"iteration": it, "wall_s": wall})
-            if run["stop_after_chunks"] and chunks >= run["stop_after_chunks"] and not final:
-                mngr.wait_until_finished()
-                return {"stopped_at_iteration": it}
-    mngr.wait_until_finished()
+        state, it, finished = runner.train_loop(
+            trainer.run_batch, state, it, ppo.num_iterations, run["chunk_iterations"], callbacks, ck,
+            run["checkpoint_every"], run["stop_after_chunks"], wall_s=prior_wall + time.perf_counter() - t_start)
+    if not finished:
+        return {"stopped_at_iteration": it}
     train_wall = prior_wall + time.perf_counter() - t_start
     # evaluation: every run on the same fresh episodes (same key), deterministic policy
     n_ep = run["eval_episodes"]
     bs = min(n_ep, 1024)
-    ev_fn = jax.jit(jax.vmap(lambda st, k: _episodes(trainer, st, k, n_ep, bs, True), in_axes=(0, None)))
+    ev_fn = jax.jit(jax.vmap(lambda st, k: episodes(trainer, st, k, n_ep, bs, True), in_axes=(0, None)))
     ep = jax.device_get(ev_fn(state, jax.random.PRNGKey(run["eval_seed"])))
     per_run = {"success_rate": ep["success"].mean(1), "mean_return": ep["return"].mean(1),
                "mean_episode_length": ep["length"].mean(1)}
@@ -151,7 +136,7 @@ def sweep_run(spec, out: str, resume: bool = False, log=print) -> dict:
               "episode_length": ppo.episode_length, "env_steps_per_run": it * ppo.steps_per_iteration,
               "env_steps_total": R * it * ppo.steps_per_iteration, "train_wall_s": train_wall,
               "env_steps_per_s": R * (it - it0) * ppo.steps_per_iteration / max(time.perf_counter() - t_loop, 1e-9),
-              "per_run": {k: runner._jsonable(np.asarray(v).tolist()) for k, v in per_run.items()},
+              "per_run": {k: jsonable(np.asarray(v).tolist()) for k, v in per_run.items()},
               "summary": {}}
     for si, name in enumerate(names):
         sl = slice(si * n_seeds, (si + 1) * n_seeds)
@@ -159,7 +144,7 @@ def sweep_run(spec, out: str, resume: bool = False, log=print) -> dict:
                                    for k, v in per_run.items()}
     result["wall_s"] = prior_wall + time.perf_counter() - t_start
     with open(os.path.join(out, "sweep_eval.json"), "w") as f:
-        json.dump(runner._jsonable(result), f, indent=2)
+        json.dump(jsonable(result), f, indent=2)
     _plots(rows, result, names, n_seeds, out)
     _table(result, names, out, spec)
     log(f"sweep: {R} runs x {it} iterations in {result['wall_s']:.0f} s; "

@@ -3,8 +3,14 @@
     trainer = make_train(PPOConfig(...), env)           # env: unbatched Brax-style jaxrobot env
     state = trainer.init(key, hparams=None)             # TrainState (arrays only)
     state, metrics = trainer.run(state, 10)             # jitted, donates `state`; metrics (10,) each
+    states = trainer.init_batch(keys, hparams)          # R runs stacked (keys (R, 2), hparams (R,) leaves)
+    states, metrics = trainer.run_batch(states, 10)     # all R runs in one vmapped call; metrics (R, 10)
     state, metrics = trainer.train(key, hparams)        # init + cfg.num_iterations, one program
     jax.vmap(trainer.train)(keys, hparams)              # seeds x settings sweep in one program
+
+`trainer.episode_env` is the env with its step limit (`EpisodeWrapper`), `trainer.reset_env(key,
+env_params)` one fresh episode of it, and `trainer.shard_env(tree)` the device sharding of an
+env-batched tree (what `evaluate` uses to run fresh episodes).
 
 Episodes: the trainer wraps the env with `jaxrobot.envs.wrappers.EpisodeWrapper` and auto-resets
 done envs with `jaxrobot.envs.wrappers.auto_reset_batch`, exactly as `AutoResetWrapper` does (same
@@ -188,7 +194,7 @@ class Trainer:
                              f"num_minibatches={cfg.num_minibatches}")
         self.mesh = Mesh(np.asarray(self.devices), ("env",)) if nd > 1 else None
         self.action_size = int(env.action_size)
-        self._episode_env = EpisodeWrapper(env, cfg.episode_length)
+        self.episode_env = EpisodeWrapper(env, cfg.episode_length)
         self.actor = nets.Actor(self.action_size, cfg.hidden_sizes, cfg.activation, cfg.init_log_std)
         self.critic = nets.Critic(cfg.hidden_sizes, cfg.activation)
         if cfg.optimizer == "adam":
@@ -198,11 +204,14 @@ class Trainer:
         self._run_jit = jax.jit(self._run, static_argnums=1, donate_argnums=0)
         self._init_jit = jax.jit(self._init)
         self._train_jit = jax.jit(self._train)
+        self._init_batch_jit = jax.jit(jax.vmap(self._init))
+        self._run_batch_jit: dict = {}
         self._eval_cache: dict = {}
 
     # ------------------------------------------------------------------ sharding helpers
-    def _shard_env(self, tree, axis: int = 0):
-        """Constrain every leaf of an env-batched tree to be sharded over devices on `axis`."""
+    def shard_env(self, tree, axis: int = 0):
+        """`tree` (leaves batched over envs on `axis`) constrained to be sharded over the devices on
+        that axis (unchanged on one device); for use inside jitted code."""
         if self.mesh is None:
             return tree
         spec = P(*([None] * axis + ["env"]))
@@ -219,20 +228,22 @@ class Trainer:
         if self.mesh is None:
             return ts
         return ts.replace(params=self._replicate(ts.params), opt_state=self._replicate(ts.opt_state),
-                          normalizer=self._replicate(ts.normalizer), env_state=self._shard_env(ts.env_state),
-                          episode_return=self._shard_env(ts.episode_return),
-                          episode_length=self._shard_env(ts.episode_length))
+                          normalizer=self._replicate(ts.normalizer), env_state=self.shard_env(ts.env_state),
+                          episode_return=self.shard_env(ts.episode_return),
+                          episode_length=self.shard_env(ts.episode_length))
 
     # ------------------------------------------------------------------ env with auto-reset
-    def _reset1(self, key, env_params):
-        return self._episode_env.reset(key, env_params)
+    def reset_env(self, key, env_params=None):
+        """One fresh episode state of `episode_env` (the env with its step limit) for key (2,)
+        uint32 and the dynamic env params (None: the env's defaults); vmap it for a batch."""
+        return self.episode_env.reset(key, env_params)
 
     def _step_batch(self, state, action):
         """Batched step with AutoResetWrapper's semantics (`auto_reset_batch`, few resets computed);
         also returns the final obs of the step (before any reset)."""
-        s = jax.vmap(self._episode_env.step)(state, action)
+        s = jax.vmap(self.episode_env.step)(state, action)
         slots = self.cfg.reset_slots or default_reset_slots(self.cfg.num_envs)
-        return auto_reset_batch(self._episode_env, s, slots), s.obs
+        return auto_reset_batch(self.episode_env, s, slots), s.obs
 
     # ------------------------------------------------------------------ hparams
     def _hparams(self, hparams):
@@ -255,13 +266,13 @@ class Trainer:
         hp = self._hparams(hparams)
         key = raw_key(key)
         key, k_env, k_actor, k_critic = jax.random.split(key, 4)
-        env_keys = self._shard_env(jax.random.split(k_env, cfg.num_envs))
+        env_keys = self.shard_env(jax.random.split(k_env, cfg.num_envs))
         env_params = hp["env_params"]
         if env_params is None:
-            env_state = jax.vmap(lambda k: self._reset1(k, None))(env_keys)
+            env_state = jax.vmap(lambda k: self.reset_env(k, None))(env_keys)
         else:
-            env_state = jax.vmap(lambda k: self._reset1(k, env_params))(env_keys)
-        env_state = self._shard_env(env_state)
+            env_state = jax.vmap(lambda k: self.reset_env(k, env_params))(env_keys)
+        env_state = self.shard_env(env_state)
         obs0 = jax.tree_util.tree_map(lambda x: x[0], env_state.obs)
         params = {"actor": self.actor.init(k_actor, obs0), "critic": self.critic.init(k_critic, obs0)}
         norm = nets.normalizer_init(_obs_vector(obs0).shape[-1])
@@ -303,7 +314,7 @@ class Trainer:
             logp = nets.gaussian_log_prob(u, mean, log_std)
             value = self.critic.apply(params["critic"], nobs)
             nxt, final_obs = self._step_batch(env_state, nets.squash(u, cfg.distribution))
-            nxt = self._shard_env(nxt)
+            nxt = self.shard_env(nxt)
             truncated = nxt.info["truncated"].astype(jnp.float32)
             done = nxt.done.astype(jnp.float32)
             if cfg.bootstrap_on_truncation:
@@ -339,7 +350,7 @@ class Trainer:
             x = jnp.take(x, perm, axis=1)
             x = x.reshape((nb, m, local // m) + rest)
             x = jnp.swapaxes(x, 0, 1).reshape((m, nb * (local // m)) + rest)
-            return self._shard_env(x, axis=1)
+            return self.shard_env(x, axis=1)
 
         return jax.tree_util.tree_map(f, tree)
 
@@ -430,6 +441,25 @@ class Trainer:
                 or num_iterations < 1:
             raise ValueError(f"PPO run: num_iterations must be an integer >= 1, got {num_iterations!r}")
         return self._run_jit(state, int(num_iterations))
+
+    def init_batch(self, keys, hparams=None) -> TrainState:
+        """R fresh TrainStates stacked on a leading axis, in one compiled call: keys (R, 2) uint32
+        (or R typed keys), hparams a dict whose leaves have a leading R axis (one setting per run)
+        or None. Run r equals `init(keys[r], hparams[r])`."""
+        return self._init_batch_jit(raw_key(keys), hparams)
+
+    def run_batch(self, state: TrainState, num_iterations: int):
+        """`num_iterations` PPO iterations of every run of a batched TrainState (leading axis R, from
+        `init_batch`) as ONE vmapped, jitted call (compiled once per value; `state` is donated).
+        Returns (state, metrics dict of (R, num_iterations) float32); run r equals `run` on it alone."""
+        if isinstance(num_iterations, bool) or not isinstance(num_iterations, (int, np.integer)) \
+                or num_iterations < 1:
+            raise ValueError(f"PPO run_batch: num_iterations must be an integer >= 1, got {num_iterations!r}")
+        n = int(num_iterations)
+        fn = self._run_batch_jit.get(n)
+        if fn is None:
+            fn = self._run_batch_jit[n] = jax.jit(jax.vmap(lambda st: self._run(st, n)), donate_argnums=0)
+        return fn(state)
 
     def _train(self, key, hparams):
         return self._run(self._init(key, hparams), self.cfg.num_iterations)
