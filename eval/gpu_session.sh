@@ -14,8 +14,8 @@ if [ "$part" = 1 ]; then
 else
   run 100 python3 -m jaxrobot.cli train --config configs/slayo_gpu.yaml --out $OUT/gpu_odom --set env.pose_source=odometry --set run.progress=false
   run 90 python3 eval/ppo_bench.py 4096 --iters 3 --rollout 32 --set 'obs_images=[depth]'   # CNN path
-  run 150 python3 -m jaxrobot.cli experiment rliac --config jaxrobot/configs/rliac_gpu.yaml --out $OUT/rliac_gpu
-  run 120 python3 -m jaxrobot.cli experiment informed-search --config jaxrobot/configs/informed_search_gpu.yaml --out $OUT/is_gpu
-  run 120 python3 -m jaxrobot.cli experiment curious-george --config jaxrobot/configs/curious_george_gpu.yaml --out $OUT/cg_gpu
+  run 150 python3 -m jaxrobot.cli experiment rliac --config configs/rliac_gpu.yaml --out $OUT/rliac_gpu
+  run 120 python3 -m jaxrobot.cli experiment informed-search --config configs/informed_search_gpu.yaml --out $OUT/is_gpu
+  run 120 python3 -m jaxrobot.cli experiment curious-george --config configs/curious_george_gpu.yaml --out $OUT/cg_gpu
 fi
 echo "=== done $(date -u +%H:%M:%S)"

@@ -1,5 +1,7 @@
 """Agents: PPO (`jaxrobot.agents.ppo`), the Brax-trainer shim (`brax_ppo`), sweeps and the run
-directory of `jaxrobot train` (`runner`, `config`, `sweep`), and hand-designed behaviours (`baselines`)."""
+directory of `jaxrobot train` (`runner`: the chunked training loop; `config`: the train schema;
+`sweep`; `checkpoint`; `logging`: metrics.jsonl, TensorBoard, progress callbacks), and
+hand-designed behaviours (`baselines`)."""
 from . import baselines, brax_ppo, ppo
 from .ppo import PPOConfig, evaluate, make_train
 
