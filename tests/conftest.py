@@ -64,3 +64,33 @@ def tmaze_env():
     import jaxrobot as jr
 
     return jr.make("TMazeSearch")
+
+
+# Small configs of every registered env for the env-contract tests (tests/test_env_contract.py) and
+# the per-env viewer / training / sweep cases: the same code paths as the defaults, fewer pixels,
+# beams and worlds. A registered env without an entry here is checked at its defaults.
+CONTRACT_CONFIGS = {
+    "TMazeSearch": dict(bank_size=2, map_beams=2, camera_width=16, camera_height=12, episode_length=8),
+    "ObjectSearch": dict(bank_size=2, lidar_beams=16, obs_lidar=4, camera_width=16, camera_height=12, seam_rays=8,
+                         coverage_rays=4, crop=3, camera_max_boxes=4, camera_max_objects=4, episode_length=8),
+    "SaliencyExploration": dict(regions="rooms", num_orientations=1, frames_per_region=1, camera_width=16,
+                                camera_height=12, random_features=16, memory=256, samples_per_learn=64,
+                                steps_per_learn=2, batch_size=32, budget_s=40.0, rnd_features=8, rnd_hidden=16,
+                                novelty_cell=1.0, episode_length=8),
+}
+
+
+@pytest.fixture(scope="session")
+def contract_env():
+    """`contract_env(name)`: the registered env `name` at its small `CONTRACT_CONFIGS` config (unbatched,
+    unwrapped), built once per session on first use."""
+    import jaxrobot as jr
+
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            cache[name] = jr.make(name, **CONTRACT_CONFIGS.get(name, {}))
+        return cache[name]
+
+    return get

@@ -1,4 +1,5 @@
-"""Brax's own PPO trainer on TMazeSearch through the scoped jax compatibility shim."""
+"""Brax's own PPO trainer on every registered env (TMazeSearch in the fast tier, all envs at small configs
+in the slow tier) through the scoped jax compatibility shim."""
 import threading
 
 import jax
@@ -59,3 +60,28 @@ def test_replacement_matches_old_semantics():
     for t in ts:
         t.join()
     assert seen == [True] * 4 and not hasattr(jax, "device_put_replicated")
+
+
+def test_env_is_passed_to_brax_as_it_is(monkeypatch):
+    """No metric-key-keeping wrapper between Brax and the env: the env contract keeps the keys."""
+    from brax.training.agents.ppo import train as brax_train
+
+    seen = []
+    monkeypatch.setattr(brax_train, "train", lambda environment, **kw: seen.append(environment) or "ok")
+    env = object()
+    assert brax_ppo.train(environment=env, num_timesteps=1) == "ok" and seen == [env]
+    assert not hasattr(brax_ppo, "_KeepMetricKeys")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", jr.envs.registered())
+def test_brax_ppo_trains_on_every_env(name, contract_env):
+    env = contract_env(name)
+    make_policy, params, metrics = brax_ppo.train(
+        environment=env, num_timesteps=128, episode_length=8, num_envs=8, batch_size=8, num_minibatches=2,
+        unroll_length=4, num_updates_per_batch=1, num_evals=2, num_eval_envs=4, normalize_observations=True,
+        seed=0)
+    assert np.isfinite(metrics["eval/episode_reward"])
+    policy = make_policy(params, deterministic=True)
+    action, _ = policy(env.reset(jax.random.PRNGKey(0)).obs, jax.random.PRNGKey(1))
+    assert action.shape == (env.action_size,) and np.all(np.abs(np.asarray(action)) <= 1)

@@ -566,3 +566,32 @@ def test_property_one_cell_walls_are_never_missed(vertical, k, a, length, side, 
     beam = np.float32(math.atan2(target[1] - pose[1], target[0] - pose[0]) - float(pose[2]))
     r = float(lidar_j(world, pose, np.array([beam], np.float32), 5.0)[0])
     assert r <= twall + TOL, f"wall at {twall:.4f} m missed: range {r:.4f}"
+
+
+@pytest.mark.parametrize("max_range", [np.array([2.0, -1.0]), np.array([0.0, 3.0]), jnp.array([-1.0]),
+                                       np.array([np.nan])], ids=["np(2,-1)", "np(0,3)", "jnp(-1)", "np(nan)"])
+def test_array_max_range_must_be_positive(max_range):
+    """A concrete array max_range with any element <= 0 (or NaN) is a ValueError naming max_range."""
+    world = make_world(np.zeros((8, 8), bool))
+    with pytest.raises(ValueError, match=r"max_range must be > 0"):
+        jr.sensors.lidar(world, np.array([0.2, 0.2, 0.0]), ANG64[:1], max_range)
+
+
+def test_traced_bad_max_range_gives_nan_not_zeros():
+    """Under jit max_range is unknown when tracing: a traced value <= 0 gives NaN beams, a good one
+    the same ranges as the concrete call."""
+    world = make_world(np.zeros((8, 8), bool))
+    pose = np.array([0.2, 0.2, 0.0])
+    f = jax.jit(lambda m: jr.sensors.lidar(world, pose, ANG64, m))
+    assert np.all(np.isnan(np.asarray(f(-1.0)))) and np.all(np.isnan(np.asarray(f(0.0))))
+    np.testing.assert_array_equal(np.asarray(f(0.5)), np.asarray(jr.sensors.lidar(world, pose, ANG64, 0.5)))
+
+
+@pytest.mark.parametrize("kw,match", [(dict(dropout=1.5), "dropout must be a probability in \\[0, 1\\], got 1.5"),
+                                      (dict(dropout=-0.1), "dropout must be a probability"),
+                                      (dict(noise_std=-0.01), "noise_std must be >= 0 metres, got -0.01"),
+                                      (dict(noise_std=float("nan")), "noise_std must be >= 0")])
+def test_bad_noise_parameters_are_named(kw, match):
+    world = make_world(np.zeros((8, 8), bool))
+    with pytest.raises(ValueError, match=match):
+        jr.sensors.lidar(world, np.array([0.2, 0.2, 0.0]), ANG64, 1.0, key=jax.random.PRNGKey(0), **kw)

@@ -443,6 +443,15 @@ class FakeEnv:
     def world(self, ps):
         return self._world
 
+    # the viewer hooks of the env contract
+    viewer_radius = 0.1
+
+    def viewer_pose(self, ps):
+        return ps.robot.pose
+
+    def viewer_beams(self, ps):
+        return self.angles, ps.ranges
+
     def _state(self, ps, reward, done, coll):
         return _State(pipeline_state=ps, obs=jnp.zeros(3), reward=jnp.float32(reward), done=jnp.float32(done),
                       metrics={"success": jnp.float32(done), "collision": jnp.float32(coll)})
@@ -485,3 +494,40 @@ def test_episode_frames_never_done_runs_all_steps():
     assert len(frames) == 5
     # zero action: the robot stays at the reset pose in every frame
     assert all(np.array_equal(f, frames[0]) for f in frames)
+
+
+# --------------------------------------------------------------------------------------------------
+# video and `jaxrobot render` for every registered env, through the env contract's viewer hooks
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", jr.envs.registered())
+def test_episode_frames_and_render_cli_for_every_env(name, contract_env, tmp_path, capsys):
+    from conftest import CONTRACT_CONFIGS
+
+    from jaxrobot import cli
+
+    env = contract_env(name)
+    key = jax.random.PRNGKey(5)
+    frames, summary = episode_frames(env, key, 3, scale=20.0)
+    assert 1 <= summary["steps"] <= 3 and len(frames) == summary["steps"] + 1
+    # the first frame is the drawing of the reset state from the viewer hooks, drawn independently
+    k0, _ = jax.random.split(key)
+    ps = jax.jit(env.reset)(k0).pipeline_state
+    world = env.world(ps)
+    wx, wy = world.extent
+    assert frames[0].shape == (max(1, round(wy * 20)), max(1, round(wx * 20)), 3)
+    angles, ranges = (np.asarray(x) for x in env.viewer_beams(ps))
+    want = draw_robots(draw_world(world, 20.0), world, np.asarray(env.viewer_pose(ps)), env.viewer_radius,
+                       ranges if angles.size else None, angles if angles.size else None, 20.0)
+    assert np.mean(np.any(want != frames[0], -1)) < 1e-3
+    # the robot is drawn where viewer_pose says
+    x, y, _ = np.asarray(env.viewer_pose(ps), np.float64)
+    r, c = pixel_of(x, y, 20.0, frames[0].shape[0])
+    assert tuple(frames[0][r, c]) in (ROBOT, WHITE)
+    # jaxrobot render, at the same small config
+    sets = [f"--set={k}={v}" for k, v in CONTRACT_CONFIGS.get(name, {}).items()]
+    out = tmp_path / "ep.gif"
+    assert cli.main(["render", "--env", name, "--steps", "2", "--out", str(out)] + sets) == 0
+    assert out.is_file() and (tmp_path / "ep.png").is_file()
+    assert name in capsys.readouterr().out

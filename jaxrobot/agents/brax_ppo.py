@@ -16,15 +16,11 @@ does not go through `train` may see the shim while a call is running; jax itself
 to lose). If jax still has `device_put_replicated`, nothing is patched.
 
 Env: Brax's `EvalWrapper` adds a `reward` entry to `state.metrics` on reset and expects `step` to
-keep every metric key it was given (Brax's envs update `state.metrics` in place), while our envs'
-`step` returns a fresh metrics dict of their own keys only (TMazeSearch: success, collision, r_hit,
-r_step, target_distance), which breaks the `lax.scan` carry of Brax's `EpisodeWrapper`
-("state.metrics is a dict with 6 children ... 5 children, ... {'reward'}"). `train` therefore wraps
-the env in `_KeepMetricKeys` (below Brax's wrappers), whose `step` returns
-`{**state.metrics, **next.metrics}`. Our envs' `State.info` holds only our own keys (`t`, and `truncated` from our wrappers), so
-Brax's training wrappers (`EpisodeWrapper` writes `steps` / `truncation`, `AutoResetWrapper`
-`first_*`, `EvalWrapper` `eval_metrics`) stack on the unwrapped env without clashes. Pass the
-*unwrapped* env (`jr.make(...)`): Brax adds its own episode, auto-reset and vmap wrappers.
+keep every metric key it was given; every jaxrobot env's `step` keeps the metric keys of its input
+state (the env contract), and `State.info` holds only our own keys (`t`, and `truncated` from our
+wrappers), so Brax's training wrappers (`EpisodeWrapper` writes `steps` / `truncation`,
+`AutoResetWrapper` `first_*`, `EvalWrapper` `eval_metrics`) stack on the unwrapped env as it is.
+Pass the *unwrapped* env (`jr.make(...)`): Brax adds its own episode, auto-reset and vmap wrappers.
 """
 from __future__ import annotations
 
@@ -33,8 +29,6 @@ from typing import Any
 
 import jax
 import numpy as np
-
-from ..envs.core import Wrapper
 
 __all__ = ["train"]
 
@@ -85,14 +79,6 @@ class _patched_jax:
         return False
 
 
-class _KeepMetricKeys(Wrapper):
-    """`step` keeps metric keys that outer wrappers added (e.g. Brax's EvalWrapper's `reward`)."""
-
-    def step(self, state, action):
-        nstate = self.env.step(state, action)
-        return nstate.replace(metrics={**state.metrics, **nstate.metrics})
-
-
 def train(environment, **kwargs):
     """`brax.training.agents.ppo.train.train(environment=environment, **kwargs)` with the jax 0.10
     compatibility shim active only during the call. Returns what Brax returns:
@@ -103,4 +89,4 @@ def train(environment, **kwargs):
     from brax.training.agents.ppo import train as brax_train
 
     with _patched_jax():
-        return brax_train.train(environment=_KeepMetricKeys(environment), **kwargs)
+        return brax_train.train(environment=environment, **kwargs)

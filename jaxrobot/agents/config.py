@@ -219,12 +219,14 @@ def validate(cfg: dict) -> TrainSpec:
         if not isinstance(settings, dict) or not settings:
             raise ConfigError("sweep.settings must be a non-empty mapping of name -> reward weights / hyperparameters")
         clean = {}
+        params = set(envs.param_names(env_name))  # the env's dynamic params (default_params() fields)
         for name, w in settings.items():
             w = dict(w or {})
-            bad = sorted(set(w) - WEIGHT_KEYS - HPARAM_KEYS)
+            bad = sorted(set(w) - params - HPARAM_KEYS)
             if bad:
-                raise ConfigError(f"unknown key(s) {bad} in sweep.settings.{name}; "
-                                  f"known: {sorted(WEIGHT_KEYS | HPARAM_KEYS)}")
+                raise ConfigError(f"unknown key(s) {bad} in sweep.settings.{name}: not a dynamic param of "
+                                  f"{env_name} ({sorted(params)}) nor a PPO hyperparameter; "
+                                  f"known: {sorted(params | HPARAM_KEYS)}")
             clean[str(name)] = {k: _typed(v, 1.0, f"sweep.settings.{name}.{k}") for k, v in w.items()}
             for k in ("learning_rate", "clip_eps", "max_grad_norm"):
                 if k in clean[str(name)] and not clean[str(name)][k] > 0:

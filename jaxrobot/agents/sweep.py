@@ -3,7 +3,8 @@ of fresh episodes, summarised as the SLAYO-RL paper's three comparisons (reward 
 length, final evaluation) with confidence intervals.
 
 A config with a `sweep` section (see `configs/slayo_ablation.yaml`) makes `jaxrobot train` call
-`sweep_run`: for S settings of the reward weights (`jaxrobot.rewards.SlayoWeights`) and N seeds,
+`sweep_run`: for S settings of the env's dynamic params (`env.default_params()`, e.g. TMazeSearch's reward weights,
+`jaxrobot.rewards.SlayoWeights`) and/or PPO hyperparameters and N seeds,
 the S·N runs are stacked on a leading axis and `jax.vmap` of the PPO iteration trains them all at
 once. Outputs in DIR: sweep_metrics.jsonl (one row per iteration and run), sweep_eval.json,
 curves_reward.png, curves_episode_length.png, final_eval.png and ablation.md (the table).
@@ -39,14 +40,19 @@ def bootstrap_ci(values, level: float = 0.95, resamples: int = 10_000, seed: int
 
 
 def _weights(spec, names):
-    from ..rewards import SlayoWeights
+    """(env, [params per setting]): each setting's values of the env's dynamic params (the fields of
+    `env.default_params()`, e.g. TMazeSearch's reward weights exp / yolo / hit / step) over the env's
+    defaults; a setting's PPO hyperparameter keys are left to the trainer. None per setting when the
+    env has no dynamic params."""
+    from ..envs.registry import fields_of, with_params
 
     env = spec.make_env()
-    base = env.default_params() if hasattr(env, "default_params") else SlayoWeights.make()
+    base = env.default_params()
+    own = set(fields_of(base))
     rows = []
     for n in names:
         w = spec.sweep["settings"][n]
-        rows.append(SlayoWeights.make(**{k: w.get(k, float(getattr(base, k))) for k in ("exp", "yolo", "hit", "step")}))
+        rows.append(None if base is None else with_params(base, {k: v for k, v in w.items() if k in own}))
     return env, rows
 
 

@@ -1,6 +1,7 @@
 """Environments (Brax `Env` interface), their registry and our wrappers."""
 from .base import JaxRobotEnv, State, raw_key
-from .registry import make, register, registered, default_config
+from . import specs
+from .registry import make, register, registered, default_config, param_names
 from .object_search import ObjectSearch, ObjectSearchConfig
 from .tmaze_search import TMazeSearch, TMazeSearchConfig, TMazeState
 from .saliency_exploration import SaliencyExploration, SaliencyExplorationConfig
@@ -11,7 +12,7 @@ register("TMazeSearch", TMazeSearch, TMazeSearchConfig())
 register("ObjectSearch", ObjectSearch, ObjectSearchConfig())
 register("SaliencyExploration", SaliencyExploration, SaliencyExplorationConfig())
 
-__all__ = ["JaxRobotEnv", "State", "raw_key", "make", "register", "registered", "default_config",
+__all__ = ["JaxRobotEnv", "State", "raw_key", "make", "register", "registered", "default_config", "param_names", "specs",
            "TMazeSearch", "TMazeSearchConfig", "TMazeState", "AutoResetWrapper", "EpisodeWrapper",
            "VmapWrapper", "VmapAutoResetWrapper", "auto_reset_batch", "default_reset_slots", "wrap",
            "ObjectSearch", "ObjectSearchConfig", "SaliencyExploration", "SaliencyExplorationConfig"]

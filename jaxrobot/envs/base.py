@@ -1,14 +1,17 @@
-"""Base class of jaxrobot environments (Brax's `Env` interface), and config handling."""
+"""Base class of jaxrobot environments (Brax's `Env` interface plus the env contract: specs, dynamic
+params, world and viewer hooks, action-shape checks), and config handling."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any
 
 import jax
 import jax.numpy as jnp
+from . import specs
 from .core import Env, State
 
-__all__ = ["JaxRobotEnv", "State", "raw_key", "apply_overrides"]
+__all__ = ["JaxRobotEnv", "State", "raw_key", "apply_overrides", "check_action"]
 
 
 def raw_key(key) -> jax.Array:
@@ -42,16 +45,52 @@ def apply_overrides(config, overrides: dict[str, Any], where: str):
     return dataclasses.replace(config, **overrides)
 
 
-class JaxRobotEnv(Env):
-    """A jaxrobot environment: Brax's `Env` interface (`reset(key) -> State`, `step(state, action)`).
+def check_action(env, action) -> None:
+    """Raise ValueError (at trace time: shapes are static) unless `action` has the shape of
+    `env.action_spec`; the message names the env, the expected and the given shape."""
+    expected = tuple(env.action_spec.shape)
+    got = tuple(action.shape if hasattr(action, "shape") else jnp.shape(jnp.asarray(action)))
+    if got != expected:
+        raise ValueError(f"{type(env).__name__}.step: action must have shape {expected} (action_spec: "
+                         f"action_size {env.action_size}), got shape {got}")
 
-    All per-episode state lives in `state.pipeline_state`; `state.info` holds only our own keys
-    (``t``: steps since reset, int32); `state.metrics` holds float32 scalars. `reset` and `step`
-    return States of identical structure, shapes and dtypes.
+
+class JaxRobotEnv(Env):
+    """A jaxrobot environment: Brax's `Env` interface (`reset(key) -> State`, `step(state, action)`)
+    and the env contract every registered env fulfils:
+
+    - `observation_spec` / `action_spec` (`jaxrobot.envs.specs`): shapes, dtypes and bounds of what
+      `reset` / `step` return as `obs` and of the action `step` takes; `observation_size` and
+      `action_size` (Brax's) derive from them. The default `action_spec` is (action_size,) float32
+      in [-1, 1].
+    - `step` rejects an action whose shape is not `action_spec.shape` with a ValueError naming the
+      expected shape, at trace time (every subclass's `step` is wrapped by `check_action`).
+    - `default_params()`: the dynamic params pytree `reset(key, params)` takes (None: none).
+    - `world(pipeline_state)`: the World of an episode; `viewer_pose(pipeline_state)` (3,) (x, y
+      metres, theta radians; default `pipeline_state.robot.pose`, the true pose) and
+      `viewer_beams(pipeline_state)` -> (angles (N,) radians relative to the heading, ranges (N,)
+      metres) for the viewer, with `viewer_radius` metres of robot body.
+    - `state.metrics` has the same keys (float32 scalars) from `reset` on; all per-episode state
+      lives in `state.pipeline_state`; `state.info` holds only our own keys (``t``: steps since
+      reset, int32). `reset` and `step` return States of identical structure, shapes and dtypes.
     """
 
     def __init__(self, config):
         self.config = config
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        step = cls.__dict__.get("step")
+        if step is None or getattr(step, "_checks_action", False):
+            return
+
+        @functools.wraps(step)
+        def checked_step(self, state, action, *args, **kw):
+            check_action(self, action)
+            return step(self, state, action, *args, **kw)
+
+        checked_step._checks_action = True
+        cls.step = checked_step
 
     @property
     def backend(self) -> str:
@@ -61,3 +100,49 @@ class JaxRobotEnv(Env):
     def dt(self) -> float:
         """Control period in seconds."""
         return float(self.config.dt)
+
+    # ------------------------------------------------------------------ specs and sizes
+    @property
+    def observation_spec(self) -> specs.Spec:
+        """Spec of `state.obs` as returned by reset and step."""
+        raise NotImplementedError(f"{type(self).__name__} declares no observation_spec")
+
+    @property
+    def action_spec(self) -> specs.BoundedArray:
+        """Spec of the action `step` takes: (action_size,) float32 in [-1, 1] by default."""
+        if type(self).action_size is JaxRobotEnv.action_size:
+            raise NotImplementedError(f"{type(self).__name__} declares neither action_spec nor action_size")
+        return specs.BoundedArray((self.action_size,), jnp.float32, -1.0, 1.0, name="action")
+
+    @property
+    def observation_size(self):
+        """Brax's observation size, from `observation_spec` (`specs.brax_size`)."""
+        return specs.brax_size(self.observation_spec)
+
+    @property
+    def action_size(self) -> int:
+        """Length of the action vector, from `action_spec`."""
+        return int(self.action_spec.shape[0])
+
+    # ------------------------------------------------------------------ params, world, viewer
+    def default_params(self):
+        """The dynamic params pytree that `reset(key, params)` uses by default (None: the env has none)."""
+        return None
+
+    def world(self, pipeline_state):
+        """The World of an episode (unbatched state)."""
+        raise NotImplementedError(f"{type(self).__name__} declares no world(pipeline_state)")
+
+    def viewer_pose(self, pipeline_state) -> jax.Array:
+        """(3,) float32 pose to draw (x, y metres, theta radians): the true pose `pipeline_state.robot.pose`."""
+        return pipeline_state.robot.pose
+
+    def viewer_beams(self, pipeline_state) -> tuple[jax.Array, jax.Array]:
+        """(angles (N,) radians relative to the heading, ranges (N,) metres) of the lidar beams to draw
+        (N = 0 by default: none)."""
+        return jnp.zeros((0,), jnp.float32), jnp.zeros((0,), jnp.float32)
+
+    @property
+    def viewer_radius(self) -> float:
+        """Robot body radius to draw, metres (`config.robot_radius`, else 0.15)."""
+        return float(getattr(self.config, "robot_radius", 0.15))

@@ -10,7 +10,9 @@ and other Gymnasium users can drive jaxrobot envs.
   .make_vec_env(lambda: GymEnv(jr.make("TMazeSearch")), n_envs=8)`.
 
 Observations: the env's flat float32 vector (dict observations with images become a
-`gymnasium.spaces.Dict` of "vector" and "image"). Actions: Box [-1, 1]^action_size.
+`gymnasium.spaces.Dict` of "vector" and "image"), as Boxes with the bounds of the env's
+`observation_spec` (open sides are +-inf). Actions: the Box of `action_spec` ([-1, 1]^action_size).
+`episode_length`: the time limit in steps (>= 1; None: the env config's `episode_length`).
 """
 from __future__ import annotations
 
@@ -24,15 +26,28 @@ try:
 except ImportError as e:  # pragma: no cover - exercised only without the extra
     raise ImportError("jaxrobot.envs.gym_adapter needs gymnasium: pip install -e \".[gym]\"") from e
 
-from .wrappers import AutoResetWrapper, EpisodeWrapper, VmapWrapper
+from . import specs
+from .wrappers import AutoResetWrapper, EpisodeWrapper
 
-__all__ = ["VectorEnv", "GymEnv"]
+__all__ = ["VectorEnv", "GymEnv", "space_from_spec"]
 
 
-def _space(obs):
-    if isinstance(obs, dict):
-        return spaces.Dict({k: _space(v) for k, v in obs.items()})
-    return spaces.Box(-np.inf, np.inf, shape=tuple(obs.shape), dtype=np.float32)
+def space_from_spec(spec: specs.Spec):
+    """The Gymnasium space of a spec: `spaces.Dict` for a DictSpec, else a `spaces.Box` with the spec's
+    shape, dtype and elementwise bounds."""
+    if isinstance(spec, specs.DictSpec):
+        return spaces.Dict({k: space_from_spec(v) for k, v in spec.items()})
+    lo, hi = spec.bounds()
+    return spaces.Box(lo.astype(spec.dtype), hi.astype(spec.dtype), shape=spec.shape, dtype=spec.dtype)
+
+
+def _episode_length(env, episode_length, where: str) -> int:
+    if episode_length is None:
+        return int(env.config.episode_length)
+    if isinstance(episode_length, bool) or int(episode_length) != episode_length or episode_length < 1:
+        raise ValueError(f"{where}: episode_length must be an integer >= 1 (steps), or None for the env "
+                         f"config's {env.config.episode_length}; got {episode_length!r}")
+    return int(episode_length)
 
 
 def _np(tree):
@@ -49,14 +64,19 @@ class VectorEnv(gym.vector.VectorEnv):
             raise ValueError(f"VectorEnv: num_envs must be >= 1, got {num_envs}")
         self.jax_env = env
         self.num_envs = int(num_envs)
-        ep = int(episode_length or env.config.episode_length)
-        self._env = VmapWrapper(AutoResetWrapper(EpisodeWrapper(env, ep)))
-        self._reset = jax.jit(self._env.reset)
-        self._step = jax.jit(self._env.step)
+        ep = EpisodeWrapper(env, _episode_length(env, episode_length, "VectorEnv"))
+        auto = AutoResetWrapper(ep)
+
+        def step(states, actions):
+            # one jitted call: the step, the finished episodes' last obs, and the restart
+            s = jax.vmap(ep.step)(states, actions)
+            return jax.vmap(auto.restart)(s), s.obs
+
+        self._reset = jax.jit(jax.vmap(ep.reset))
+        self._step = jax.jit(step)
         self._key = jax.random.PRNGKey(seed)
-        probe = jax.eval_shape(env.reset, jax.random.PRNGKey(0)).obs
-        self.single_observation_space = _space(probe)
-        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(env.action_size,), dtype=np.float32)
+        self.single_observation_space = space_from_spec(env.observation_spec)
+        self.single_action_space = space_from_spec(env.action_spec)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self._state = None
@@ -77,8 +97,7 @@ class VectorEnv(gym.vector.VectorEnv):
         if a.shape != (self.num_envs, self.single_action_space.shape[0]):
             raise ValueError(f"VectorEnv.step: actions must have shape ({self.num_envs}, "
                              f"{self.single_action_space.shape[0]}), got {np.shape(actions)}")
-        prev = self._state
-        s = self._step(prev, jnp.asarray(a))
+        s, final = self._step(self._state, jnp.asarray(a))
         self._state = s
         done = np.asarray(s.done) > 0
         truncated = done & (np.asarray(s.info["truncated"]) > 0)
@@ -86,16 +105,13 @@ class VectorEnv(gym.vector.VectorEnv):
         info = {k: np.asarray(v) for k, v in s.metrics.items()}
         if done.any():
             # the finished episodes' last observation (before the fresh reset replaced it)
-            final = self._final_obs(prev, jnp.asarray(a))
+            final = self._rows(_np(final))
             info["final_obs"] = np.array([final[i] if done[i] else None for i in range(self.num_envs)],
                                          dtype=object)
             info["_final_obs"] = done
         return _np(s.obs), np.asarray(s.reward, np.float32), terminated, truncated, info
 
-    def _final_obs(self, prev, actions):
-        inner = self._env.env.env  # EpisodeWrapper (no auto-reset)
-        s = jax.vmap(inner.step)(prev, actions)
-        obs = _np(s.obs)
+    def _rows(self, obs):
         if isinstance(obs, dict):
             return [{k: v[i] for k, v in obs.items()} for i in range(self.num_envs)]
         return list(obs)
@@ -110,10 +126,10 @@ class GymEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"]}
 
     def __init__(self, env, episode_length: int | None = None, seed: int = 0, render_mode: str | None = None):
-        self.observation_space = _space(jax.eval_shape(env.reset, jax.random.PRNGKey(0)).obs)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(env.action_size,), dtype=np.float32)
+        self._ep = EpisodeWrapper(env, _episode_length(env, episode_length, "GymEnv"))
+        self.observation_space = space_from_spec(env.observation_spec)
+        self.action_space = space_from_spec(env.action_spec)
         self.render_mode = render_mode
-        self._ep = EpisodeWrapper(env, int(episode_length or env.config.episode_length))
         self._reset1 = jax.jit(self._ep.reset)
         self._step1 = jax.jit(self._ep.step)
         self._key = jax.random.PRNGKey(seed)
@@ -141,6 +157,9 @@ class GymEnv(gym.Env):
         from ..viz import draw_robots, draw_world
 
         env = self._ep.env
-        world = env.world(self._s.pipeline_state)
-        return draw_robots(draw_world(world, 50.0), world, np.asarray(self._s.pipeline_state.robot.pose),
-                           env.config.robot_radius, scale=50.0)
+        ps = self._s.pipeline_state
+        world = env.world(ps)
+        angles, ranges = env.viewer_beams(ps)
+        beams = np.asarray(angles).size > 0
+        return draw_robots(draw_world(world, 50.0), world, np.asarray(env.viewer_pose(ps)), env.viewer_radius,
+                           np.asarray(ranges) if beams else None, np.asarray(angles) if beams else None, scale=50.0)

@@ -65,6 +65,7 @@ from ..sensors.camera import Camera, Frame, render
 from ..sensors.lidar import lidar, uniform_angles
 from ..worlds.bank import WorldBank, make_generator
 from ..worlds.types import World
+from . import specs
 from .base import JaxRobotEnv, State, raw_key
 
 NUM_TARGETS = 3
@@ -345,20 +346,35 @@ class ObjectSearch(JaxRobotEnv):
 
     # ------------------------------------------------------------------ interface
     @property
-    def observation_size(self) -> int:
+    def observation_spec(self) -> specs.BoundedArray:
+        """(5 + obs_lidar + 5 T + 2 crop^2 + 2,) float32 (layout in the module docstring): every entry in
+        [0, 1] except cos / sin theta and pan / max_pan in [-1, 1] and the elapsed-time fraction in
+        [0, inf) (it passes 1 only when an episode runs past episode_length without truncation)."""
         c = self.config
-        return 5 + c.obs_lidar + 5 * NUM_TARGETS + 2 * c.crop * c.crop + 2
+        lo = [0.0, 0.0, -1.0, -1.0, -1.0] + [0.0] * (c.obs_lidar + 5 * NUM_TARGETS + 2 * c.crop * c.crop) + [0.0, 0.0]
+        hi = [1.0] * (len(lo) - 1) + [math.inf]
+        return specs.BoundedArray((len(lo),), jnp.float32, lo, hi, name="observation")
 
     @property
-    def action_size(self) -> int:
-        return 4
+    def action_spec(self) -> specs.BoundedArray:
+        """(4,) float32 in [-1, 1]: linear speed, turn rate, camera pan rate, classify trigger."""
+        return specs.BoundedArray((4,), jnp.float32, -1.0, 1.0, name="action")
 
     def default_params(self) -> RecognitionConfig:
         """The config's recognition parameters as a `RecognitionConfig` pytree."""
-        c = self.config
+        return self.config_params(self.config)
+
+    @staticmethod
+    def config_params(config: ObjectSearchConfig) -> RecognitionConfig:
+        """The dynamic recognition parameters of a config, as `RecognitionConfig` (hfov from the camera)."""
+        c = config
         return RecognitionConfig(hfov=c.camera_hfov, p_max=c.rec_p_max, n_scale=c.rec_n_scale,
                                  min_pixels=c.rec_min_pixels, d_half=c.rec_d_half, d_width=c.rec_d_width,
                                  angle_power=c.rec_angle_power, fp_rate=c.rec_fp_rate, fp_base=c.rec_fp_base)
+
+    def viewer_beams(self, ps: ObjectSearchState) -> tuple[jax.Array, jax.Array]:
+        """The mapping lidar: (angles (lidar_beams,) radians, last ranges (lidar_beams,) metres)."""
+        return self.lidar_angles, ps.ranges
 
     def world(self, ps: ObjectSearchState) -> World:
         """The World of an episode (unbatched state)."""
@@ -510,7 +526,7 @@ class ObjectSearch(JaxRobotEnv):
                         last_present=jnp.where(trigger, rec.present, ps.last_present))
         reward = (c.w_correct * jnp.sum(new_ok) - c.w_fp * n_fp - c.step_penalty).astype(jnp.float32)
         success = jnp.all(identified).astype(jnp.float32)
-        return state.replace(pipeline_state=ps, obs=self._obs(ps), reward=reward, done=success,
-                             metrics=self._metrics(ps, success, robot.collided.astype(jnp.float32),
-                                                  frame.overflow.astype(jnp.float32)),
+        metrics = {**state.metrics, **self._metrics(ps, success, robot.collided.astype(jnp.float32),
+                                                    frame.overflow.astype(jnp.float32))}
+        return state.replace(pipeline_state=ps, obs=self._obs(ps), reward=reward, done=success, metrics=metrics,
                              info={**state.info, "t": ps.step})

@@ -27,6 +27,42 @@ def default_config(name: str):
     return _REGISTRY[name][1]
 
 
+def param_names(name: str) -> tuple[str, ...]:
+    """Names of the dynamic params of environment `name` (the fields of its `default_params()`
+    pytree, from the class's `config_params(default config)` without building the env; () when the
+    env has none)."""
+    _check(name)
+    env_cls, cfg = _REGISTRY[name]
+    fn = getattr(env_cls, "config_params", None)
+    return fields_of(fn(cfg)) if fn is not None else ()
+
+
+def fields_of(params) -> tuple[str, ...]:
+    """Field names of a dynamic params pytree: a dataclass's fields, a mapping's keys, () for None."""
+    if params is None:
+        return ()
+    if dataclasses.is_dataclass(params):
+        return tuple(f.name for f in dataclasses.fields(params))
+    if isinstance(params, dict):
+        return tuple(params)
+    raise TypeError(f"dynamic params must be a dataclass pytree, a dict or None, got {type(params).__name__}")
+
+
+def with_params(params, values: dict[str, Any]):
+    """`params` (a dataclass pytree or a dict, from `default_params()`) with the entries named in
+    `values` replaced by float32 scalars; a name that is not a field raises KeyError naming it."""
+    import jax.numpy as jnp
+
+    names = fields_of(params)
+    bad = sorted(set(values) - set(names))
+    if bad:
+        raise KeyError(f"unknown dynamic param(s) {bad}; known: {sorted(names)}")
+    new = {k: jnp.asarray(v, jnp.float32) for k, v in values.items()}
+    if isinstance(params, dict):
+        return {**params, **new}
+    return dataclasses.replace(params, **new) if new else params
+
+
 def _check(name: str) -> None:
     if name not in _REGISTRY:
         raise KeyError(f"unknown environment {name!r}; registered: {registered()}")

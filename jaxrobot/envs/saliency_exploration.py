@@ -46,10 +46,11 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from . import specs
 from .base import JaxRobotEnv, State, raw_key
 
-__all__ = ["SaliencyExploration", "SaliencyExplorationConfig", "SaliencyState", "REWARDS", "view_footprints",
-           "pool_view"]
+__all__ = ["SaliencyExploration", "SaliencyExplorationConfig", "SaliencyState", "SaliencyParams", "REWARDS",
+           "view_footprints", "pool_view"]
 
 REWARDS = ("lp", "rnd", "novelty")
 
@@ -130,6 +131,14 @@ class SaliencyExplorationConfig:
 
 
 @struct.dataclass
+class SaliencyParams:
+    """Dynamic params of SaliencyExploration (float32 scalars, vmappable for sweeps)."""
+
+    reward_scale: jax.Array = 1.0  # factor on the selected curiosity reward
+    novelty_beta: jax.Array = 1.0  # weight of the count-based novelty reward
+
+
+@struct.dataclass
 class SaliencyState:
     """pipeline_state of SaliencyExploration (one robot)."""
 
@@ -141,6 +150,7 @@ class SaliencyState:
     counts: jax.Array  # (Hn, Wn) int32 novelty visit counts
     key: jax.Array
     t: jax.Array  # () int32 steps
+    params: SaliencyParams  # dynamic reward params (vmappable)
 
 
 def pool_view(rgb, pool: int) -> jax.Array:
@@ -189,11 +199,11 @@ class SaliencyExploration(JaxRobotEnv):
             self.rcfg.validate()
         except ValueError as e:  # ConfigError: name the env
             raise ValueError(f"SaliencyExplorationConfig: {e}") from e
-        self.world, self.regions = X.build_world(self.rcfg)
-        self.bank = X.build_bank(self.rcfg, self.world, self.regions)
+        self.office, self.regions = X.build_world(self.rcfg)  # the World (constant) and its regions
+        self.bank = X.build_bank(self.rcfg, self.office, self.regions)
         self.lc = X._learner_cfg(self.rcfg)
-        self.act_fn = X.make_act(self.rcfg, self.world, self.regions, self.bank)
-        ww, wh = self.world.extent
+        self.act_fn = X.make_act(self.rcfg, self.office, self.regions, self.bank)
+        ww, wh = self.office.extent
         self.grid_shape = (int(math.ceil(wh / c.novelty_cell)), int(math.ceil(ww / c.novelty_cell)))
         self.footprints = jnp.asarray(view_footprints(self.bank["pose"], self.grid_shape, c.novelty_cell,
                                                       c.novelty_range, c.camera_hfov))  # (R, F, M)
@@ -207,14 +217,44 @@ class SaliencyExploration(JaxRobotEnv):
         return int(self.regions.max_regions)
 
     @property
-    def observation_size(self) -> int:
-        return 3 * self.num_regions + 1
+    def observation_spec(self) -> specs.BoundedArray:
+        """(3 R + 1,) float32: one-hot region and sample fractions in [0, 1], progress in [-1, 1],
+        clock / budget_s in [0, inf) (the last action may end past the budget)."""
+        r = self.num_regions
+        lo = [0.0] * r + [-1.0] * r + [0.0] * r + [0.0]
+        hi = [1.0] * r + [1.0] * r + [1.0] * r + [math.inf]
+        return specs.BoundedArray((3 * r + 1,), jnp.float32, lo, hi, name="observation")
 
     @property
-    def action_size(self) -> int:
+    def action_spec(self) -> specs.BoundedArray:
+        """(NUM_ACTIONS,) float32 in [-1, 1]: one score per action slot (argmax over available ones)."""
         from ..planning.regions import NUM_ACTIONS
 
-        return NUM_ACTIONS
+        return specs.BoundedArray((NUM_ACTIONS,), jnp.float32, -1.0, 1.0, name="action")
+
+    def default_params(self) -> SaliencyParams:
+        """The config's reward params as a `SaliencyParams` pytree."""
+        return self.config_params(self.config)
+
+    @staticmethod
+    def config_params(config: SaliencyExplorationConfig) -> SaliencyParams:
+        """The dynamic reward params (reward_scale, novelty_beta) of a config."""
+        return SaliencyParams(reward_scale=jnp.float32(config.reward_scale),
+                              novelty_beta=jnp.float32(config.novelty_beta))
+
+    def world(self, pipeline_state=None):
+        """The World of an episode: the office, the same for every episode."""
+        return self.office
+
+    def viewer_pose(self, pipeline_state: SaliencyState) -> jax.Array:
+        """(3,) the current region's centroid (x, y metres) and orientation-bin centre (radians)."""
+        reg = pipeline_state.region
+        return jnp.concatenate([self.regions.centroid[reg], self.regions.theta[reg][None]]).astype(jnp.float32)
+
+    @property
+    def viewer_radius(self) -> float:
+        """Robot body radius drawn by the viewer, metres."""
+        return 0.2
 
     # ------------------------------------------------------------------ pieces
     def progress(self, meta) -> jax.Array:
@@ -242,22 +282,26 @@ class SaliencyExploration(JaxRobotEnv):
         learnt frame pooled (`pool_view`); cells (M,): its novelty-map footprint."""
         from ..curiosity import learning_progress_reward, novelty_reward, rnd_reward
 
-        c = self.config
         lp = learning_progress_reward(self.progress(ps.meta), ps.region, 1.0, learned)
         rnd = jnp.where(learned, rnd_reward(self.rnd_cfg, ps.rnd, view)[0], 0.0)
-        nov = jnp.where(learned, novelty_reward(ps.counts, cells, c.novelty_beta), 0.0)
+        nov = jnp.where(learned, novelty_reward(ps.counts, cells, ps.params.novelty_beta), 0.0)
         return {"lp": lp, "rnd": rnd.astype(jnp.float32), "novelty": nov.astype(jnp.float32)}
 
     # ------------------------------------------------------------------ Brax API
-    def reset(self, rng, params=None) -> State:
+    def reset(self, rng, params: SaliencyParams | None = None) -> State:
+        """A fresh run in a random region; params: dynamic reward params (default `default_params()`)."""
         from ..curiosity import learner_init, meta_init, rnd_init
 
+        if params is None:
+            params = self.default_params()
+        params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float32), params)
         key = raw_key(rng)
         key, k1, k2, k3 = jax.random.split(key, 4)
         region = jax.random.randint(k1, (), 0, self.regions.num_regions, dtype=jnp.int32)
         ps = SaliencyState(region=region, clock=jnp.zeros((), jnp.float32), learner=learner_init(self.lc, k2),
                            meta=meta_init(self.num_regions, self.config.history), rnd=rnd_init(self.rnd_cfg, k3),
-                           counts=jnp.zeros(self.grid_shape, jnp.int32), key=key, t=jnp.zeros((), jnp.int32))
+                           counts=jnp.zeros(self.grid_shape, jnp.int32), key=key, t=jnp.zeros((), jnp.int32),
+                           params=params)
         zero = jnp.zeros((), jnp.float32)
         metrics = {"learned": zero, "err_seg": zero, "clock_s": zero, "success": zero, "reward_lp": zero,
                    "reward_rnd": zero, "reward_novelty": zero}
@@ -282,11 +326,11 @@ class SaliencyExploration(JaxRobotEnv):
         counts = jnp.where(learned, novelty_update(ps.counts, cells), ps.counts)
         t = ps.t + 1
         nps = SaliencyState(region=out.region, clock=out.clock, learner=out.learner, meta=out.meta, rnd=rnd,
-                            counts=counts, key=key, t=t)
+                            counts=counts, key=key, t=t, params=ps.params)
         done = (out.clock >= c.budget_s).astype(jnp.float32)
-        reward = (c.reward_scale * rw[c.reward]).astype(jnp.float32)
+        reward = (ps.params.reward_scale * rw[c.reward]).astype(jnp.float32)
         lf = learned.astype(jnp.float32)
-        metrics = {"learned": lf, "err_seg": jnp.where(learned, out.err_seg, 0.0).astype(jnp.float32),
+        metrics = {**state.metrics, "learned": lf, "err_seg": jnp.where(learned, out.err_seg, 0.0).astype(jnp.float32),
                    "clock_s": out.clock, "success": done, "reward_lp": rw["lp"], "reward_rnd": rw["rnd"],
                    "reward_novelty": rw["novelty"]}
         return state.replace(pipeline_state=nps, obs=self._obs(nps), reward=reward, done=done, metrics=metrics,

@@ -47,6 +47,7 @@ from ..sensors.camera import Camera, render
 from ..sensors.lidar import lidar, slayo_angles
 from ..worlds.bank import WorldBank, make_generator
 from ..worlds.types import World
+from . import specs
 from .base import JaxRobotEnv, State, raw_key
 
 POSE_SOURCES = ("slam", "odometry", "true")
@@ -189,8 +190,39 @@ class TMazeSearch(JaxRobotEnv):
 
     # ------------------------------------------------------------------ interface
     @property
+    def observation_spec(self) -> specs.Spec:
+        """(22,) float32 vector (see the module docstring), or with `obs_images` a dict {"vector": (22,),
+        "image": (height, width, C) float32 in [0, 1]}. Bounds: box and scaled ranges in [0, 1];
+        theta in [-pi, pi]; x, y within the world for pose_source "true", unbounded otherwise (the
+        estimate may drift); speed in [-max_speed, max_speed] m/s and heading change in [-max_turn dt,
+        max_turn dt] radians, each widened by 1e-4 relative (float32 rounding of the sub-step sums)."""
+        c = self.config
+        n = int(self.angles.shape[0])
+        if c.pose_source == "true":
+            wx, wy = (float(v) for v in self.bank.worlds.extent)
+            xy_lo, xy_hi = [0.0, 0.0], [wx, wy]
+        else:
+            xy_lo, xy_hi = [-math.inf, -math.inf], [math.inf, math.inf]
+        v, w = c.max_speed * (1 + 1e-4), c.max_turn * c.dt * (1 + 1e-4)  # + float32 rounding of the sums
+        lo = [0.0] * 4 + xy_lo + [-math.pi] + [0.0] * n + [-v, -w]
+        hi = [1.0] * 4 + xy_hi + [math.pi] + [1.0] * n + [v, w]
+        vec = specs.BoundedArray((len(lo),), jnp.float32, lo, hi, name="observation")
+        if not c.obs_images:
+            return vec
+        image = specs.BoundedArray(self.image_shape, jnp.float32, 0.0, 1.0, name="observation['image']")
+        return specs.DictSpec({"vector": vec.replace(name="observation['vector']"), "image": image},
+                              name="observation")
+
+    @property
+    def action_spec(self) -> specs.BoundedArray:
+        """(2,) float32 (linear, angular) in [-1, 1]."""
+        return specs.BoundedArray((2,), jnp.float32, -1.0, 1.0, name="action")
+
+    @property
     def observation_size(self) -> int:
-        return 4 + 3 + self.angles.shape[0] + 2
+        """Length of the observation vector (of its "vector" entry with `obs_images`)."""
+        spec = self.observation_spec
+        return specs.brax_size(spec["vector"] if isinstance(spec, specs.DictSpec) else spec)
 
     @property
     def image_shape(self) -> tuple[int, int, int] | None:
@@ -199,10 +231,6 @@ class TMazeSearch(JaxRobotEnv):
             return None
         return (self.config.camera_height, self.config.camera_width,
                 sum(IMAGE_CHANNELS[ch] for ch in self.config.obs_images))
-
-    @property
-    def action_size(self) -> int:
-        return 2
 
     def drive_command(self, action) -> jax.Array:
         """Env action (2,) in [-1, 1] -> the robot's (linear, angular) command in [-1, 1] of
@@ -216,12 +244,21 @@ class TMazeSearch(JaxRobotEnv):
 
     def default_params(self) -> rw.SlayoWeights:
         """The config's reward weights as a `SlayoWeights` pytree."""
-        c = self.config
+        return self.config_params(self.config)
+
+    @staticmethod
+    def config_params(config: TMazeSearchConfig) -> rw.SlayoWeights:
+        """The dynamic reward weights (exp, yolo, hit, step) of a config, as `SlayoWeights`."""
+        c = config
         return rw.SlayoWeights.make(exp=c.w_exp, yolo=c.w_yolo, hit=c.hit_reward, step=c.step_penalty)
 
     def world(self, pipeline_state: TMazeState) -> World:
         """The World of an episode (unbatched state)."""
         return self.bank.world(pipeline_state.world_id)
+
+    def viewer_beams(self, pipeline_state: TMazeState) -> tuple[jax.Array, jax.Array]:
+        """The 13-beam observation lidar: (angles (13,) radians, last ranges (13,) metres)."""
+        return self.angles, pipeline_state.ranges
 
     # ------------------------------------------------------------------ sensing
     def _scan(self, world, pose, key):

@@ -56,7 +56,11 @@ class AutoResetWrapper(Wrapper):
         return _reset(self.env, rng, params)
 
     def step(self, state: State, action) -> State:
-        s = self.env.step(state, action)
+        return self.restart(self.env.step(state, action))
+
+    def restart(self, s: State) -> State:
+        """The state after a step of the wrapped env `s` (unbatched), with the episode restarted
+        (fresh reset, same dynamic params) when `s.done`; `step = restart(env.step(...))`."""
         new_key = jax.random.fold_in(raw_key(s.pipeline_state.key), _RESET_SALT)
         r = _reset(self.env, new_key, getattr(s.pipeline_state, "params", None))
         done = s.done > 0

@@ -135,7 +135,7 @@ def run(cfg: RliacPPOConfig, out: str | None = None, verbose: bool = True) -> di
                                     eval_frames=cfg.eval_frames, eval_min_object_px=cfg.eval_min_object_px,
                                     proposals=False)
     rcfg.validate()
-    ev = X.build_eval(rcfg, env0.world, env0.regions)
+    ev = X.build_eval(rcfg, env0.office, env0.regions)
     verr = X.make_overall_error(rcfg, ev)
     k = int(budget // cfg.eval_every) + 1
     times = (np.arange(k) * cfg.eval_every).tolist()
@@ -152,7 +152,7 @@ def run(cfg: RliacPPOConfig, out: str | None = None, verbose: bool = True) -> di
         wall[name] = time.time() - t1
         names.append(name)
     t1 = time.time()
-    sim = X.make_simulation(rcfg, env0.world, env0.regions, env0.bank, ev)
+    sim = X.make_simulation(rcfg, env0.office, env0.regions, env0.bank, ev)
     errs, _, learns, moves, _ = jax.device_get(sim(jax.random.PRNGKey(cfg.seed)))
     for s, name in enumerate(STRATEGIES):
         res[name] = _summary(errs[:, s, :], times, learns[s], moves[s], cfg.seed)

@@ -53,9 +53,13 @@ def lidar(world: World, pose, angles, max_range, *, height=None, noise_std: floa
     blocks and objects spanning that height. A pose inside an object's disc is not blocked by it.
     noise_std: Gaussian range noise (metres); dropout: probability that a beam returns `max_range`;
     both need `key` (a PRNGKey array or typed key) and are off by default. Differentiable in `pose`.
+
+    Bad inputs: a concrete `max_range` (number or array) with an element <= 0 (or NaN), a `dropout`
+    outside [0, 1] or a negative `noise_std` raise ValueError naming the argument. A traced
+    `max_range` (a value only known inside `jit` / `vmap`) cannot be checked there: the beams of a
+    traced `max_range` <= 0 (or NaN) return NaN, never a plausible-looking 0.
     """
-    if not isinstance(max_range, jax.core.Tracer) and np.ndim(max_range) == 0 and not float(max_range) > 0:
-        raise ValueError(f"max_range must be > 0 metres, got {max_range}")
+    traced_range = _check_inputs(max_range, noise_std, dropout)
     if (noise_std or dropout) and key is None:
         raise ValueError("lidar noise or dropout needs a `key`")
     pose = jnp.asarray(pose, jnp.float32)
@@ -105,4 +109,27 @@ def lidar(world: World, pose, angles, max_range, *, height=None, noise_std: floa
             t = jnp.where(t > 0, noisy, t)  # a pose inside a solid cell keeps reading 0
         if dropout:
             t = jnp.where(jax.random.bernoulli(k2, dropout, t.shape), jnp.asarray(max_range, t.dtype), t)
+    if traced_range:
+        t = jnp.where(jnp.asarray(max_range) > 0, t, jnp.nan)
     return t
+
+
+def _check_inputs(max_range, noise_std, dropout) -> bool:
+    """Eager checks of `lidar`'s arguments (ValueError naming the bad one); True when `max_range` is
+    traced (checked by NaN ranges instead)."""
+    for name, v in (("noise_std", noise_std), ("dropout", dropout)):
+        if isinstance(v, jax.core.Tracer):
+            raise ValueError(f"lidar: {name} must be a concrete number (it selects the noise model), got a "
+                             "traced value")
+    if not float(noise_std) >= 0:
+        raise ValueError(f"lidar: noise_std must be >= 0 metres, got {noise_std}")
+    if not 0 <= float(dropout) <= 1:
+        raise ValueError(f"lidar: dropout must be a probability in [0, 1], got {dropout}")
+    if isinstance(max_range, jax.core.Tracer):
+        return True
+    m = np.asarray(max_range, np.float64)
+    if not np.all(m > 0):
+        bad = m if m.ndim == 0 else m[~(m > 0)].reshape(-1)[0]
+        raise ValueError(f"lidar: max_range must be > 0 metres, got {bad}"
+                         + ("" if m.ndim == 0 else f" (in an array of shape {m.shape})"))
+    return False

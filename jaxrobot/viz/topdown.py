@@ -117,9 +117,12 @@ def save_video(frames: list[np.ndarray], path: str | os.PathLike, fps: float = 1
 
 
 def episode_frames(env, key, steps: int = 100, policy=None, scale: float = 60.0) -> tuple[list[np.ndarray], dict]:
-    """Roll out `env` (an unbatched jaxrobot env with a world bank) for `steps` steps from `key` and
-    draw each step. policy(obs, key) -> action; default uniform random in [-1, 1]. The rollout is one
-    jitted `lax.scan`; drawing happens afterwards on the host. Returns (frames, summary metrics)."""
+    """Roll out `env` (an unbatched env with the viewer hooks of the env contract: `world(ps)`,
+    `viewer_pose(ps)` (3,), `viewer_beams(ps)` -> (angles (N,), ranges (N,)) and `viewer_radius`
+    metres) for `steps` steps from `key` and draw each step: the world, the robot at its pose and
+    its beams. policy(obs, key) -> action; default uniform random in [-1, 1]. The rollout is one
+    jitted `lax.scan` that keeps only what is drawn; drawing happens afterwards on the host. Returns
+    (frames, summary metrics: steps, return, success, collisions; a metric the env lacks counts 0)."""
     import jax
     import jax.numpy as jnp
 
@@ -131,28 +134,38 @@ def episode_frames(env, key, steps: int = 100, policy=None, scale: float = 60.0)
 
     k0, kp = jax.random.split(key)
 
+    def view(ps):
+        return env.viewer_pose(ps), env.viewer_beams(ps)[1]
+
+    def summary_metrics(s):
+        zero = jnp.zeros((), jnp.float32)
+        return {k: s.metrics.get(k, zero) for k in ("success", "collision")}
+
     @jax.jit
     def rollout(k0, kp):
         s0 = env.reset(k0)
 
         def f(s, k):
             s2 = env.step(s, policy(s.obs, k))
-            return s2, (s2.pipeline_state, s2.done, s2.reward, s2.metrics)
+            return s2, (view(s2.pipeline_state), s2.done, s2.reward, summary_metrics(s2))
 
         _, traj = jax.lax.scan(f, s0, jax.random.split(kp, steps))
         return s0.pipeline_state, traj
 
-    ps0, (traj, done, reward, metrics) = rollout(k0, kp)
+    ps0, ((poses, ranges), done, reward, metrics) = rollout(k0, kp)
+    pose0, ranges0 = view(ps0)
     done = np.asarray(done)
     n = int(np.argmax(done) + 1) if done.any() else steps
     world = env.world(ps0)
     base = draw_world(world, scale)
-    radius = float(env.config.robot_radius)
-    angles = np.asarray(env.angles)
-    frames = [draw_robots(base, world, np.asarray(ps0.robot.pose), radius, np.asarray(ps0.ranges), angles, scale)]
+    radius = float(env.viewer_radius)
+    angles = np.asarray(env.viewer_beams(ps0)[0])
+    beams = angles.size > 0
+    frames = [draw_robots(base, world, np.asarray(pose0), radius, np.asarray(ranges0) if beams else None,
+                          angles if beams else None, scale)]
     for t in range(n):
-        pose = np.asarray(traj.robot.pose[t])
-        frames.append(draw_robots(base, world, pose, radius, np.asarray(traj.ranges[t]), angles, scale))
+        frames.append(draw_robots(base, world, np.asarray(poses[t]), radius,
+                                  np.asarray(ranges[t]) if beams else None, angles if beams else None, scale))
     summary = {"steps": n, "return": float(np.asarray(reward)[:n].sum()),
                "success": float(np.asarray(metrics["success"])[:n].max()),
                "collisions": float(np.asarray(metrics["collision"])[:n].sum())}
