@@ -1,5 +1,5 @@
 # jaxrobot train: PPO with a curiosity reward on SaliencyExploration (RL-IAC's office world, rooms
-# graph, the online saliency learner; issue 7 item 6), sized for a 2-core CPU (a few minutes).
+# graph, the online saliency learner), sized for a 2-core CPU (a few minutes).
 # Pick the reward with --set env.reward=lp|rnd|novelty; compare with the RL-IAC planner:
 #   jaxrobot experiment rliac-ppo --set 'run_dirs=[DIR]'
 env:
@@ -7,11 +7,12 @@ env:
   reward: lp            # lp (RL-IAC Eq. 5) | rnd (prediction error) | novelty (counts on the exploration map)
   budget_s: 300.0       # simulated seconds per episode (the time budget of the comparison)
   episode_length: 400   # step cap (> 300 s / shortest action)
-  regions: rooms
-  num_orientations: 2
-  frames_per_region: 4
-  camera_width: 32
-  camera_height: 24
+  sim:                  # the RL-IAC simulation (jaxrobot.tasks.rliac.RliacSimConfig)
+    regions: rooms
+    num_orientations: 2
+    frames_per_region: 4
+    camera_width: 32
+    camera_height: 24
 ppo:
   num_envs: 16
   rollout_length: 32

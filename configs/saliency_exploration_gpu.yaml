@@ -5,17 +5,18 @@ env:
   reward: lp
   budget_s: 1500.0
   episode_length: 1600
-  regions: grid
-  cell_size: 2.0
-  num_orientations: 2
-  frames_per_region: 6
-  camera_width: 64
-  camera_height: 48
-  random_features: 128
-  memory: 2048
-  samples_per_learn: 256
-  batch_size: 128
-  lr: 0.01
+  sim:
+    regions: grid
+    cell_size: 2.0
+    num_orientations: 2
+    frames_per_region: 6
+    camera_width: 64
+    camera_height: 48
+    random_features: 128
+    memory: 2048
+    samples_per_learn: 256
+    batch_size: 128
+    lr: 0.01
 ppo:
   num_envs: 512
   rollout_length: 64

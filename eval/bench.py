@@ -451,7 +451,7 @@ def main(argv=None):
         for job in jobs:
             if "median_s" in job["rec"]:
                 add("lidar", job["name"], b, job["rec"], b * NB, "rays_per_s", beams=NB, **job["meta"])
-        del jobs
+        jobs.clear()  # frees the compiled programs of this B
 
         # agreement and speed-ups at this B
         if "agreement" not in skip:

@@ -125,7 +125,7 @@ def seam_figure(out):
     views = []
     for pose in poses[seen]:
         b = math.atan2(pose[1] - oxy[1], pose[0] - oxy[0])
-        if all(abs((b - math.atan2(v[1] - oxy[1], v[0] - oxy[0]) + math.pi) % (2 * math.pi) - math.pi) > 0.6
+        if all(abs(jr.robot.wrap_angle(b - math.atan2(v[1] - oxy[1], v[0] - oxy[0]))) > 0.6
                for v in views):
             views.append(pose)
         if len(views) == 4:

@@ -1,9 +1,12 @@
 """Times formulations of the lidar's inner loop side by side on one device (kept as the record of
 what was tried; see docs/benchmarks.md). Run: python eval/lidar_variants.py [B ...]"""
-import sys, time, statistics
+import sys
+import time
+import statistics
 from pathlib import Path
 import numpy as np
-import jax, jax.numpy as jnp
+import jax
+import jax.numpy as jnp
 import jaxrobot as jr
 from jaxrobot import _geometry as g  # noqa: E402
 import importlib
@@ -21,9 +24,12 @@ REP = 32
 
 
 def timeit(f, x, reps=9):
-    jax.block_until_ready(f(x)); ts = []
+    jax.block_until_ready(f(x))
+    ts = []
     for _ in range(reps):
-        t = time.perf_counter(); jax.block_until_ready(f(x)); ts.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        jax.block_until_ready(f(x))
+        ts.append(time.perf_counter() - t)
     return statistics.median(ts), min(ts)
 
 def main():
@@ -53,11 +59,14 @@ def main():
                         q = p + jnp.array([1e-4, 1e-4, 1e-3]) * i.astype(jnp.float32)
                         return jnp.minimum(acc, L.lidar(w, q, ang, 8.0))
                     return jax.lax.fori_loop(0, REP, body, jnp.full(p.shape[:-1] + ang.shape, 8.0))
-                t0 = time.perf_counter(); c = f.lower(P).compile(); tc = time.perf_counter() - t0
+                t0 = time.perf_counter()
+                c = f.lower(P).compile()
+                tc = time.perf_counter() - t0
                 nf = c.as_text().count(" fusion(")
                 med, mn = timeit(f, P)
                 lmed, lmn = timeit(loop, P, reps=5)
-                out = np.asarray(f(P)); ref = out if ref is None else ref
+                out = np.asarray(f(P))
+                ref = out if ref is None else ref
                 print(f"{name:10s} B={B:6d} {vname:20s} compile {tc:5.2f}s fusions {nf:3d} per call "
                       f"{B*64/med:.3e} rays/s (min {B*64/mn:.3e})  in a {REP}-scan loop {B*64*REP/lmed:.3e} "
                       f"(min {B*64*REP/lmn:.3e})  max|diff| {np.abs(out-ref).max():.1e}", flush=True)

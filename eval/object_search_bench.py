@@ -20,7 +20,7 @@ def main():
     ap.add_argument("--steps", type=int, default=80)
     ap.add_argument("--bank", type=int, default=16)
     a = ap.parse_args()
-    from jaxrobot.agents.baselines._runner import rollout
+    from jaxrobot.agents.baselines.runner import rollout
     from jaxrobot.agents.baselines.informed import make_informed
     from jaxrobot.agents.baselines.reactive import make_reactive
     from jaxrobot.envs.object_search import ObjectSearch, ObjectSearchConfig

@@ -1,4 +1,5 @@
-"""Exact 2D ray-primitive intersections shared by the lidar and the robot's swept collision."""
+"""Exact 2D ray-primitive intersections shared by the lidar and the robot's swept collision, and
+angle wrapping and the world-to-cell conversion of grids."""
 from __future__ import annotations
 
 import jax
@@ -9,7 +10,25 @@ UNROLL_ALL = 96  # at most this many primitives are unrolled completely
 EPS = 1e-9  # |direction component| below which a ray counts as parallel to that axis
 
 
+def wrap_angle(a):
+    """Angle(s) wrapped to [-pi, pi) (radians, any shape): floats, numpy and JAX arrays alike."""
+    return (a + jnp.pi) % (2 * jnp.pi) - jnp.pi
+
+
+def world_to_cell(xy, res: float, shape=None):
+    """(i, j) int32 grid cell (row, column) of point(s) xy (..., 2) metres on square cells of `res`
+    metres, cell (i, j) covering [j res, (j + 1) res) x [i res, (i + 1) res): i = floor(y / res),
+    j = floor(x / res); clipped to the grid when `shape` (H, W) is given."""
+    xy = jnp.asarray(xy)
+    i = jnp.floor(xy[..., 1] / res).astype(jnp.int32)
+    j = jnp.floor(xy[..., 0] / res).astype(jnp.int32)
+    if shape is not None:
+        i, j = jnp.clip(i, 0, shape[0] - 1), jnp.clip(j, 0, shape[1] - 1)
+    return i, j
+
+
 def safe_inv(d):
+    """1 / d with |d| raised to at least EPS (keeping its sign; 0 counts as positive)."""
     d = jnp.where(jnp.abs(d) < EPS, jnp.where(d < 0, -EPS, EPS), d)
     return 1.0 / d
 

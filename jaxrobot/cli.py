@@ -5,15 +5,20 @@ import argparse
 import os
 import sys
 
+import jax
 import yaml
+
+import jaxrobot as jr
+
+from .agents.config import ConfigError, read_config
+from .agents.runner import RunError, eval_run, main_train
+from .experiments import EXPERIMENTS, run
 
 RENDER_KEYS = {"env", "steps", "seed", "out", "scale", "fps", "overrides"}
 
 
 def load_config(path: str | None, name: str) -> dict:
     """A YAML config (default: the packaged `jaxrobot/configs/<name>.yaml`); errors name the file."""
-    from .agents.config import ConfigError, read_config
-
     try:
         return read_config(path, name)[0]
     except ConfigError as e:
@@ -31,10 +36,6 @@ def _parse_set(items: list[str]) -> dict:
 
 
 def cmd_render(args) -> int:
-    import jax
-
-    import jaxrobot as jr
-
     cfg = load_config(args.config, "render")
     bad = sorted(set(cfg) - RENDER_KEYS)
     if bad:
@@ -72,8 +73,6 @@ def cmd_render(args) -> int:
 
 
 def cmd_world(args) -> int:
-    import jaxrobot as jr
-
     if args.seed < 0:
         raise SystemExit(f"error: --seed must be >= 0, got {args.seed}")
     opts = _parse_set(args.set)
@@ -94,22 +93,16 @@ def cmd_world(args) -> int:
 
 
 def cmd_envs(args) -> int:
-    import jaxrobot as jr
-
     for n in jr.registered():
         print(n)
     return 0
 
 
 def cmd_train(args) -> int:
-    from .agents.runner import main_train
-
     return main_train(args.config, args.out, args.set, args.resume)
 
 
 def cmd_eval(args) -> int:
-    from .agents.runner import RunError, eval_run
-
     try:
         eval_run(args.run, episodes=args.episodes, seed=args.seed)
     except (RunError, ValueError) as e:
@@ -118,9 +111,6 @@ def cmd_eval(args) -> int:
 
 
 def cmd_experiment(args) -> int:
-    from .agents.config import ConfigError
-    from .experiments import run
-
     try:
         return run(args.name, args.config, args.out, args.set)
     except ConfigError as e:
@@ -143,8 +133,8 @@ def main(argv: list[str] | None = None) -> int:
     ev.add_argument("--episodes", type=int, help="number of fresh episodes (default: the run's eval_episodes)")
     ev.add_argument("--seed", type=int, help="evaluation seed (default: the run's eval_seed + 1)")
     ev.set_defaults(fn=cmd_eval)
-    x = sub.add_parser("experiment", help="run one of the papers' experiments (rliac, informed-search, curious-george)")
-    x.add_argument("name", help="rliac | informed-search | curious-george")
+    x = sub.add_parser("experiment", help=f"run one of the papers' experiments ({', '.join(EXPERIMENTS)})")
+    x.add_argument("name", help=" | ".join(EXPERIMENTS))
     x.add_argument("--config", help="YAML config (default: the experiment's CPU defaults)")
     x.add_argument("--out", help="output directory (new or empty; default runs/<name>-<timestamp>)")
     x.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config value")

@@ -1,4 +1,5 @@
-"""Reward terms as pure JAX functions, and their weighted combination.
+"""Reward terms as pure JAX functions (SLAYO-RL's, and RL-IAC's curiosity rewards), and their
+weighted combination.
 
 SLAYO-RL (Montes, Kohwalter, Clua; `../shared/papers/003_*.txt`):
   Map_exp^t = sum_n Pixel[n] / 255 / MapSize                       (Eq. 1)
@@ -6,7 +7,8 @@ SLAYO-RL (Montes, Kohwalter, Clua; `../shared/papers/003_*.txt`):
   f(d)      = 1 / (1 + 10^(4 d − 2))                               (Eq. 3)
   R_yolo    = f(d) · 1e-3, d = distance (normalised image units) from the detection box centre to
               the bottom centre (0.5, 1) of the image; 0 when nothing is detected  (Eq. 4)
-  R_hit     = 10 when the body touches the target (the episode ends); −0.001 every step.
+  R_hit     = 10 when the body touches the target (the episode ends); −0.001 every step (weighted
+              by `SlayoWeights.hit` / `.step`).
 
 `SlayoWeights` is a pytree of dynamic scalars, so a sweep can `vmap` over reward settings; `combine`
 forms the weighted sum of a dict of terms. The terms themselves are logged separately by the env.
@@ -17,13 +19,13 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-# curiosity rewards (RL-IAC item 6): defined in jaxrobot.curiosity.intrinsic, offered here with the SLAYO terms
-from .curiosity.intrinsic import (RNDConfig, RNDState, learning_progress_reward, novelty_reward,  # noqa: F401
-                                  novelty_update, rnd_error, rnd_init, rnd_reward, rnd_update)
+# curiosity rewards of RL-IAC: defined in jaxrobot.curiosity.intrinsic, offered here with the SLAYO terms
+from .curiosity.intrinsic import (RNDConfig, RNDState, learning_progress_reward, novelty_reward, novelty_update,
+                                  rnd_error, rnd_init, rnd_reward, rnd_update)
 
-__all__ = ["SlayoWeights", "map_exp", "r_exp", "yolo_distance", "r_yolo", "r_hit", "r_step", "combine",
-           "SLAYO_SETTINGS",
-           "learning_progress_reward", "novelty_reward", "novelty_update", "RNDConfig", "RNDState", "rnd_init", "rnd_error", "rnd_reward", "rnd_update"]
+__all__ = ["SlayoWeights", "map_exp", "r_exp", "yolo_distance", "r_yolo", "combine",
+           "learning_progress_reward", "novelty_reward", "novelty_update", "RNDConfig", "RNDState", "rnd_init",
+           "rnd_error", "rnd_reward", "rnd_update"]
 
 
 @struct.dataclass
@@ -44,11 +46,6 @@ class SlayoWeights:
         """Weights as float32 arrays (a leading axis on any of them makes a batch of settings)."""
         f = lambda v: jnp.asarray(v, jnp.float32)  # noqa: E731
         return SlayoWeights(exp=f(exp), yolo=f(yolo), hit=f(hit), step=f(step))
-
-
-# The paper's three reward settings of its ablation (R_hit and the step penalty always on).
-SLAYO_SETTINGS = {"r_exp": dict(exp=1.0, yolo=0.0), "r_yolo": dict(exp=0.0, yolo=1.0),
-                  "r_yolo+r_exp": dict(exp=1.0, yolo=1.0)}
 
 
 def map_exp(counts) -> jax.Array:
@@ -78,16 +75,6 @@ def r_yolo(box, scale: float = 1e-3) -> jax.Array:
     detected = jnp.any(box != 0, axis=-1)
     f = 1.0 / (1.0 + jnp.power(10.0, 4.0 * yolo_distance(box) - 2.0))
     return jnp.where(detected, scale * f, 0.0).astype(jnp.float32)
-
-
-def r_hit(touched, value: float = 10.0) -> jax.Array:
-    """R_hit: `value` where the body touches the target (bool or 0/1), else 0 (float32)."""
-    return (jnp.asarray(touched).astype(jnp.float32) * value).astype(jnp.float32)
-
-
-def r_step(shape=()) -> jax.Array:
-    """The per-step term before weighting: −1 every step (weighted by `SlayoWeights.step`)."""
-    return -jnp.ones(shape, jnp.float32)
 
 
 def combine(terms: dict, weights: SlayoWeights) -> jax.Array:

@@ -5,8 +5,12 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from ._geometry import box_t, circle_t, safe_inv
+from ._geometry import box_t, circle_t, safe_inv, wrap_angle
+from .worlds.clearance import clearance, clearance_xy
 from .worlds.types import World
+
+__all__ = ["RobotParams", "RobotState", "wrap_angle", "init_robot", "clearance", "cast_disc", "sanitize_action",
+           "step_robot"]
 
 
 @struct.dataclass
@@ -31,44 +35,11 @@ class RobotState:
     collided: jax.Array  # () bool, the last step was blocked by a solid cell or an object
 
 
-def wrap_angle(a):
-    """Angle(s) wrapped to [-pi, pi)."""
-    return (a + jnp.pi) % (2 * jnp.pi) - jnp.pi
-
-
 def init_robot(pose) -> RobotState:
     """Robot at rest at `pose` (3,) metres/radians."""
     pose = jnp.asarray(pose, jnp.float32)
     return RobotState(pose=pose, velocity=jnp.zeros((2,), jnp.float32), odom_pose=pose,
                       collided=jnp.zeros((), bool))
-
-
-def clearance(world: World, xy, ignore_targets: bool = False) -> jax.Array:
-    """Distance in metres from point(s) xy (..., 2) to the nearest solid cell, grid edge or object surface.
-
-    Negative inside an object (its depth), 0 inside a solid cell or outside the grid. A body of radius r
-    at xy overlaps nothing exactly when clearance >= r.
-    """
-    xy = jnp.asarray(xy, jnp.float32)
-    return _clearance(world, xy[..., 0], xy[..., 1], ignore_targets)
-
-
-def _clearance(world: World, x, y, ignore_targets: bool = False):
-    # Vectorised over primitives with a min-reduce: the reduction materialises each stage, so XLA
-    # does not fuse (and recompute) a whole chained stage into every use of its output, which made
-    # an unrolled form compile for minutes. Robot code touches few points, so (K,) arrays are cheap.
-    x = jnp.asarray(x)[..., None]
-    y = jnp.asarray(y)[..., None]
-    wx, wy = world.extent
-    d = jnp.maximum(jnp.minimum(jnp.minimum(x, wx - x), jnp.minimum(y, wy - y)), 0.0)[..., 0]
-    b = world.boxes
-    ex = jnp.maximum(jnp.maximum(b[:, 0] - x, x - b[:, 2]), 0.0)
-    ey = jnp.maximum(jnp.maximum(b[:, 1] - y, y - b[:, 3]), 0.0)
-    db = jnp.where(world.box_valid, jnp.sqrt(ex * ex + ey * ey + 1e-20), jnp.inf)
-    valid = world.obj_valid & ~world.obj_target if ignore_targets else world.obj_valid
-    ddx, ddy = x - world.obj_xy[:, 0], y - world.obj_xy[:, 1]
-    do = jnp.where(valid, jnp.sqrt(ddx * ddx + ddy * ddy + 1e-20) - world.obj_radius, jnp.inf)
-    return jnp.minimum(d, jnp.minimum(jnp.min(db, -1, initial=jnp.inf), jnp.min(do, -1, initial=jnp.inf)))
 
 
 def cast_disc(world: World, xy, direction, radius, max_dist) -> jax.Array:
@@ -83,7 +54,7 @@ def cast_disc(world: World, xy, direction, radius, max_dist) -> jax.Array:
 
 
 def _cast_disc(world: World, ox, oy, dx, dy, r, max_dist):
-    # vectorised over primitives with a min-reduce (see _clearance); ox ... dy are scalars
+    # vectorised over primitives with a min-reduce (see clearance_xy); ox ... dy are scalars
     ix, iy = safe_inv(dx), safe_inv(dy)
     wx, wy = world.extent
     t = jnp.minimum(jnp.maximum((r - ox) * ix, (wx - r - ox) * ix), jnp.maximum((r - oy) * iy, (wy - r - oy) * iy))
@@ -118,10 +89,10 @@ def _move(world: World, x, y, mx, my, r):
     px, py = x + s * ux, y + s * uy
     rx = jnp.where(blocked, x + mx - px, 0.0)
     ry = jnp.where(blocked, y + my - py, 0.0)
-    px = jnp.where(_clearance(world, px + rx, py) >= r, px + rx, px)
-    py = jnp.where(_clearance(world, px, py + ry) >= r, py + ry, py)
+    px = jnp.where(clearance_xy(world, px + rx, py) >= r, px + rx, px)
+    py = jnp.where(clearance_xy(world, px, py + ry) >= r, py + ry, py)
     # never end a step overlapping (guards rounding): stay put unless the new place is free
-    ok = (_clearance(world, px, py) >= r) | (_clearance(world, x, y) < r)
+    ok = (clearance_xy(world, px, py) >= r) | (clearance_xy(world, x, y) < r)
     return jnp.where(ok, px, x), jnp.where(ok, py, y), blocked
 
 

@@ -5,7 +5,6 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 
 from jaxrobot.agents.baselines import attention as A
 from jaxrobot.agents.baselines import frontier as F

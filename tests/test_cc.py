@@ -1,4 +1,4 @@
-"""Connected components (`jaxrobot.perception._cc`) against scipy.ndimage.label / find_objects."""
+"""Connected components (`jaxrobot.perception.components`) against scipy.ndimage.label / find_objects."""
 import functools
 
 import jax
@@ -9,7 +9,7 @@ from hypothesis import given, settings, strategies as st
 from _hyp import examples
 from scipy import ndimage
 
-from jaxrobot.perception._cc import component_boxes, component_reduce, label_components
+from jaxrobot.perception.components import component_boxes, component_reduce, label_components
 
 H, W = 24, 32
 K = 8

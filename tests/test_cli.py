@@ -229,3 +229,19 @@ def test_envs_subprocess():
     p = subprocess.run([sys.executable, "-m", "jaxrobot.cli", "envs"], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     assert "TMazeSearch" in p.stdout.splitlines()
+
+
+def test_experiment_help_lists_every_experiment(capsys):
+    from jaxrobot.experiments import EXPERIMENTS
+
+    with pytest.raises(SystemExit):
+        cli.main(["experiment", "--help"])
+    flat = lambda text: re.sub(r"-\s+", "-", " ".join(text.split()))  # noqa: E731  (help lines wrap at hyphens)
+    out = flat(capsys.readouterr().out)
+    assert len(EXPERIMENTS) == 4
+    for name in ("rliac", "rliac-ppo", "informed-search", "curious-george"):
+        assert name in EXPERIMENTS and re.search(rf"(^|[\s|(,]){re.escape(name)}([\s|),]|$)", out), (name, out)
+    with pytest.raises(SystemExit):
+        cli.main(["--help"])
+    out = flat(capsys.readouterr().out)
+    assert all(n in out for n in EXPERIMENTS), out

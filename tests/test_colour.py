@@ -1,6 +1,5 @@
 """Colour-distribution detector (`perception.colour`) against OpenCV (calcHist, calcBackProject,
 boxFilter, connectedComponentsWithStats) and an exact Gaussian-integral colour model."""
-import math
 
 import cv2
 import jax

@@ -200,7 +200,7 @@ def test_policy_compiles_once_and_vmaps():
     # the view trigger fires on the first call (t = 0), not again 0.5 s later
     assert np.all(np.asarray(act[:, 3]) == 1.0) and np.all(np.asarray(act2[:, 3]) == -1.0)
     # the drive follows the goal field (a wavefront from the chosen goal cell) with `follow`
-    from jaxrobot.planning.wavefront import follow, wavefront
+    from jaxrobot.planning.wavefront import follow
     free = np.asarray(F.free_space(p, RES, 0.0))
     gm = np.zeros_like(free)
     gm[g[0, 0], g[0, 1]] = True

@@ -15,7 +15,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 from _tiny_env import PointGoal, PointGoalConfig  # noqa: E402
 from test_object_search import CFG, room_world  # noqa: E402
 
-from jaxrobot.agents.baselines._runner import Behaviour, rollout
+from jaxrobot.agents.baselines.runner import Behaviour, rollout
 from jaxrobot.agents.baselines.informed import (ALIGN, APPROACH, CLASSIFY, EXPLORE, VISUAL, InformedConfig,
                                                 make_informed)
 from jaxrobot.agents.baselines.reactive import CLASSIFY as R_CLASSIFY, TURN, ReactiveConfig, make_reactive

@@ -1,7 +1,6 @@
-"""Learned vs hand-designed search (issue 8, item 4): the ObjectSearch PPO configs, loading a PPO run's
+"""Learned vs hand-designed search: the ObjectSearch PPO configs, loading a PPO run's
 checkpoint into `jaxrobot experiment informed-search` (`ppo_run`), and the PPO entry's metrics against
 an independent count from the raw per-step env outputs of the same episodes."""
-import dataclasses
 import os
 from pathlib import Path
 
@@ -59,11 +58,11 @@ def _independent_counts(env, pol, keys, world_ids, steps: int) -> dict:
     positives decoded from the reward (w_correct 1, w_fp 0.1: r = new - 0.1 fp, new, fp in 0..3),
     classifications = steps with the trigger > 0 while not busy, viewpoints recomputed from the
     poses / pans before each such step (moved > vp_min_move or gaze turned > vp_min_turn)."""
-    from jaxrobot.agents.baselines._runner import _env_fns
+    from jaxrobot.agents.baselines.runner import env_fns
 
     c = env.config
     assert (c.w_correct, c.w_fp, c.step_penalty) == (1.0, 0.1, 0.0)
-    reset, step = _env_fns(env, True)  # the experiment's own compiled env (same results, no recompile)
+    reset, step = env_fns(env, True)  # the experiment's own compiled env (same results, no recompile)
     act = jax.jit(jax.vmap(lambda o: pol.trainer.policy(pol.policy_params, o, None, deterministic=True)))
     k_reset = jax.vmap(lambda k: jax.random.split(k, 3))(keys)[:, 0]
     st = reset(k_reset, {"world_id": jnp.asarray(world_ids, jnp.int32)})
@@ -181,10 +180,10 @@ def test_shipped_configs(name):
     assert path.read_text() == C.packaged_config(name)
     spec = C.load(str(path))
     assert spec.env_name == "ObjectSearch"
-    from jaxrobot.envs.registry import _coerce, default_config
+    from jaxrobot.envs.registry import coerce_overrides, default_config
     from jaxrobot.envs.base import apply_overrides
 
-    ecfg = apply_overrides(default_config("ObjectSearch"), _coerce(spec.env_overrides), "test")
+    ecfg = apply_overrides(default_config("ObjectSearch"), coerce_overrides(spec.env_overrides), "test")
     # an episode is the informed-search budget of the matching experiment config
     budget = IS.InformedSearchConfig().time_budget if name == "object_search" else parse_config(
         IS.InformedSearchConfig, str(ROOT / "jaxrobot" / "configs" / "informed_search_gpu.yaml"), []).time_budget

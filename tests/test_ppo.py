@@ -20,7 +20,6 @@ import jaxrobot as jr  # noqa: E402
 from jaxrobot.agents.ppo import PPOConfig, evaluate, make_train  # noqa: E402
 from jaxrobot.agents.ppo import networks as nets  # noqa: E402
 from jaxrobot.agents.ppo.losses import gae, next_values, ppo_loss_terms  # noqa: E402
-from jaxrobot.envs.wrappers import wrap  # noqa: E402
 
 
 # ------------------------------------------------------------------ numpy references (float64 loops)

@@ -7,7 +7,6 @@ import math
 
 import cv2
 import jax
-import jax.numpy as jnp
 import numpy as np
 from hypothesis import given, settings, strategies as st
 from _hyp import examples

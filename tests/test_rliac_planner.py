@@ -4,7 +4,6 @@ modest progress and a far region of high progress as the hops (or, time-aware, t
 time) grow; Bellman residual property; the RND / IAC / RND+learn / RL-IAC strategies, batched."""
 from __future__ import annotations
 
-import itertools
 
 import jax
 import jax.numpy as jnp

@@ -1,4 +1,4 @@
-"""SaliencyExploration (issue 7, item 6): the env's rewards against independent references (numpy
+"""SaliencyExploration: the env's rewards against independent references (numpy
 least squares for Eq. 5's LP, numpy count-based novelty, `rnd_reward` on a numpy-pooled view),
 the reward switch and scale, moves earning nothing and costing their displacement time, the episode
 ending at the time budget, action decoding over the available slots, the view footprints by hand,
@@ -15,13 +15,13 @@ import pytest
 
 import jaxrobot as jr
 from jaxrobot.curiosity import meta_record, rnd_init, rnd_reward, rnd_update
-from jaxrobot.envs.saliency_exploration import (SaliencyExploration, SaliencyExplorationConfig, pool_view,
+from jaxrobot.envs.saliency_exploration import (SaliencyExplorationConfig, pool_view,
                                                 view_footprints)
 from jaxrobot.planning.regions import LEARN, NUM_ACTIONS
 
-SMALL = dict(regions="rooms", num_orientations=1, frames_per_region=1, camera_width=16, camera_height=12,
-             random_features=16, memory=256, samples_per_learn=64, steps_per_learn=2, batch_size=32, budget_s=40.0,
-             rnd_features=8, rnd_hidden=16, novelty_cell=1.0, novelty_range=3.0, reward_scale=2.0)
+SMALL = dict(sim=dict(regions="rooms", num_orientations=1, frames_per_region=1, camera_width=16, camera_height=12,
+                      random_features=16, memory=256, samples_per_learn=64, steps_per_learn=2, batch_size=32),
+             budget_s=40.0, rnd_features=8, rnd_hidden=16, novelty_cell=1.0, novelty_range=3.0, reward_scale=2.0)
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +75,7 @@ def test_rewards_equal_independent_functions(env):
     assert float(s1.metrics["reward_lp"]) == pytest.approx(lp_ref, abs=1e-5)
     # novelty: beta * sum over the frame's footprint (one frame per region) of 1 / sqrt(1 + n)
     pose = np.asarray(env.bank["pose"][reg, 0])
-    cells = view_footprints(pose[None], (hn, wn), 1.0, 3.0, env.config.camera_hfov)[0]
+    cells = view_footprints(pose[None], (hn, wn), 1.0, 3.0, env.config.sim.camera_hfov)[0]
     cells = np.unique(cells[cells < hn * wn])
     assert len(cells) > 0
     nov_ref = np.sum(1.0 / np.sqrt(1.0 + counts.reshape(-1)[cells]))
@@ -178,7 +178,7 @@ def test_policy_simulation_bookkeeping(env):
     from jaxrobot.experiments import rliac as X
     from jaxrobot.experiments.rliac_ppo import make_policy_simulation
 
-    rcfg = env.config.rliac_config(duration_s=40.0, eval_every=10.0)
+    rcfg = X.RliacConfig.from_sim(env.config.sim, duration_s=40.0, eval_every=10.0)
     lab = np.asarray(env.bank["label"][:, 0])  # the bank frames as evaluation set (16 x 12 frames)
     ev = {"rgb": np.asarray(env.bank["rgb"][:, 0]), "label": lab}
     untrained = float(np.mean((lab >= 2).reshape(len(lab), -1).any(1)))

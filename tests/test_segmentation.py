@@ -281,7 +281,7 @@ def test_rendered_world_end_to_end():
     occ[:2] = occ[-2:] = True
     occ[:, :2] = occ[:, -2:] = True
     heights = np.where(occ, 2.5, 0.0)
-    table = (3.0, 0.6, 3.8, 1.2)  # x0, y0, x1, y1 metres, a 0.7 m block
+    # the table: x0, y0, x1, y1 = 3.0, 0.6, 3.8, 1.2 metres, a 0.7 m block
     occ[12:24, 60:76] = True
     heights[12:24, 60:76] = 0.7
     world = from_grid(occ, res, heights=heights, max_boxes=12)

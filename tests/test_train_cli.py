@@ -163,7 +163,6 @@ def test_cli_errors_exit_cleanly(tmp_path):
 
 def test_sweep_trains_settings_x_seeds_in_one_program(tmp_path):
     """The ablation path: 2 settings x 2 seeds vmapped; outputs, and each run equals its solo run."""
-    import jax
 
     from jaxrobot.agents import sweep as S
 

@@ -60,7 +60,9 @@ def ref_dist(free, goal, res, connectivity=8, corner_cutting=False):
                     continue
                 if di and dj and not corner_cutting and not (free[i + di, j] and free[i, j + dj]):
                     continue
-                rows.append(idx[a, b]); cols.append(idx[i, j]); vals.append(c * res)
+                rows.append(idx[a, b])
+                cols.append(idx[i, j])
+                vals.append(c * res)
     g = sp.csr_matrix((vals, (rows, cols)), shape=(h * w, h * w))
     src = idx[goal]
     d = dijkstra(g, directed=True, indices=src, min_only=True)

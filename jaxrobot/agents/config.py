@@ -18,6 +18,10 @@ from typing import Any
 
 import yaml
 
+from .. import envs
+from .._errors import ConfigError
+from .ppo import PPOConfig
+
 SECTIONS = ("env", "ppo", "run", "sweep")
 
 # run: section. Types are those of the defaults (ints stay ints, bools stay bools).
@@ -40,10 +44,6 @@ SWEEP_KEYS = {"settings", "seeds"}
 WEIGHT_KEYS = {"exp", "yolo", "hit", "step"}
 # dynamic PPO hyperparameters a sweep setting may vary (jaxrobot.agents.ppo.HPARAM_NAMES)
 HPARAM_KEYS = {"learning_rate", "ent_coef", "clip_eps", "vf_coef", "gamma", "gae_lambda", "max_grad_norm"}
-
-
-class ConfigError(ValueError):
-    """A training config is invalid; the message names the key and the problem."""
 
 
 def packaged_config(name: str) -> str:
@@ -163,8 +163,6 @@ class TrainSpec:
 
     def make_env(self):
         """The unbatched env of the `env` section (`jr.make(name, **overrides)`)."""
-        from .. import envs
-
         try:
             return envs.make(self.env_name, **self.env_overrides)
         except (KeyError, ValueError, TypeError) as e:
@@ -173,8 +171,6 @@ class TrainSpec:
 
 def validate(cfg: dict) -> TrainSpec:
     """Check a config mapping against the schema; returns a TrainSpec or raises ConfigError."""
-    from .ppo import PPOConfig
-
     bad = sorted(set(cfg) - set(SECTIONS))
     if bad:
         raise ConfigError(f"unknown section(s) {bad}; known sections: {list(SECTIONS)}")
@@ -185,13 +181,12 @@ def validate(cfg: dict) -> TrainSpec:
     env_name = env.pop("name", "TMazeSearch")
     if not isinstance(env_name, str):
         raise ConfigError(f"env.name must be a string, got {env_name!r}")
-    from .. import envs
 
     if env_name not in envs.registered():
         raise ConfigError(f"env.name: unknown environment {env_name!r}; registered: {envs.registered()}")
     # Validate env keys now (types, ranges) so that errors come before any compilation.
     try:
-        envs.registry.apply_overrides(envs.registry.default_config(env_name), envs.registry._coerce(env),
+        envs.registry.apply_overrides(envs.registry.default_config(env_name), envs.registry.coerce_overrides(env),
                                       where=f"section 'env' ({env_name})")
     except (KeyError, ValueError, TypeError) as e:
         raise ConfigError(e.args[0] if e.args else str(e))

@@ -17,99 +17,32 @@ ends with the same parameters as an uninterrupted one with the same seed.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
-import math
 import os
 import sys
 import time
 from typing import Any, NamedTuple
 
+import jax
 import numpy as np
 import yaml
 
-from .config import ConfigError, TrainSpec, load, validate
+from .. import viz
+from .config import ConfigError, TrainSpec, load
+from .ppo import evaluate, make_train
+from .rundir import RunError, load_run
+from .rundir import checkpointer as _checkpointer
+from .rundir import jsonable as _jsonable
+from .rundir import prepare_dir as _prepare_dir
+from .rundir import progress_bar as _progress
+from .rundir import read_metrics as _read_metrics
+from .rundir import restore_checkpoint as _restore
+from .rundir import save_checkpoint as _save
+from .rundir import write_metrics as _write_metrics
+from .sweep import sweep_run
 
 __all__ = ["train_run", "eval_run", "load_run", "load_trained", "TrainedRun", "RunError"]
-
-
-class RunError(RuntimeError):
-    """A run directory cannot be used (not empty, no checkpoint, corrupt checkpoint, ...)."""
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        return None if not math.isfinite(float(x)) else float(x)
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    return x
-
-
-def _prepare_dir(out: str, resume: bool) -> None:
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise RunError(f"--out {out} exists and is not a directory")
-    os.makedirs(out, exist_ok=True)
-    if not resume and os.listdir(out):
-        raise RunError(f"--out {out} is not empty; pass --resume to continue the run there, or name a "
-                       "new or empty directory")
-
-
-def _checkpointer(out: str, max_to_keep: int):
-    import orbax.checkpoint as ocp
-
-    opts = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True)
-    return ocp.CheckpointManager(os.path.abspath(os.path.join(out, "checkpoints")), options=opts)
-
-
-def _save(mngr, state, meta: dict) -> None:
-    import orbax.checkpoint as ocp
-
-    step = int(meta["iteration"])
-    mngr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(state),
-                                            meta=ocp.args.JsonSave(_jsonable(meta))), force=True)
-
-
-def _restore(mngr, template, where: str):
-    """(state, meta) of the latest checkpoint, or None when there is none; RunError if unreadable."""
-    import jax
-    import orbax.checkpoint as ocp
-
-    step = mngr.latest_step()
-    if step is None:
-        return None
-    abstract = jax.tree_util.tree_map(ocp.utils.to_shape_dtype_struct, template)
-    try:
-        got = mngr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
-                                                         meta=ocp.args.JsonRestore()))
-    except Exception as e:  # orbax raises many kinds; all mean the same to a user
-        raise RunError(f"checkpoint {where}/checkpoints/{step} is unreadable or does not match this "
-                       f"config ({type(e).__name__}: {str(e)[:300]}); it was left untouched") from e
-    return got["state"], dict(got["meta"])
-
-
-def _progress(enabled: bool, total: int, done: int):
-    """A rich progress bar on stderr (a no-op object when disabled)."""
-    if not enabled:
-        class _Null:
-            def __enter__(self):
-                return self
-
-            def __exit__(self, *a):
-                return False
-
-            def update(self, *a, **k):
-                pass
-        return _Null(), None
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    prog = Progress(TextColumn("train"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[info]}"),
-                    TimeElapsedColumn(), console=Console(stderr=True), transient=False)
-    task = prog.add_task("train", total=total, completed=done, info="compiling")
-    return prog, task
 
 
 def _rows(metrics: dict, wall_s: float) -> list[dict]:
@@ -121,30 +54,6 @@ def _rows(metrics: dict, wall_s: float) -> list[dict]:
         r["wall_s"] = wall_s
         rows.append(r)
     return rows
-
-
-def _read_metrics(out: str) -> list[dict]:
-    path = os.path.join(out, "metrics.jsonl")
-    if not os.path.exists(path):
-        return []
-    rows = []
-    with open(path) as f:
-        for line in f:
-            line = line.strip()
-            if line:
-                try:
-                    rows.append(json.loads(line))
-                except json.JSONDecodeError:
-                    break  # a line cut by a kill: drop it and what follows
-    return rows
-
-
-def _write_metrics(out: str, rows: list[dict]) -> None:
-    tmp = os.path.join(out, "metrics.jsonl.tmp")
-    with open(tmp, "w") as f:
-        for r in rows:
-            f.write(json.dumps(r) + "\n")
-    os.replace(tmp, os.path.join(out, "metrics.jsonl"))
 
 
 def plot_curves(rows: list[dict], path: str, title: str = "") -> str:
@@ -172,10 +81,6 @@ def plot_curves(rows: list[dict], path: str, title: str = "") -> str:
 
 
 def _policy_video(trainer, state, env, path: str, steps: int, seed: int) -> dict:
-    import jax
-
-    from .. import viz
-
     pp = jax.device_get(state.policy_params)
 
     def policy(obs, k):
@@ -186,26 +91,7 @@ def _policy_video(trainer, state, env, path: str, steps: int, seed: int) -> dict
     return summary
 
 
-def load_run(out: str) -> TrainSpec:
-    """The TrainSpec of an existing run directory (its config.yaml)."""
-    path = os.path.join(out, "config.yaml")
-    if not os.path.isfile(path):
-        raise RunError(f"{out} is not a run directory (no config.yaml)")
-    with open(path) as f:
-        try:
-            cfg = yaml.safe_load(f)
-        except yaml.YAMLError as e:
-            raise RunError(f"{path} is not valid YAML: {e}")
-    cfg = dict(cfg or {})
-    cfg.get("ppo", {}).pop("episode_length", None)  # written by the run; it is the env's limit
-    return validate(cfg)
-
-
 def _build(spec: TrainSpec):
-    import dataclasses
-
-    from .ppo import make_train
-
     env = spec.make_env()
     ppo = dataclasses.replace(spec.ppo, episode_length=int(env.config.episode_length))
     return env, ppo, make_train(ppo, env)
@@ -215,11 +101,7 @@ def train_run(spec: TrainSpec, out: str, resume: bool = False, log=print) -> dic
     """Train one PPO run described by `spec` into directory `out` (see module docstring).
     Returns the contents of eval.json. With `resume`, continues from the latest checkpoint in `out`
     (the config saved there wins; `spec` must then be that config)."""
-    import jax
-
     if spec.sweep is not None:
-        from .sweep import sweep_run
-
         return sweep_run(spec, out, resume=resume, log=log)
     _prepare_dir(out, resume)
     if resume and os.path.exists(os.path.join(out, "config.yaml")):
@@ -296,10 +178,6 @@ def train_run(spec: TrainSpec, out: str, resume: bool = False, log=print) -> dic
 
 
 def _evaluate(trainer, state, env, ppo, run, out, train_wall, t_start, prior_wall, rows, log) -> dict:
-    import jax
-
-    from .ppo import evaluate
-
     ev = evaluate(trainer, state, jax.random.PRNGKey(run["eval_seed"]), num_episodes=run["eval_episodes"])
     env_steps = int(state.iteration) * ppo.steps_per_iteration
     wall = prior_wall + time.perf_counter() - t_start
@@ -337,8 +215,6 @@ def load_trained(out: str, untrained: bool = False) -> TrainedRun:
     """Restore the latest checkpoint of the (single, not sweep) run directory `out`; with
     `untrained`, the run's initial state instead (`trainer.init(PRNGKey(run.seed))`, iteration 0).
     RunError naming the problem when `out` is not a run, is a sweep, or has no checkpoint."""
-    import jax
-
     spec = load_run(out)
     if spec.sweep is not None:
         raise RunError(f"{out} is a sweep; its evaluation is in {out}/sweep_eval.json")
@@ -356,10 +232,6 @@ def load_trained(out: str, untrained: bool = False) -> TrainedRun:
 def eval_run(out: str, episodes: int | None = None, seed: int | None = None, log=print) -> dict:
     """Evaluate the latest checkpoint of run directory `out` on fresh episodes; writes
     DIR/eval_<seed>.json and returns its contents."""
-    import jax
-
-    from .ppo import evaluate
-
     run = load_trained(out)
     spec, trainer, state = run.spec, run.trainer, run.state
     episodes = int(episodes or spec.run["eval_episodes"])

@@ -14,12 +14,21 @@ evaluation episodes (each seed's value is itself a mean over thousands of episod
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import time
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import yaml
+
+from ..rewards import SlayoWeights
+from . import rundir
+from .config import HPARAM_KEYS
+from .ppo import make_train
+from .ppo.evaluate import fresh_episodes
 
 __all__ = ["sweep_run", "bootstrap_ci"]
 
@@ -39,8 +48,6 @@ def bootstrap_ci(values, level: float = 0.95, resamples: int = 10_000, seed: int
 
 
 def _weights(spec, names):
-    from ..rewards import SlayoWeights
-
     env = spec.make_env()
     base = env.default_params() if hasattr(env, "default_params") else SlayoWeights.make()
     rows = []
@@ -53,18 +60,9 @@ def _weights(spec, names):
 def sweep_run(spec, out: str, resume: bool = False, log=print) -> dict:
     """Train every (setting, seed) of `spec.sweep` in one vmapped program into `out`; returns the
     contents of sweep_eval.json."""
-    import dataclasses
-
-    import jax
-    import jax.numpy as jnp
-
-    from . import runner
-    from .ppo import make_train
-    from .ppo.evaluate import _episodes
-
-    runner._prepare_dir(out, resume)
+    rundir.prepare_dir(out, resume)
     if resume and os.path.exists(os.path.join(out, "config.yaml")):
-        spec = runner.load_run(out)
+        spec = rundir.load_run(out)
     t_start = time.perf_counter()
     names = list(spec.sweep["settings"])
     n_seeds = spec.sweep["seeds"]
@@ -73,41 +71,39 @@ def sweep_run(spec, out: str, resume: bool = False, log=print) -> dict:
     trainer = make_train(ppo, env, devices=jax.local_devices()[:1])
     run = spec.run
     with open(os.path.join(out, "config.yaml"), "w") as f:
-        yaml.safe_dump(runner._jsonable(spec.raw), f, sort_keys=False)
+        yaml.safe_dump(rundir.jsonable(spec.raw), f, sort_keys=False)
     # runs ordered setting-major: run r = s * n_seeds + seed
     weights = jax.tree_util.tree_map(lambda *x: jnp.repeat(jnp.stack(x), n_seeds, 0), *ws)
     keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(run["seed"]), i))(jnp.arange(n_seeds))
     keys = jnp.tile(keys, (len(names), 1))
     hparams = {"env_params": weights}
-    from .config import HPARAM_KEYS
-
     for k in sorted(HPARAM_KEYS & {k for n in names for k in spec.sweep["settings"][n]}):
         vals = [float(spec.sweep["settings"][n].get(k, getattr(ppo, k))) for n in names]
         hparams[k] = jnp.repeat(jnp.asarray(vals, jnp.float32), n_seeds)
-    init = jax.jit(jax.vmap(lambda k, hp: trainer._init(k, hp)))
+    init = jax.jit(jax.vmap(lambda k, hp: trainer.traced_init(k, hp)))
     state = init(keys, hparams)
-    mngr = runner._checkpointer(out, run["max_checkpoints"])
+    mngr = rundir.checkpointer(out, run["max_checkpoints"])
     rows: list[dict] = []
     prior_wall = 0.0
     if resume:
-        got = runner._restore(mngr, state, out)
+        got = rundir.restore_checkpoint(mngr, state, out)
         if got is not None:
             state, meta = got
             prior_wall = float(meta.get("wall_s", 0.0))
-            rows = [r for r in runner._read_metrics(out) if r.get("iteration", 0) <= int(meta["iteration"])]
+            rows = [r for r in rundir.read_metrics(out) if r.get("iteration", 0) <= int(meta["iteration"])]
             log(f"resume: continuing the sweep from iteration {int(meta['iteration'])}")
-    runner._write_metrics(out, rows)
+    rundir.write_metrics(out, rows)
     runs = {}
 
     def chunk_fn(n):
         if n not in runs:
-            runs[n] = jax.jit(jax.vmap(lambda s: trainer._run(s, n)), donate_argnums=0)
+            runs[n] = jax.jit(jax.vmap(lambda s: trainer.traced_run(s, n)), donate_argnums=0)
         return runs[n]
 
     it = int(np.asarray(state.iteration)[0])
     chunks = 0
     R = len(names) * n_seeds
-    prog, task = runner._progress(run["progress"], ppo.num_iterations, it)
+    prog, task = rundir.progress_bar(run["progress"], ppo.num_iterations, it)
     t_loop = time.perf_counter()
     it0 = it
     with prog:
@@ -120,7 +116,7 @@ def sweep_run(spec, out: str, resume: bool = False, log=print) -> dict:
             new = []
             for r in range(R):
                 for j in range(n):
-                    row = {k: runner._jsonable(v[r, j].item()) for k, v in m.items()}
+                    row = {k: rundir.jsonable(v[r, j].item()) for k, v in m.items()}
                     row.update(iteration=it - n + j + 1, setting=names[r // n_seeds], seed=r % n_seeds, wall_s=wall)
                     new.append(row)
             rows.extend(new)
@@ -132,7 +128,7 @@ def sweep_run(spec, out: str, resume: bool = False, log=print) -> dict:
             prog.update(task, completed=it, info=f"{R} runs, {sps:,.0f} env steps/s")
             final = it >= ppo.num_iterations
             if final or (run["checkpoint_every"] and chunks % run["checkpoint_every"] == 0):
-                runner._save(mngr, state, {"iteration": it, "wall_s": wall})
+                rundir.save_checkpoint(mngr, state, {"iteration": it, "wall_s": wall})
             if run["stop_after_chunks"] and chunks >= run["stop_after_chunks"] and not final:
                 mngr.wait_until_finished()
                 return {"stopped_at_iteration": it}
@@ -141,7 +137,7 @@ def sweep_run(spec, out: str, resume: bool = False, log=print) -> dict:
     # evaluation: every run on the same fresh episodes (same key), deterministic policy
     n_ep = run["eval_episodes"]
     bs = min(n_ep, 1024)
-    ev_fn = jax.jit(jax.vmap(lambda st, k: _episodes(trainer, st, k, n_ep, bs, True), in_axes=(0, None)))
+    ev_fn = jax.jit(jax.vmap(lambda st, k: fresh_episodes(trainer, st, k, n_ep, bs, True), in_axes=(0, None)))
     ep = jax.device_get(ev_fn(state, jax.random.PRNGKey(run["eval_seed"])))
     per_run = {"success_rate": ep["success"].mean(1), "mean_return": ep["return"].mean(1),
                "mean_episode_length": ep["length"].mean(1)}
@@ -151,7 +147,7 @@ def sweep_run(spec, out: str, resume: bool = False, log=print) -> dict:
               "episode_length": ppo.episode_length, "env_steps_per_run": it * ppo.steps_per_iteration,
               "env_steps_total": R * it * ppo.steps_per_iteration, "train_wall_s": train_wall,
               "env_steps_per_s": R * (it - it0) * ppo.steps_per_iteration / max(time.perf_counter() - t_loop, 1e-9),
-              "per_run": {k: runner._jsonable(np.asarray(v).tolist()) for k, v in per_run.items()},
+              "per_run": {k: rundir.jsonable(np.asarray(v).tolist()) for k, v in per_run.items()},
               "summary": {}}
     for si, name in enumerate(names):
         sl = slice(si * n_seeds, (si + 1) * n_seeds)
@@ -159,7 +155,7 @@ def sweep_run(spec, out: str, resume: bool = False, log=print) -> dict:
                                    for k, v in per_run.items()}
     result["wall_s"] = prior_wall + time.perf_counter() - t_start
     with open(os.path.join(out, "sweep_eval.json"), "w") as f:
-        json.dump(runner._jsonable(result), f, indent=2)
+        json.dump(rundir.jsonable(result), f, indent=2)
     _plots(rows, result, names, n_seeds, out)
     _table(result, names, out, spec)
     log(f"sweep: {R} runs x {it} iterations in {result['wall_s']:.0f} s; "

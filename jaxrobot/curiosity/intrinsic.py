@@ -1,4 +1,4 @@
-"""Intrinsic (curiosity) rewards for PPO, as pure JAX functions (issue 7, item 6).
+"""Intrinsic (curiosity) rewards for PPO, as pure JAX functions.
 
 Three kinds, all working under jit and vmap over robots / environments:
 

@@ -34,7 +34,7 @@ def learning_progress(errors) -> jax.Array:
     """
     e = jnp.asarray(errors, jnp.float32)
     if e.ndim < 1:
-        raise ValueError(f"learning_progress: errors must be (..., T), got a scalar")
+        raise ValueError("learning_progress: errors must be (..., T), got a scalar")
     t = e.shape[-1]
     if t < 2:
         raise ValueError(f"learning_progress: need T >= 2 error values for a slope, got T = {t}")

@@ -24,6 +24,7 @@ try:
 except ImportError as e:  # pragma: no cover - exercised only without the extra
     raise ImportError("jaxrobot.envs.gym_adapter needs gymnasium: pip install -e \".[gym]\"") from e
 
+from ..viz import draw_robots, draw_world
 from .wrappers import AutoResetWrapper, EpisodeWrapper, VmapWrapper
 
 __all__ = ["VectorEnv", "GymEnv"]
@@ -138,8 +139,6 @@ class GymEnv(gym.Env):
         return _np(self._s.obs), float(self._s.reward), bool(done and not truncated), bool(truncated), info
 
     def render(self):
-        from ..viz import draw_robots, draw_world
-
         env = self._ep.env
         world = env.world(self._s.pipeline_state)
         return draw_robots(draw_world(world, 50.0), world, np.asarray(self._s.pipeline_state.robot.pose),

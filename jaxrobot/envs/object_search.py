@@ -50,21 +50,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from flax import struct
+from jax import lax
 
 from .. import robot as rb
 from ..mapping import coverage as cv
 from ..mapping import occupancy as mp
 from ..mapping import semantic as sm
-from jax import lax
-
-from ..perception._cc import component_boxes, component_reduce, label_components
 from ..perception.colour import back_project, colour_model
+from ..perception.components import component_boxes, component_reduce, label_components
 from ..perception.recognition import RecognitionConfig, classify
 from ..perception.surfaces import horizontal_surfaces
 from ..sensors.camera import Camera, Frame, render
 from ..sensors.lidar import lidar, uniform_angles
-from ..worlds.bank import WorldBank, make_generator
-from ..worlds.types import World
+from ..worlds.bank import NUM_STARTS, WorldBank, make_generator
+from ..worlds.types import World, stack_worlds
 from .base import JaxRobotEnv, State, raw_key
 
 NUM_TARGETS = 3
@@ -289,9 +288,6 @@ class ObjectSearch(JaxRobotEnv):
         radians (resampled to the bank's 32), obj_class (M,) target class of each object slot (-1:
         none), obj_like (M,) class a look-alike distractor resembles (-1: none; default none). The
         world's own colours are used; `obj_target` is set from obj_class."""
-        from ..worlds.bank import NUM_STARTS
-        from ..worlds.types import stack_worlds
-
         starts = np.asarray(starts, np.float32).reshape(-1, 3)
         if len(starts) == 0:
             raise ValueError("ObjectSearch.from_world: need at least one start pose")

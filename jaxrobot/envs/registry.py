@@ -32,7 +32,9 @@ def _check(name: str) -> None:
         raise KeyError(f"unknown environment {name!r}; registered: {registered()}")
 
 
-def _coerce(overrides: dict[str, Any]) -> dict[str, Any]:
+def coerce_overrides(overrides: dict[str, Any]) -> dict[str, Any]:
+    """`overrides` with YAML spellings turned into config values (a `world_options` mapping becomes a
+    sorted tuple of (key, value) pairs)."""
     out = {}
     for k, v in overrides.items():
         if k == "world_options" and isinstance(v, dict):
@@ -47,5 +49,5 @@ def make(name: str, config_overrides: dict[str, Any] | None = None, **overrides)
     _check(name)
     env_cls, cfg = _REGISTRY[name]
     merged = {**(config_overrides or {}), **overrides}
-    cfg = apply_overrides(cfg, _coerce(merged), where=f"environment {name!r}")
+    cfg = apply_overrides(cfg, coerce_overrides(merged), where=f"environment {name!r}")
     return env_cls(cfg)

@@ -1,9 +1,9 @@
 """SaliencyExploration: PPO explores RL-IAC's office world to learn saliency, driven by a curiosity
-reward (RL-IAC, Craye, Filliat, Goudou, IROS 2016; issue 7, item 6).
+reward (RL-IAC, Craye, Filliat, Goudou, IROS 2016).
 
 One episode is one exploration run of the RL-IAC experiment (`jaxrobot experiment rliac`) for one
-robot, with PPO choosing the actions instead of a planner. Everything physical is the experiment's
-own code (`jaxrobot.experiments.rliac`): the office world and its navigation graph of regions
+robot, with PPO choosing the actions instead of a planner. Everything physical is the RL-IAC
+simulation (`jaxrobot.tasks.rliac`, shared with the experiment): the office world and its navigation graph of regions
 (`build_world`), the frame bank rendered and depth-segmented once (`build_bank`), and one action
 of one robot (`make_act`: a move costs its displacement time at 0.3 m/s, *learn* costs 1 s, draws
 a frame of the current region, records the region error Err = 1 - F1 against the segmentation
@@ -46,59 +46,33 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from .base import JaxRobotEnv, State, raw_key
+from .._geometry import wrap_angle
+from ..curiosity import (RNDConfig, learner_init, learning_progress_reward, meta_init, novelty_reward, novelty_update,
+                         rnd_init, rnd_reward, rnd_update)
+from ..planning.regions import NUM_ACTIONS
+from ..tasks import rliac as T
+from ..tasks.rliac import RliacSimConfig
+from .base import JaxRobotEnv, State, apply_overrides, raw_key
 
 __all__ = ["SaliencyExploration", "SaliencyExplorationConfig", "SaliencyState", "REWARDS", "view_footprints",
            "pool_view"]
 
 REWARDS = ("lp", "rnd", "novelty")
 
-# fields shared with jaxrobot.experiments.rliac.RliacConfig (same meaning, same defaults where sized alike)
-_RLIAC_FIELDS = ("world_seed", "regions", "cell_size", "num_orientations", "distance", "speed", "turn_speed",
-                 "learn_time", "frames_per_region", "camera_width", "camera_height", "camera_hfov", "camera_z",
-                 "camera_pitch", "camera_max_depth", "tau", "rmax_samples", "rmax_value", "smooth", "history",
-                 "learner", "random_features", "memory", "samples_per_learn", "steps_per_learn", "batch_size", "lr",
-                 "threshold")
-
-
 @dataclasses.dataclass(frozen=True)
 class SaliencyExplorationConfig:
-    """Settings (defaults: CPU-sized; the world / learner fields are those of `RliacConfig`)."""
+    """Settings (defaults: CPU-sized). `sim`: the RL-IAC simulation's world, regions, camera, frame
+    bank, meta-learner and learner (`jaxrobot.tasks.rliac.RliacSimConfig`)."""
 
     reward: str = "lp"  # lp | rnd | novelty
     reward_scale: float = 1.0
     budget_s: float = 300.0  # simulated seconds per episode
     episode_length: int = 400  # step limit (PPO's truncation); > budget_s / shortest action
     dt: float = 1.0  # nominal (the clock advances by each action's own duration)
-    # world, regions, frames, meta-learner, learner: as RliacConfig
-    world_seed: int = 0
-    regions: str = "rooms"
-    cell_size: float = 2.0
-    num_orientations: int = 2
-    distance: str = "euclidean"
-    speed: float = 0.3
-    turn_speed: float = 0.5
-    learn_time: float = 1.0
-    frames_per_region: int = 4
-    camera_width: int = 32
-    camera_height: int = 24
-    camera_hfov: float = 1.0
-    camera_z: float = 1.0
-    camera_pitch: float = -0.35
-    camera_max_depth: float = 6.0
-    tau: int = 10
-    rmax_samples: int = 3
-    rmax_value: float = 1.0
-    smooth: int = 0
-    history: int = 16
-    learner: str = "logistic"
-    random_features: int = 64
-    memory: int = 1024
-    samples_per_learn: int = 128
-    steps_per_learn: int = 8
-    batch_size: int = 64
-    lr: float = 0.03
-    threshold: float = 0.5
+    # world, regions, camera, frames, meta-learner, learner (a YAML / override mapping is accepted)
+    sim: RliacSimConfig = RliacSimConfig(regions="rooms", frames_per_region=4, camera_width=32, camera_height=24,
+                                         random_features=64, memory=1024, samples_per_learn=128, batch_size=64,
+                                         lr=0.03)
     # RND
     rnd_pool: int = 4
     rnd_features: int = 16
@@ -110,23 +84,25 @@ class SaliencyExplorationConfig:
     novelty_beta: float = 1.0
 
     def __post_init__(self):
+        if isinstance(self.sim, dict):  # a YAML section or override mapping, applied to the default sim
+            default = next(f.default for f in dataclasses.fields(self) if f.name == "sim")
+            object.__setattr__(self, "sim", apply_overrides(default, self.sim, "SaliencyExplorationConfig.sim"))
+        if not isinstance(self.sim, RliacSimConfig):
+            raise ValueError(f"SaliencyExplorationConfig: sim must be a RliacSimConfig or a mapping, got {self.sim!r}")
         if self.reward not in REWARDS:
             raise ValueError(f"SaliencyExplorationConfig: reward must be one of {REWARDS}, got {self.reward!r}")
         for name in ("budget_s", "novelty_cell", "novelty_range", "rnd_lr"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"SaliencyExplorationConfig: {name} must be > 0, got {getattr(self, name)}")
-        for name in ("episode_length", "rnd_pool", "rnd_features", "rnd_hidden", "frames_per_region"):
+        for name in ("episode_length", "rnd_pool", "rnd_features", "rnd_hidden"):
             if getattr(self, name) < 1:
                 raise ValueError(f"SaliencyExplorationConfig: {name} must be >= 1, got {getattr(self, name)}")
-        if self.camera_width % self.rnd_pool or self.camera_height % self.rnd_pool:
+        if self.sim.frames_per_region < 1:
+            raise ValueError(f"SaliencyExplorationConfig: sim.frames_per_region must be >= 1, "
+                             f"got {self.sim.frames_per_region}")
+        if self.sim.camera_width % self.rnd_pool or self.sim.camera_height % self.rnd_pool:
             raise ValueError(f"SaliencyExplorationConfig: rnd_pool={self.rnd_pool} must divide the camera size "
-                             f"{self.camera_width} x {self.camera_height}")
-
-    def rliac_config(self, **extra):
-        """The `RliacConfig` of the same world, regions, frames and learner (plus `extra` fields)."""
-        from ..experiments.rliac import RliacConfig
-
-        return dataclasses.replace(RliacConfig(), **{k: getattr(self, k) for k in _RLIAC_FIELDS}, **extra)
+                             f"{self.sim.camera_width} x {self.sim.camera_height}")
 
 
 @struct.dataclass
@@ -166,7 +142,7 @@ def view_footprints(poses, grid_shape, cell: float, rng: float, hfov: float) -> 
     for x, y, th in flat:
         dx, dy = cx - x, cy - y
         d = np.hypot(dx, dy)
-        ang = np.abs((np.arctan2(dy, dx) - th + np.pi) % (2 * np.pi) - np.pi)
+        ang = np.abs(wrap_angle(np.arctan2(dy, dx) - th))
         seen.append(np.flatnonzero((d > 0) & (d <= rng) & (ang <= hfov / 2)))
     m = max(1, max(len(s) for s in seen))
     out = np.full((len(flat), m), hn * wn, np.int32)
@@ -180,24 +156,21 @@ class SaliencyExploration(JaxRobotEnv):
 
     def __init__(self, config: SaliencyExplorationConfig = SaliencyExplorationConfig()):
         super().__init__(config)
-        from ..curiosity import RNDConfig
-        from ..experiments import rliac as X
-
         c = config
-        self.rcfg = c.rliac_config()
+        self.rcfg = c.sim
         try:
-            self.rcfg.validate()
+            self.rcfg.validate("sim")
         except ValueError as e:  # ConfigError: name the env
             raise ValueError(f"SaliencyExplorationConfig: {e}") from e
-        self.world, self.regions = X.build_world(self.rcfg)
-        self.bank = X.build_bank(self.rcfg, self.world, self.regions)
-        self.lc = X._learner_cfg(self.rcfg)
-        self.act_fn = X.make_act(self.rcfg, self.world, self.regions, self.bank)
+        self.world, self.regions = T.build_world(self.rcfg)
+        self.bank = T.build_bank(self.rcfg, self.world, self.regions)
+        self.lc = T.learner_config(self.rcfg)
+        self.act_fn = T.make_act(self.rcfg, self.world, self.regions, self.bank)
         ww, wh = self.world.extent
         self.grid_shape = (int(math.ceil(wh / c.novelty_cell)), int(math.ceil(ww / c.novelty_cell)))
         self.footprints = jnp.asarray(view_footprints(self.bank["pose"], self.grid_shape, c.novelty_cell,
-                                                      c.novelty_range, c.camera_hfov))  # (R, F, M)
-        self.rnd_cfg = RNDConfig(obs_size=(c.camera_width // c.rnd_pool) * (c.camera_height // c.rnd_pool) * 3,
+                                                      c.novelty_range, c.sim.camera_hfov))  # (R, F, M)
+        self.rnd_cfg = RNDConfig(obs_size=(c.sim.camera_width // c.rnd_pool) * (c.sim.camera_height // c.rnd_pool) * 3,
                                  features=c.rnd_features, hidden=(c.rnd_hidden, c.rnd_hidden), lr=c.rnd_lr)
         self._mask = self.regions.action_mask()
 
@@ -212,16 +185,12 @@ class SaliencyExploration(JaxRobotEnv):
 
     @property
     def action_size(self) -> int:
-        from ..planning.regions import NUM_ACTIONS
-
         return NUM_ACTIONS
 
     # ------------------------------------------------------------------ pieces
     def progress(self, meta) -> jax.Array:
         """(R,) learning progress per region of a MetaState (the experiment's tau / R-MAX)."""
-        from ..experiments.rliac import progress_of
-
-        return progress_of(self.rcfg, meta)
+        return T.progress_of(self.rcfg, meta)
 
     def decode(self, region, action) -> jax.Array:
         """() int32 action slot: argmax of action (A,) over the slots available in `region`."""
@@ -231,7 +200,7 @@ class SaliencyExploration(JaxRobotEnv):
     def _obs(self, ps: SaliencyState) -> jax.Array:
         c = self.config
         r = self.num_regions
-        count = jnp.minimum(ps.meta.count, c.rmax_samples).astype(jnp.float32) / max(c.rmax_samples, 1)
+        count = jnp.minimum(ps.meta.count, c.sim.rmax_samples).astype(jnp.float32) / max(c.sim.rmax_samples, 1)
         return jnp.concatenate([jax.nn.one_hot(ps.region, r, dtype=jnp.float32),
                                 jnp.clip(self.progress(ps.meta), -1.0, 1.0), count,
                                 jnp.reshape(ps.clock / c.budget_s, (1,))]).astype(jnp.float32)
@@ -240,8 +209,6 @@ class SaliencyExploration(JaxRobotEnv):
         """The three curiosity rewards of one step, before `reward_scale`: {"lp", "rnd", "novelty"}
         () float32, each 0 unless `learned`. ps: the state before the action; view (1, D): the
         learnt frame pooled (`pool_view`); cells (M,): its novelty-map footprint."""
-        from ..curiosity import learning_progress_reward, novelty_reward, rnd_reward
-
         c = self.config
         lp = learning_progress_reward(self.progress(ps.meta), ps.region, 1.0, learned)
         rnd = jnp.where(learned, rnd_reward(self.rnd_cfg, ps.rnd, view)[0], 0.0)
@@ -250,13 +217,11 @@ class SaliencyExploration(JaxRobotEnv):
 
     # ------------------------------------------------------------------ Brax API
     def reset(self, rng, params=None) -> State:
-        from ..curiosity import learner_init, meta_init, rnd_init
-
         key = raw_key(rng)
         key, k1, k2, k3 = jax.random.split(key, 4)
         region = jax.random.randint(k1, (), 0, self.regions.num_regions, dtype=jnp.int32)
         ps = SaliencyState(region=region, clock=jnp.zeros((), jnp.float32), learner=learner_init(self.lc, k2),
-                           meta=meta_init(self.num_regions, self.config.history), rnd=rnd_init(self.rnd_cfg, k3),
+                           meta=meta_init(self.num_regions, self.config.sim.history), rnd=rnd_init(self.rnd_cfg, k3),
                            counts=jnp.zeros(self.grid_shape, jnp.int32), key=key, t=jnp.zeros((), jnp.int32))
         zero = jnp.zeros((), jnp.float32)
         metrics = {"learned": zero, "err_seg": zero, "clock_s": zero, "success": zero, "reward_lp": zero,
@@ -265,8 +230,6 @@ class SaliencyExploration(JaxRobotEnv):
                      info={"t": ps.t})
 
     def step(self, state: State, action) -> State:
-        from ..curiosity import novelty_update, rnd_update
-
         c = self.config
         ps: SaliencyState = state.pipeline_state
         key, k_frame, k_learn = jax.random.split(ps.key, 3)

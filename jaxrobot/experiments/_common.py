@@ -11,6 +11,9 @@ import numpy as np
 import yaml
 
 from ..agents.config import ConfigError, packaged_config
+from ..agents.sweep import bootstrap_ci
+from ..envs.base import apply_overrides
+from ..envs.object_search import ObjectSearch, ObjectSearchConfig
 
 
 def _check_type(cls_name: str, key: str, value, typ):
@@ -99,8 +102,6 @@ def out_dir(out: str | None, name: str) -> str:
 
 def mean_ci(values, level: float = 0.95, resamples: int = 10_000, seed: int = 0) -> dict:
     """{"mean": m, "ci95": [lo, hi]} of `values` (N,): mean and percentile-bootstrap interval."""
-    from ..agents.sweep import bootstrap_ci
-
     m, lo, hi = bootstrap_ci(np.asarray(values, np.float64).ravel(), level, resamples, seed)
     return {"mean": m, "ci95": [lo, hi]}
 
@@ -140,9 +141,6 @@ def search_env(name: str, cfg, log=print, base: dict | None = None):
     ObjectSearchConfig overrides, e.g. a trained PPO run's env section; applied first) and then
     `cfg.env_set` ("key=value" strings, YAML values) applied to ObjectSearchConfig, a bank of
     `cfg.runs` apartments from `cfg.bank_seed`, and the step count of `cfg.time_budget` simulated seconds."""
-    from ..envs.base import apply_overrides
-    from ..envs.object_search import ObjectSearch, ObjectSearchConfig
-
     over = dict(base or {})
     for item in cfg.env_set:
         k, v = item.split("=", 1)  # the configs' validate() checked the form

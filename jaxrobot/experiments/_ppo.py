@@ -1,7 +1,7 @@
 """A trained PPO run (`jaxrobot train` on ObjectSearch) as a behaviour of the search experiments.
 
     pol = load_ppo(run_dir)                       # restore the latest checkpoint of DIR/checkpoints
-    beh = ppo_behaviour(pol, deterministic=True)  # a `Behaviour` for `agents.baselines._runner.rollout`
+    beh = ppo_behaviour(pol, deterministic=True)  # a `Behaviour` for `agents.baselines.runner.rollout`
     env, ... = search_env(name, cfg, base=pol.env_overrides)   # the run's sensors / reward, the experiment's bank
 
 The policy maps the env's vector observation (`ObjectSearch.observation_size` floats) to the (4,)
@@ -11,10 +11,15 @@ initialisation (`trainer.init(PRNGKey(run.seed))`, iteration 0): the reference f
 """
 from __future__ import annotations
 
-import os
 from typing import Any, NamedTuple
 
+import jax
+import jax.numpy as jnp
+
+from ..agents import runner
+from ..agents.baselines.runner import Behaviour
 from ..agents.config import ConfigError
+from ..envs.registry import coerce_overrides
 
 # keys of the run's env section that the experiment sets itself (its own bank of apartments)
 _BANK_KEYS = ("bank_size", "bank_seed")
@@ -38,11 +43,6 @@ def load_ppo(run_dir: str, untrained: bool = False) -> PPOPolicy:
     """Restore the latest checkpoint of the `jaxrobot train` run in `run_dir` (or, with `untrained`,
     the run's initial parameters). ConfigError naming the problem when `run_dir` is not a run, was
     not trained on ObjectSearch, or has no checkpoint."""
-    import jax
-
-    from ..agents import runner
-    from ..envs.registry import _coerce
-
     if not isinstance(run_dir, str) or not run_dir:
         raise ConfigError(f"ppo_run must be a run directory of `jaxrobot train`, got {run_dir!r}")
     try:
@@ -59,7 +59,7 @@ def load_ppo(run_dir: str, untrained: bool = False) -> PPOPolicy:
     except runner.RunError as e:
         raise ConfigError(f"ppo_run {run_dir}: {e}")
     env, trainer, state, iteration, env_steps = run.env, run.trainer, run.state, run.iteration, run.env_steps
-    over = {k: v for k, v in _coerce(dict(spec.env_overrides)).items() if k not in _BANK_KEYS}
+    over = {k: v for k, v in coerce_overrides(dict(spec.env_overrides)).items() if k not in _BANK_KEYS}
     return PPOPolicy(trainer=trainer, policy_params=jax.device_get(state.policy_params), env_overrides=over,
                      iteration=iteration, env_steps=env_steps, run_dir=run_dir,
                      obs_size=int(env.observation_size))
@@ -69,10 +69,6 @@ def ppo_behaviour(pol: PPOPolicy, deterministic: bool = True, name: str = "ppo")
     """A `Behaviour` running `pol` on one unbatched ObjectSearch `State`: action (4,) =
     trainer.policy(params, state.obs (D,), key, deterministic) (the Gaussian mean squashed to [-1, 1]
     when `deterministic`, else a sample with the runner's per-robot key); memory: () float32 zeros."""
-    import jax.numpy as jnp
-
-    from ..agents.baselines._runner import Behaviour
-
     trainer, params, det = pol.trainer, pol.policy_params, bool(deterministic)
 
     def init(state, key):

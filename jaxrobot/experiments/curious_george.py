@@ -36,9 +36,18 @@ import dataclasses
 import functools
 import time
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
-from ._common import ConfigError, experiment_main, search_env, mean_ci, out_dir, parse_config, write_json
+from ..agents.baselines import attention as A
+from ..agents.baselines import coverage as C
+from ..agents.baselines import frontier as F
+from ..agents.baselines.attention import attend
+from ..agents.baselines.permanence import angle_spread
+from ..agents.baselines.runner import rollout
+from ._common import ConfigError, experiment_main, mean_ci, search_env
+from ._common import parse_config  # noqa: F401  (re-exported: `curious_george.parse_config`)
 
 COMPARISON = ("Ours, not the paper's (it reports no such table): Curious George's attention behaviour vs a "
               "frontier-only baseline (Yamauchi exploration, camera ahead, a view every frontier_view_period s) on "
@@ -84,8 +93,6 @@ def _make_record(num_slots: int):
     """The per-step record for worlds with `num_slots` object slots: pose (3,), classifications (),
     pixels of each object slot in the frame after the step (M,) int32 (leading batch axes kept:
     the runner calls it on the batched state)."""
-    import jax.numpy as jnp
-
     def record(state, memory, action):
         ps = state.pipeline_state
         ids = 2 + jnp.arange(num_slots, dtype=jnp.int32)
@@ -103,8 +110,6 @@ def view_metrics(cls, pose, obj_px, obj_xy, min_pixels: int, num_targets: int = 
     after the triggering step is the classified one); obj_xy: (M, 2) metres (targets first).
     Returns (views per target (num_targets,) int, spread per target (num_targets,) degrees, nan
     where the target was never viewed)."""
-    from ..agents.baselines.permanence import angle_spread
-
     cls = np.asarray(cls)
     prev = np.concatenate([[0], cls[:-1]])
     vs = np.flatnonzero(cls > prev)
@@ -149,10 +154,6 @@ def _summary(final: dict, recs: dict, obj_xy, world_ids, min_pixels: int, potent
 def saliency_speed(frames_rgb, frames_depth, acfg, reps: int = 5) -> float:
     """Host-measured ms per frame of the batched saliency step (`attention.attend`, jitted, vmapped)
     on frames (B, H, W, 3) uint8 / (B, H, W) metres, after one compile call; mean over `reps`."""
-    import jax
-
-    from ..agents.baselines.attention import attend
-
     fn = jax.jit(jax.vmap(lambda rgb, d: attend(rgb, d, acfg)[1].boxes))
     jax.block_until_ready(fn(frames_rgb, frames_depth))
     t0 = time.perf_counter()
@@ -163,14 +164,6 @@ def saliency_speed(frames_rgb, frames_depth, acfg, reps: int = 5) -> float:
 
 def run_experiment(cfg: CuriousGeorgeConfig, log=print) -> tuple[dict, dict]:
     """Run both behaviours; returns (results dict, extras for the figures)."""
-    import jax
-    import jax.numpy as jnp
-
-    from ..agents.baselines import attention as A
-    from ..agents.baselines import coverage as C
-    from ..agents.baselines import frontier as F
-    from ..agents.baselines._runner import rollout
-
     env, ecfg, steps, budget = search_env("curious-george", cfg, log)
     record = _make_record(int(env.bank.worlds.obj_xy.shape[1]))
     nav = F.FrontierConfig(factor=cfg.plan_factor, view_period=cfg.frontier_view_period)

@@ -15,7 +15,7 @@ viewpoints_per_run, viewpoints_per_s, correct_per_viewpoint, classifications_per
 DIR/metrics.png (the four metrics with 95 % intervals and the paper's values), DIR/example_run.png
 (both behaviours' paths in run 0's apartment).
 
-Learned vs hand-designed (issue 8, item 4): `policies` lists the behaviours to run, any of
+Learned vs hand-designed: `policies` lists the behaviours to run, any of
   informed       the informed search (`agents.baselines.informed`, plan every `plan_every_s`);
   uninformed     the reactive baseline (`agents.baselines.reactive`, turn-and-classify every
                  `reactive_period` s);
@@ -39,9 +39,16 @@ import dataclasses
 import os
 import time
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
-from ._common import ConfigError, experiment_main, search_env, mean_ci, out_dir, parse_config, write_json
+from ..agents.baselines import frontier as F
+from ..agents.baselines.informed import InformedConfig, make_informed
+from ..agents.baselines.reactive import ReactiveConfig, make_reactive
+from ..agents.baselines.runner import rollout
+from ._common import ConfigError, experiment_main, mean_ci, search_env
+from ._ppo import check_obs, load_ppo, ppo_behaviour
 
 POLICIES = ("informed", "uninformed", "frontier", "ppo", "ppo_sampled", "ppo_untrained")
 COLOURS = {"informed": "tab:green", "uninformed": "tab:gray", "frontier": "tab:blue", "ppo": "tab:purple",
@@ -128,11 +135,6 @@ def make_behaviours(cfg: InformedSearchConfig, log=print) -> tuple:
     """(env, steps, budget s, {name: Behaviour}, {name: extra result fields}, {name: PPOPolicy}) for
     `cfg.names()`: the experiment's ObjectSearch bank (with a PPO run's env section when `cfg.ppo_run`
     is set) and the restored PPO policies (empty without ppo_run)."""
-    from ..agents.baselines import frontier as F
-    from ..agents.baselines.informed import InformedConfig, make_informed
-    from ..agents.baselines.reactive import ReactiveConfig, make_reactive
-    from ._ppo import check_obs, load_ppo, ppo_behaviour
-
     names = cfg.names()
     pols = {}
     if cfg.ppo_run:
@@ -167,11 +169,6 @@ def run_experiment(cfg: InformedSearchConfig, log=print) -> tuple[dict, dict]:
     """Run every policy of `cfg.names()` on the same apartments, starts, keys and budget; returns
     (results dict, {"env", "paths", "ppo"}) (paths: name -> (steps, runs, 3) poses x, y metres, theta
     rad after each step; ppo: name -> the restored `_ppo.PPOPolicy`)."""
-    import jax
-    import jax.numpy as jnp
-
-    from ..agents.baselines._runner import rollout
-
     env, steps, budget, behaviours, extras, pols = make_behaviours(cfg, log)
     keys_all = jax.random.split(jax.random.PRNGKey(cfg.seed), cfg.runs)
     results = {"runs": cfg.runs, "time_budget_s": budget, "steps": steps, "paper": PAPER,

@@ -45,10 +45,24 @@ import numpy as np
 from flax import struct
 from jax import lax
 
-from ..agents.config import ConfigError
+from .._errors import ConfigError
+from ..curiosity import learner_init, meta_init
+from ..curiosity.metrics import overall_error
+from ..perception.features import rgb_features
+from ..planning import rliac as P
+from ..planning.regions import LEARN
+from ..planning.rliac import STRATEGIES, PlannerConfig
+from ..tasks.rliac import (SIM_FIELDS, Act, RliacSimConfig, build_bank, build_world, camera_of, check_sim, frame_key,
+                           learner_config, make_act, pose_sampler, progress_of, render_frames)
 from ._common import mean_ci, out_dir, parse_config, write_json
+from .rliac_proposals import plot_proposals, run_proposals
 
 NAME = "rliac"
+
+# the simulation's public names, re-exported (they live in `jaxrobot.tasks.rliac`)
+__all__ = ["RliacConfig", "RliacSimConfig", "Act", "build_world", "build_bank", "build_frames", "build_eval",
+           "make_act", "make_simulation", "make_overall_error", "progress_of", "area_shares", "plot_regions",
+           "planner_config", "run", "main"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -112,38 +126,33 @@ class RliacConfig:
     edge_threshold: float = 0.01  # SCscore x edge score threshold of the edge proposals (paper)
     proposals_min_gt_px: int = 10  # an object needs this many pixels in a frame to be a ground-truth box
 
+    @classmethod
+    def from_sim(cls, sim: RliacSimConfig, **extra) -> "RliacConfig":
+        """The experiment's config with the simulation settings of `sim` (plus `extra` fields)."""
+        return cls(**dataclasses.asdict(sim), **extra)
+
+    def sim(self) -> RliacSimConfig:
+        """The simulation settings (world, regions, camera, frames, meta-learner, learner) of this config."""
+        return RliacSimConfig(**{k: getattr(self, k) for k in SIM_FIELDS})
+
     def validate(self):
-        for name in ("runs", "num_orientations", "eval_frames", "camera_width", "camera_height", "episodes",
-                     "max_steps", "vi_iters", "tau", "history", "memory", "samples_per_learn", "batch_size",
-                     "proposals_k", "proposals_min_gt_px"):
+        """Raise ConfigError naming the first impossible value."""
+        check_sim(self, "RliacConfig")
+        for name in ("runs", "eval_frames", "episodes", "max_steps", "vi_iters", "proposals_k", "proposals_min_gt_px"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"RliacConfig.{name} must be >= 1, got {getattr(self, name)}")
-        for name in ("duration_s", "eval_every", "window_s", "cell_size", "speed", "turn_speed", "learn_time",
-                     "camera_max_depth", "horizon_s", "lr"):
+        for name in ("duration_s", "eval_every", "window_s", "horizon_s"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"RliacConfig.{name} must be > 0, got {getattr(self, name)}")
-        if self.frames_per_region < 0:
-            raise ConfigError(f"RliacConfig.frames_per_region must be >= 0, got {self.frames_per_region}")
         if self.eval_every > self.duration_s:
             raise ConfigError("RliacConfig.eval_every must be <= duration_s")
-        if self.regions not in ("grid", "rooms"):
-            raise ConfigError(f"RliacConfig.regions must be 'grid' or 'rooms', got {self.regions!r}")
-        if self.distance not in ("euclidean", "wavefront"):
-            raise ConfigError(f"RliacConfig.distance must be 'euclidean' or 'wavefront', got {self.distance!r}")
         if self.planner not in ("vi", "qlearning"):
             raise ConfigError(f"RliacConfig.planner must be 'vi' or 'qlearning', got {self.planner!r}")
-        if self.learner not in ("logistic", "mlp"):
-            raise ConfigError(f"RliacConfig.learner must be 'logistic' or 'mlp', got {self.learner!r}")
         if not 0.0 <= self.gamma < 1.0:
             raise ConfigError(f"RliacConfig.gamma must be in [0, 1), got {self.gamma}")
-        for name in ("epsilon", "episode_epsilon", "threshold", "proposals_iou", "seg_threshold", "edge_threshold"):
+        for name in ("epsilon", "episode_epsilon", "proposals_iou", "seg_threshold", "edge_threshold"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"RliacConfig.{name} must be in [0, 1], got {getattr(self, name)}")
-        if self.history < self.tau + max(self.smooth, 1):
-            raise ConfigError(f"RliacConfig.history ({self.history}) must be >= tau + max(smooth, 1) "
-                              f"({self.tau + max(self.smooth, 1)})")
-        if self.samples_per_learn > self.memory:
-            raise ConfigError("RliacConfig.samples_per_learn must be <= memory")
 
 
 @struct.dataclass
@@ -162,85 +171,11 @@ class _Robot:
     moves: jax.Array  # () int32
 
 
-def _camera(cfg: RliacConfig):
-    from ..sensors.camera import Camera
-
-    return Camera(width=cfg.camera_width, height=cfg.camera_height, hfov=cfg.camera_hfov, z=cfg.camera_z,
-                  pitch=cfg.camera_pitch, max_depth=cfg.camera_max_depth)
-
-
-def _learner_cfg(cfg: RliacConfig):
-    from ..curiosity import LearnerConfig
-
-    return LearnerConfig(kind=cfg.learner, random_features=cfg.random_features, memory=cfg.memory,
-                         samples_per_learn=cfg.samples_per_learn, steps_per_learn=cfg.steps_per_learn,
-                         batch_size=cfg.batch_size, lr=cfg.lr)
-
-
-def _planner_cfg(cfg: RliacConfig):
-    from ..planning.rliac import PlannerConfig
-
+def planner_config(cfg: RliacConfig) -> PlannerConfig:
+    """The RL-IAC planner's `PlannerConfig` of the experiment's config."""
     return PlannerConfig(gamma=cfg.gamma, time_aware=cfg.time_aware, planner=cfg.planner, episodes=cfg.episodes,
                          horizon_s=cfg.horizon_s, max_steps=cfg.max_steps, episode_epsilon=cfg.episode_epsilon,
                          epsilon=cfg.epsilon, vi_iters=cfg.vi_iters)
-
-
-def build_world(cfg: RliacConfig):
-    """Host: (World, Regions) of the experiment."""
-    from ..planning.regions import office_regions
-    from ..worlds.generators import Office
-
-    world, _ = Office().make(cfg.world_seed)
-    kw = dict(num_orientations=cfg.num_orientations, speed=cfg.speed, turn_speed=cfg.turn_speed,
-              learn_time=cfg.learn_time, distance=cfg.distance, seed=cfg.world_seed)
-    if cfg.regions == "grid":
-        kw["cell_size"] = cfg.cell_size
-    return world, office_regions(world, kind=cfg.regions, **kw)
-
-
-def _frames(world, cam, poses, chunk: int = 128):
-    """Host loop over chunks: (rgb (N, H, W, 3) uint8, seg classes (N, H, W) int8, label (N, H, W)
-    int32, SegBoxes (N, K, 4) int32 [x0, y0, x1, y1] pixels, SegBox valid (N, K) bool)."""
-    from ..perception.proposals import segboxes_xyxy
-    from ..perception.segmentation import segment_depth
-    from ..sensors.camera import render
-
-    @jax.jit
-    def one(p):
-        f = render(world, p, cam)
-        sg = segment_depth(f.depth, cam)
-        return f.rgb, sg.classes.astype(jnp.int8), f.label, segboxes_xyxy(sg.boxes), sg.box_valid
-
-    n = poses.shape[0]
-    pad = (-n) % chunk
-    pp = jnp.concatenate([poses, jnp.repeat(poses[-1:], pad, 0)]) if pad else poses
-    outs = [one(pp[i:i + chunk]) for i in range(0, n + pad, chunk)]
-    return tuple(np.concatenate([np.asarray(o[k]) for o in outs])[:n] for k in range(5))
-
-
-def _frame_key(cfg: RliacConfig):
-    return jax.random.PRNGKey(cfg.world_seed + 7919)
-
-
-def _pose_sampler(regions):
-    from ..planning.regions import sample_pose
-
-    return jax.jit(jax.vmap(lambda r, k: sample_pose(regions, r, k)))
-
-
-def build_bank(cfg: RliacConfig, world, regions):
-    """Host: the frame bank {rgb (R, F, H, W, 3) uint8, seg (R, F, H, W) int8, label (R, F, H, W),
-    pose (R, F, 3) [x m, y m, theta rad]} (F = frames_per_region), or None when F = 0."""
-    if cfg.frames_per_region <= 0:
-        return None
-    cam = _camera(cfg)
-    n, f = regions.num_regions, cfg.frames_per_region
-    rr = jnp.repeat(jnp.arange(n, dtype=jnp.int32), f)
-    poses = _pose_sampler(regions)(rr, jax.random.split(jax.random.fold_in(_frame_key(cfg), 1), n * f))
-    rgb, seg, lab, _, _ = _frames(world, cam, poses)
-    h, w = cfg.camera_height, cfg.camera_width
-    return {"rgb": rgb.reshape(n, f, h, w, 3), "seg": seg.reshape(n, f, h, w), "label": lab.reshape(n, f, h, w),
-            "pose": np.asarray(poses).reshape(n, f, -1)}
 
 
 def build_frames(cfg: RliacConfig, world, regions):
@@ -252,15 +187,15 @@ def build_eval(cfg: RliacConfig, world, regions):
     """Host: the evaluation set {rgb, seg, label, area, seg_boxes, seg_box_valid} of `eval_frames`
     frames drawn round-robin over the areas at random region poses with enough object pixels
     (SegBoxes as [x0, y0, x1, y1] pixels, for the box proposals)."""
-    cam = _camera(cfg)
-    key = _frame_key(cfg)
+    cam = camera_of(cfg)
+    key = frame_key(cfg)
     n = regions.num_regions
-    draw = _pose_sampler(regions)
+    draw = pose_sampler(regions)
     # evaluation set: candidates in every region, keep those showing objects, round-robin over areas
     cand_per_region = max(4, int(math.ceil(8 * cfg.eval_frames / n)))
     rr = jnp.repeat(jnp.arange(n, dtype=jnp.int32), cand_per_region)
     poses = draw(rr, jax.random.split(jax.random.fold_in(key, 2), n * cand_per_region))
-    rgb, seg, lab, sboxes, svalid = _frames(world, cam, poses)
+    rgb, seg, lab, sboxes, svalid = render_frames(world, cam, poses)
     area = np.asarray(regions.area)[np.asarray(rr)]
     obj = (lab >= 2).reshape(len(lab), -1).sum(1)
     ok = obj >= cfg.eval_min_object_px
@@ -279,81 +214,11 @@ def build_eval(cfg: RliacConfig, world, regions):
             "seg_box_valid": svalid[pick]}
 
 
-def progress_of(cfg: RliacConfig, meta):
-    """(R,) learning progress per region of a `MetaState` with the config's tau / R-MAX / smoothing."""
-    from ..curiosity import region_progress
-
-    return region_progress(meta, tau=cfg.tau, rmax_samples=cfg.rmax_samples, rmax_value=cfg.rmax_value,
-                           smooth=cfg.smooth)
-
-
-@struct.dataclass
-class Act:
-    """Outcome of one action of one robot (`make_act`)."""
-
-    learner: object  # LearnerState after the action (updated only when a learn was taken)
-    meta: object  # MetaState (the region error recorded only when a learn was taken)
-    region: jax.Array  # () int32 region after the action
-    clock: jax.Array  # () float32 seconds after the action
-    learned: jax.Array  # () bool: the action was an active learn
-    err_seg: jax.Array  # () float32 region error of the frame before learning (Eq. 2)
-    rgb: jax.Array  # (H, W, 3) uint8 the frame the robot saw in its region (learnt when `learned`)
-    frame: jax.Array  # () int32 index of that frame in the region's bank (0 when rendered live)
-
-
-def make_act(cfg: RliacConfig, world, regions, bank):
-    """`act(learner, meta, region, clock, a, active, k_frame, k_learn) -> Act`: one action `a` (an
-    action slot of `regions`, () int32) of one robot, as the experiment simulates it. A move takes
-    the robot to `next_region()[region, a]` and costs `action_time()[region, a]` seconds; *learn*
-    (1 s) draws a frame of the current region (bank frame with key k_frame, or a live render),
-    measures Err = 1 - F1 against the depth segmentation (Eq. 2), records it in the meta-learner and
-    updates the learner (key k_learn). `active` false: nothing changes (clock, region, learner,
-    meta). Pure, unbatched: vmap over robots."""
-    from ..curiosity import frame_errors, learner_learn, meta_record
-    from ..perception.features import rgb_features
-    from ..perception.segmentation import segment_depth
-    from ..planning.regions import LEARN, sample_pose
-    from ..sensors.camera import render
-
-    lc, cam = _learner_cfg(cfg), _camera(cfg)
-    nxt = regions.next_region()
-    dur = regions.action_time()
-    if bank is not None:
-        b_rgb, b_seg, b_lab = (jnp.asarray(bank[k]) for k in ("rgb", "seg", "label"))
-
-    def frame(region, key):
-        if bank is None:
-            f = render(world, sample_pose(regions, region, key), cam)
-            return f.rgb, segment_depth(f.depth, cam).classes, f.label, jnp.int32(0)
-        i = jax.random.randint(key, (), 0, b_rgb.shape[1])
-        return b_rgb[region, i], b_seg[region, i].astype(jnp.int32), b_lab[region, i], i
-
-    def act(learner, meta, region, clock, a, active, k_frame, k_learn) -> Act:
-        learn = a == LEARN
-        rgb, seg, lab, idx = frame(region, k_frame)
-        feats = rgb_features(rgb, space=lc.space)
-        err_seg, _ = frame_errors(lc, learner, rgb, seg, lab, cfg.threshold, feats=feats)
-        new_learner = learner_learn(lc, learner, feats, seg, k_learn)
-        do_learn = active & learn
-        learner = jax.tree.map(lambda n, o: jnp.where(do_learn, n, o), new_learner, learner)
-        meta = meta_record(meta, region, err_seg, valid=do_learn)
-        new_region = jnp.where(active, nxt[region, a], region)
-        new_clock = clock + jnp.where(active, dur[region, a], 0.0)
-        return Act(learner=learner, meta=meta, region=new_region.astype(jnp.int32),
-                   clock=new_clock.astype(jnp.float32), learned=do_learn, err_seg=err_seg, rgb=rgb, frame=idx)
-
-    return act
-
-
 def make_simulation(cfg: RliacConfig, world, regions, bank, ev):
     """A jitted `sim(key) -> (errors (K + 1, S, runs) float32, counts (S, runs, bins, areas) int32,
     learns (S, runs), moves (S, runs), learners)` for the S = 4 strategies; K = duration_s //
     eval_every; learners: the final `LearnerState`s stacked over S x runs (strategy-major)."""
-    from ..curiosity import learner_init, meta_init
-    from ..planning import rliac as P
-    from ..planning.regions import LEARN
-
-    lc, pc = _learner_cfg(cfg), _planner_cfg(cfg)
+    lc, pc = learner_config(cfg), planner_config(cfg)
     n_areas = len(regions.area_names)
     k_eval = int(cfg.duration_s // cfg.eval_every)
     n_bins = k_eval + 1
@@ -416,10 +281,7 @@ def make_simulation(cfg: RliacConfig, world, regions, bank, ev):
 def make_overall_error(cfg: RliacConfig, ev):
     """`verr(learners) -> (B,) float32`: the overall error rate (1 - F1 against the ground-truth
     object masks, mean over the evaluation frames `ev`) of a batch of B `LearnerState`s."""
-    from ..curiosity.metrics import overall_error
-    from ..perception.features import rgb_features
-
-    lc = _learner_cfg(cfg)
+    lc = learner_config(cfg)
     ev_feats = rgb_features(jnp.asarray(ev["rgb"]), space=lc.space)
     ev_label = jnp.asarray(ev["label"])
     return jax.vmap(lambda ls: overall_error(lc, ls, ev_feats, ev_label, cfg.threshold))
@@ -525,8 +387,6 @@ def plot_regions(path, world, regions):
 
 def run(cfg: RliacConfig, out: str | None = None, verbose: bool = True) -> dict:
     """Run the experiment; returns the results dict (and writes DIR/results.json + figures when `out`)."""
-    from ..planning.rliac import STRATEGIES
-
     t0 = time.time()
     world, regions = build_world(cfg)
     bank, ev = build_frames(cfg, world, regions)
@@ -550,9 +410,7 @@ def run(cfg: RliacConfig, out: str | None = None, verbose: bool = True) -> dict:
                      "learn_actions_mean": float(np.mean(learns[s])), "move_actions_mean": float(np.mean(moves[s]))}
     extra = {}
     if cfg.proposals:
-        from .rliac_proposals import run_proposals
-
-        extra["proposals"] = run_proposals(_learner_cfg(cfg), ev, learners, list(STRATEGIES), world.num_objects,
+        extra["proposals"] = run_proposals(learner_config(cfg), ev, learners, list(STRATEGIES), world.num_objects,
                                            k=cfg.proposals_k, iou=cfg.proposals_iou, seg_threshold=cfg.seg_threshold,
                                            edge_threshold=cfg.edge_threshold, min_gt_px=cfg.proposals_min_gt_px)
     t3 = time.time()
@@ -563,8 +421,6 @@ def run(cfg: RliacConfig, out: str | None = None, verbose: bool = True) -> dict:
         write_json(os.path.join(out, "results.json"), {**res, **extra, "meta": meta})
         _figures(out, res, regions.area_names, regions, world)
         if cfg.proposals:
-            from .rliac_proposals import plot_proposals
-
             plot_proposals(os.path.join(out, "proposals.png"), extra["proposals"])
     if verbose:
         print(f"rliac: {regions.num_regions} regions, setup {t1 - t0:.1f} s, simulation (incl. compile) "

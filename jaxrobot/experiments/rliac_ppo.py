@@ -1,5 +1,5 @@
 """`jaxrobot experiment rliac-ppo`: PPO policies trained with curiosity rewards on
-`SaliencyExploration` against the RL-IAC planner and the RND baselines (issue 7, item 6).
+`SaliencyExploration` against the RL-IAC planner and the RND baselines.
 
     jaxrobot train --config configs/saliency_exploration.yaml --out runs/se-lp            # PPO, LP reward
     jaxrobot train --config configs/saliency_exploration.yaml --set env.reward=rnd --out runs/se-rnd
@@ -27,6 +27,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..agents.config import ConfigError
+from ..agents.runner import load_run, load_trained
+from ..planning.rliac import STRATEGIES
+from . import rliac as X
 from ._common import mean_ci, out_dir, parse_config, write_json
 
 NAME = "rliac-ppo"
@@ -58,8 +61,6 @@ class RliacPPOConfig:
 
 def load_policy(run_dir: str):
     """Host: (env, trainer, TrainState) of the latest checkpoint of a PPO run directory."""
-    from ..agents.runner import load_run, load_trained
-
     spec = load_run(run_dir)
     if spec.env_name != "SaliencyExploration":
         raise ConfigError(f"rliac-ppo: {run_dir} trained env {spec.env_name!r}, not SaliencyExploration")
@@ -118,9 +119,6 @@ def _summary(errs, times, learns, moves, seed):
 
 def run(cfg: RliacPPOConfig, out: str | None = None, verbose: bool = True) -> dict:
     """Evaluate the PPO runs and the baselines; returns the results (and writes DIR/ when `out`)."""
-    from ..planning.rliac import STRATEGIES
-    from . import rliac as X
-
     t0 = time.time()
     policies = [load_policy(d) for d in cfg.run_dirs]
     env0 = policies[0][0]
@@ -131,9 +129,9 @@ def run(cfg: RliacPPOConfig, out: str | None = None, verbose: bool = True) -> di
     budget = env0.config.budget_s
     if cfg.eval_every > budget:
         raise ConfigError(f"RliacPPOConfig.eval_every ({cfg.eval_every}) must be <= the env's budget_s ({budget})")
-    rcfg = env0.config.rliac_config(runs=cfg.runs, duration_s=budget, eval_every=cfg.eval_every, seed=cfg.seed,
-                                    eval_frames=cfg.eval_frames, eval_min_object_px=cfg.eval_min_object_px,
-                                    proposals=False)
+    rcfg = X.RliacConfig.from_sim(env0.config.sim, runs=cfg.runs, duration_s=budget, eval_every=cfg.eval_every, seed=cfg.seed,
+                                   eval_frames=cfg.eval_frames, eval_min_object_px=cfg.eval_min_object_px,
+                                   proposals=False)
     rcfg.validate()
     ev = X.build_eval(rcfg, env0.world, env0.regions)
     verr = X.make_overall_error(rcfg, ev)

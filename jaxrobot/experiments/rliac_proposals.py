@@ -24,13 +24,16 @@ maps (tested on hand-made inputs); `run_proposals` is the host driver called by 
 from __future__ import annotations
 
 import functools
-import os
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..perception.proposals import EDGE_THRESHOLD, SEG_THRESHOLD, detection_rate, rank_proposals
+from ..curiosity import learner_predict
+from ..perception.features import rgb_features
+from ..perception.proposals import (EDGE_THRESHOLD, SEG_THRESHOLD, detection_rate, edge_proposals, gt_boxes,
+                                    rank_proposals)
+from ..perception.saliency import saliency as sr_saliency
 
 __all__ = ["METHODS", "method_proposals", "proposal_curves", "run_proposals", "plot_proposals"]
 
@@ -139,11 +142,6 @@ def run_proposals(lc, ev: dict, learners, strategies, num_objects: int, k: int =
     the oracle (ground-truth mask as saliency) and untrained-learner curves of EB+SegBoxes+SCscore,
     per-strategy EB+SegBoxes+SCscore curves, proposals per frame, frames and ground-truth box counts.
     """
-    from ..curiosity import learner_predict
-    from ..perception.features import rgb_features
-    from ..perception.proposals import edge_proposals, gt_boxes
-    from ..perception.saliency import saliency as sr_saliency
-
     rgb = jnp.asarray(ev["rgb"])
     label = jnp.asarray(ev["label"])
     n, h, w = label.shape

@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from ..perception._cc import component_boxes, component_reduce, label_components
+from ..perception.components import component_boxes, component_reduce, label_components
 
 
 @struct.dataclass

@@ -38,6 +38,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from .._geometry import world_to_cell, wrap_angle
+
 __all__ = ["SeamCamera", "SeamParams", "SeamMaps", "init_seam", "detection_cones", "surface_votes",
            "log_odds_update", "register_detections", "register_surfaces", "register_on_plane",
            "seam_update", "box_far_limit", "seam_camera_from"]
@@ -103,10 +105,6 @@ def init_seam(shape: tuple[int, int]) -> SeamMaps:
     return SeamMaps(colour=half, surface=half, on_plane=half)
 
 
-def _wrap(a):
-    return (a + jnp.pi) % (2 * jnp.pi) - jnp.pi
-
-
 def _check_camera(cam: SeamCamera):
     for name in ("hfov", "vfov", "width", "far", "object_size", "min_pixels"):
         v = getattr(cam, name)
@@ -162,7 +160,7 @@ def _geometry(shape, res, pose, cam: SeamCamera):
     dx = xs[None, :] - cx
     dy = ys[:, None] - cy
     rng = jnp.sqrt(dx * dx + dy * dy)
-    rel = _wrap(jnp.arctan2(dy, dx) - phi)
+    rel = wrap_angle(jnp.arctan2(dy, dx) - phi)
     return cx, cy, phi, rng, rel
 
 
@@ -177,8 +175,7 @@ def _visible(obstacle, res, cx, cy, phi, rng, rel, cam: SeamCamera, rays: int):
     t = (jnp.arange(n_steps, dtype=jnp.float32) + 1.0) * (0.5 * res)
     px = cx + jnp.cos(ang)[:, None] * t[None, :]
     py = cy + jnp.sin(ang)[:, None] * t[None, :]
-    j = jnp.floor(px / res).astype(jnp.int32)
-    i = jnp.floor(py / res).astype(jnp.int32)
+    i, j = world_to_cell(jnp.stack([px, py], -1), res)
     inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
     hit = ~inside | obstacle[jnp.clip(i, 0, h - 1), jnp.clip(j, 0, w - 1)]
     first = jnp.argmax(hit, axis=1)
@@ -246,8 +243,7 @@ def surface_votes(points, horizontal, valid, shape: tuple[int, int], res: float,
     h, w = shape
     x, y = points[:, 0], points[:, 1]
     fin = jnp.isfinite(x) & jnp.isfinite(y) & jnp.isfinite(points[:, 2])
-    j = jnp.floor(jnp.where(fin, x, -1.0) / res).astype(jnp.int32)
-    i = jnp.floor(jnp.where(fin, y, -1.0) / res).astype(jnp.int32)
+    i, j = world_to_cell(jnp.stack([jnp.where(fin, x, -1.0), jnp.where(fin, y, -1.0)], -1), res)
     ok = valid & fin & (i >= 0) & (i < h) & (j >= 0) & (j < w)
     flat = jnp.where(ok, i * w + j, h * w)
     seen = jnp.zeros(h * w, bool).at[flat].set(True, mode="drop")

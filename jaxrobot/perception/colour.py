@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
-from ._cc import component_boxes, component_reduce, label_components
+from .components import component_boxes, component_reduce, label_components
 
 __all__ = ["chromaticity", "colour_histogram", "colour_model", "back_project", "detect_colour",
            "ColourDetections"]

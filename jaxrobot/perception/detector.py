@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..sensors.camera import Camera, _basis, _cast, _prims, render
+from ..sensors.camera import Camera, camera_basis, cast_rays, camera_primitives, render
 from ..worlds.types import World
 
 N_RIM = 32  # points per rim circle for the silhouette
@@ -66,7 +66,7 @@ def _geometric_one(world: World, pose, yaw, cam: Camera, label):
     ox, oy = pose[0], pose[1]
     z = jnp.float32(cam.z)
     phi = pose[2] + yaw
-    fwd, left, up = _basis(cam.pitch, phi)
+    fwd, left, up = camera_basis(cam.pitch, phi)
     f = cam.focal
 
     def project(px, py, pz):
@@ -115,9 +115,9 @@ def _geometric_one(world: World, pose, yaw, cam: Camera, label):
     pz = jnp.concatenate([sz, jnp.broadcast_to(cap_z, kx.shape)])
     su, sv, szc = project(px, py, pz)
     in_view = (szc > 0) & (szc <= cam.max_depth) & (su >= 0) & (su < cam.width) & (sv >= 0) & (sv < cam.height)
-    prims = _prims(world, ox, oy, z, phi, cam)
+    prims = camera_primitives(world, ox, oy, z, phi, cam)
     t0 = jnp.full(px.shape, jnp.inf, jnp.float32)
-    _, ident = _cast(world, ox, oy, z, px - ox, py - oy, pz - z, prims, t0, jnp.full(px.shape, -1, jnp.int32))
+    _, ident = cast_rays(world, ox, oy, z, px - ox, py - oy, pz - z, prims, t0, jnp.full(px.shape, -1, jnp.int32))
     seen = jnp.any(in_view & (ident == k + 2))
     vis = valid & nonempty & seen
     return jnp.where(vis, box, 0.0), vis

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from ._cc import component_boxes, component_reduce, label_components
+from .components import component_boxes, component_reduce, label_components
 from .surfaces import backproject
 
 __all__ = ["opponent_channels", "downsample", "spectral_residual", "saliency", "bright_regions",
@@ -194,7 +194,6 @@ def bright_regions(sal, threshold, obstacle=None, *, levels: int = 4, max_per_le
                              " (use `downsample(obstacle, width) >= 0.5`)")
     thr = jnp.asarray(threshold, jnp.float32)
     smax = jnp.max(sal)
-    w = sal.shape[1]
     prev_lab = None
     prev_sizes = None
     out = []

@@ -24,7 +24,7 @@ Method (all static shapes, jit / vmap):
     bounding box join it (slivers of wall seen between objects);
  5. the remaining valid pixels are clustered by 3D connectivity; the extent of a cluster is
     max(hypot(dx, dy), dz) of its gravity-aligned bounding box.
-Connected components use `jaxrobot.perception._cc.label_components` on a (2H-1, 2W-1) grid whose odd
+Connected components use `jaxrobot.perception.components.label_components` on a (2H-1, 2W-1) grid whose odd
 cells are the edges between pixels, so that connectivity is decided per pixel pair.
 
 SegBoxes are the pixel bounding boxes of the clusters (salient or undetermined), the `max_boxes`
@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from ._cc import component_boxes, label_components
+from .components import component_boxes, label_components
 
 __all__ = ["INVALID", "NOT_SALIENT", "SALIENT", "UNDETERMINED", "SegConfig", "Segmentation",
            "backproject", "segment_depth"]

@@ -5,9 +5,10 @@ from .regions import (LEARN, MOVES, NUM_ACTIONS, OFFICE_AREAS, Regions, grid_reg
 from .rliac import (STRATEGIES, PlannerConfig, plan, q_learning, rliac_action, select_action, strategy_init,
                     strategy_update, value_iteration)
 from .viewpoints import Viewpoints, farthest_point_init, kmeans, ring_cells, viewpoint_candidates, viewpoints
-from .wavefront import cell_mask, follow, inflate, obstacle_grid, path_length, point_mask, wavefront
+from .wavefront import (cell_mask, descent_step, field_value, follow, inflate, obstacle_grid, path_length, point_mask,
+                        steer_to, wavefront)
 
-__all__ = ["wavefront", "path_length", "follow", "inflate", "obstacle_grid", "cell_mask", "point_mask",
+__all__ = ["wavefront", "path_length", "follow", "field_value", "descent_step", "steer_to", "inflate", "obstacle_grid", "cell_mask", "point_mask",
            "viewpoints", "Viewpoints", "kmeans", "farthest_point_init", "ring_cells", "viewpoint_candidates",
            "Regions", "grid_regions", "room_regions", "office_regions", "sample_pose", "region_of", "MOVES", "LEARN",
            "NUM_ACTIONS", "OFFICE_AREAS", "PlannerConfig", "STRATEGIES", "value_iteration", "q_learning", "plan",

@@ -37,6 +37,8 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from .._geometry import world_to_cell, wrap_angle
+from ..worlds.generators import Office
 from .wavefront import inflate, obstacle_grid, path_length, point_mask, wavefront
 
 __all__ = ["MOVES", "NUM_MOVES", "LEARN", "NUM_ACTIONS", "OFFICE_AREAS", "Regions", "grid_regions",
@@ -228,7 +230,7 @@ def _build(world, base_map: np.ndarray, reach: np.ndarray, *, num_orientations: 
             d = cent[q] - cent[b]
             ang = math.atan2(d[1], d[0])
             for s, (ux, uy) in _DIRS.items():
-                dev = abs((ang - math.atan2(uy, ux) + math.pi) % (2 * math.pi) - math.pi)
+                dev = abs(wrap_angle(ang - math.atan2(uy, ux)))
                 cand.append((dev, s, q))
         used_s, used_q = set(), set()
         for dev, s, q in sorted(cand):
@@ -412,8 +414,6 @@ def office_regions(world, kind: str = "grid", **kw) -> Regions:
     """Regions of the `Office` world with the paper's four areas (lab, office = office1 + office2,
     corridor, hall). kind "grid": `grid_regions(world, **kw)`; "rooms": `room_regions` over
     `Office.REGIONS` (corridor, lab, office1, office2, hall)."""
-    from ..worlds.generators import Office
-
     areas = {a: [Office.REGIONS[r] for r in rs] for a, rs in OFFICE_AREAS.items()}
     if kind == "grid":
         return grid_regions(world, areas=areas, **kw)
@@ -442,8 +442,7 @@ def region_of(regions: Regions, pose) -> jax.Array:
     pose = jnp.asarray(pose, jnp.float32)
     h, w = regions.cell_map.shape
     res = regions.cell_res
-    i = jnp.floor(pose[..., 1] / res).astype(jnp.int32)
-    j = jnp.floor(pose[..., 0] / res).astype(jnp.int32)
+    i, j = world_to_cell(pose[..., :2], res)
     inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
     b = jnp.where(inside, regions.cell_map[jnp.clip(i, 0, h - 1), jnp.clip(j, 0, w - 1)], -1)
     n = regions.num_orientations

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 from flax import struct
 from jax import lax
 
-from ..perception._cc import component_boxes, component_reduce, label_components
+from ..perception.components import component_boxes, component_reduce, label_components
 from .wavefront import inflate
 
 __all__ = ["Viewpoints", "kmeans", "farthest_point_init", "ring_cells", "viewpoint_candidates",

@@ -16,7 +16,10 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
-__all__ = ["inflate", "obstacle_grid", "cell_mask", "point_mask", "wavefront", "path_length", "follow"]
+from .._geometry import world_to_cell, wrap_angle
+
+__all__ = ["inflate", "obstacle_grid", "cell_mask", "point_mask", "wavefront", "path_length", "follow", "field_value",
+           "descent_step", "steer_to"]
 
 SQRT2 = math.sqrt(2.0)
 _ORTH = ((-1, 0), (1, 0), (0, -1), (0, 1))
@@ -184,8 +187,7 @@ def _window(dist, xy, res, half: int):
     """Cells of the (2*half+1)^2 window around the cell of xy: (rows, cols, dist values, distance in
     metres from xy to each cell centre), all flat (n,); cells outside the grid have dist inf."""
     h, w = dist.shape
-    i0 = jnp.floor(xy[1] / res).astype(jnp.int32)
-    j0 = jnp.floor(xy[0] / res).astype(jnp.int32)
+    i0, j0 = world_to_cell(xy, res)
     o = jnp.arange(-half, half + 1, dtype=jnp.int32)
     ii = (i0 + o[:, None] + 0 * o[None, :]).reshape(-1)
     jj = (j0 + 0 * o[:, None] + o[None, :]).reshape(-1)
@@ -241,21 +243,10 @@ def follow(dist, pose, res: float, *, lookahead: float = 0.5, goal_tol: float = 
     ci, cj = ii[k], jj[k]
 
     def val(i, j):
-        inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
-        return jnp.where(inside, dist[jnp.clip(i, 0, h - 1), jnp.clip(j, 0, w - 1)], jnp.inf)
-
-    offs = jnp.asarray(_ORTH + _DIAG, jnp.int32)  # (8, 2)
-    cost = jnp.asarray([1.0] * 4 + [SQRT2] * 4, jnp.float32) * res
+        return field_value(dist, i, j)
 
     def descend(c, _):
-        i, j = c
-        ni, nj = i + offs[:, 0], j + offs[:, 1]
-        nv = val(ni, nj)
-        diag_ok = jnp.isfinite(val(i + offs[:, 0], j)) & jnp.isfinite(val(i, j + offs[:, 1]))
-        nv = jnp.where((jnp.arange(8) < 4) | diag_ok, nv, jnp.inf) + cost
-        m = jnp.argmin(nv)
-        better = nv[m] - cost[m] < val(i, j)
-        c = (jnp.where(better, ni[m], i), jnp.where(better, nj[m], j))
+        c = descent_step(dist, c[0], c[1], res)
         return c, jnp.stack(c)
 
     n = max(int(round(float(lookahead) / float(res))), 1)
@@ -264,20 +255,52 @@ def follow(dist, pose, res: float, *, lookahead: float = 0.5, goal_tol: float = 
     centres = (path[:, ::-1].astype(jnp.float32) + 0.5) * res  # (n + 1, 2) x, y
     s = (jnp.arange(samples, dtype=jnp.float32) + 1.0) / samples
     pts = xy[None, None, :] + s[None, :, None] * (centres[:, None, :] - xy[None, None, :])  # (n+1, S, 2)
-    pi = jnp.floor(pts[..., 1] / res).astype(jnp.int32)
-    pj = jnp.floor(pts[..., 0] / res).astype(jnp.int32)
+    pi, pj = world_to_cell(pts, res)
     clear = jnp.all(jnp.isfinite(val(pi, pj)), axis=1)  # (n + 1,)
     clear = clear.at[0].set(True)  # the start cell itself is always a valid aim
     # farthest clear cell along the descent that has every earlier one clear too
     ok = jnp.cumprod(clear.astype(jnp.int32)) > 0
     t = jnp.max(jnp.where(ok, jnp.arange(n + 1), 0))
     target = centres[t]
-    d = target - xy
-    err = jnp.arctan2(d[1], d[0]) - pose[2]
-    err = (err + jnp.pi) % (2 * jnp.pi) - jnp.pi
-    near = jnp.hypot(d[0], d[1]) < 1e-6  # already on the aim point: just drive the remaining bit
-    ang = jnp.where(near, 0.0, jnp.clip(turn_gain * err, -1.0, 1.0))
     slow = jnp.clip(remaining / slow_radius, 0.25, 1.0)
-    lin = jnp.where((jnp.abs(err) < heading_tol) & ~near, jnp.maximum(jnp.cos(err), 0.0) * slow, 0.0)
+    # already on the aim point (within 1e-6 m): no turn, just the remaining bit of path
+    action = steer_to(pose, target, turn_gain=turn_gain, heading_tol=heading_tol, speed=slow, near_tol=1e-6)
     stop = ~jnp.isfinite(remaining) | (remaining <= goal_tol)
-    return jnp.where(stop, 0.0, jnp.stack([lin, ang])).astype(jnp.float32)
+    return jnp.where(stop, 0.0, action).astype(jnp.float32)
+
+
+def field_value(dist, i, j) -> jax.Array:
+    """dist[i, j] of an (H, W) field at int32 cells (any shape), inf outside the grid."""
+    h, w = dist.shape
+    inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
+    return jnp.where(inside, dist[jnp.clip(i, 0, h - 1), jnp.clip(j, 0, w - 1)], jnp.inf)
+
+
+def descent_step(dist, i, j, res: float):
+    """One step down a distance field (H, W) metres from cell (i, j) (() int32 each): the 8-neighbour
+    minimising dist + move cost (res or sqrt(2) res metres; no diagonal past a blocked cell), or
+    (i, j) itself when no neighbour is lower. Returns (i, j) () int32."""
+    offs = jnp.asarray(_ORTH + _DIAG, jnp.int32)  # (8, 2)
+    cost = jnp.asarray([1.0] * 4 + [SQRT2] * 4, jnp.float32) * res
+    ni, nj = i + offs[:, 0], j + offs[:, 1]
+    nv = field_value(dist, ni, nj)
+    diag_ok = jnp.isfinite(field_value(dist, ni, j)) & jnp.isfinite(field_value(dist, i, nj))
+    nv = jnp.where((jnp.arange(8) < 4) | diag_ok, nv, jnp.inf) + cost
+    m = jnp.argmin(nv)
+    better = nv[m] - cost[m] < field_value(dist, i, j)
+    return jnp.where(better, ni[m], i), jnp.where(better, nj[m], j)
+
+
+def steer_to(pose, aim, *, turn_gain: float = 2.0, heading_tol: float = 0.5, speed=1.0,
+             near_tol: float = 1e-6) -> jax.Array:
+    """Turn-then-drive from pose (3,) (x, y metres, theta radians) towards the point `aim` (2,) metres:
+    angular = clip(turn_gain * heading error, -1, 1); linear = speed * max(cos(error), 0) while
+    |error| < heading_tol radians, else 0; zeros when within `near_tol` metres of the aim.
+    Returns (2,) float32 (linear, angular) in [-1, 1] (for speed in [0, 1])."""
+    pose = jnp.asarray(pose, jnp.float32)
+    d = jnp.asarray(aim, jnp.float32) - pose[:2]
+    err = wrap_angle(jnp.arctan2(d[1], d[0]) - pose[2])
+    near = jnp.hypot(d[0], d[1]) < near_tol
+    ang = jnp.where(near, 0.0, jnp.clip(turn_gain * err, -1.0, 1.0))
+    lin = jnp.where((jnp.abs(err) < heading_tol) & ~near, jnp.maximum(jnp.cos(err), 0.0) * speed, 0.0)
+    return jnp.stack([lin, ang]).astype(jnp.float32)

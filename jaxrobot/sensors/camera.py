@@ -174,7 +174,7 @@ def _fold(fn, params, n: int, carry):
     return jax.lax.fori_loop(0, nchunk, body, carry)
 
 
-def _prims(world: World, ox, oy, z, phi, cam: Camera):
+def camera_primitives(world: World, ox, oy, z, phi, cam: Camera):
     """Per-robot primitive parameters relative to the camera, culled and compacted when asked.
 
     Returns (boxes tuple, objects tuple, overflow) where boxes = (X0, Y0, X1, Y1, Hz, id) with
@@ -238,7 +238,7 @@ def _prims(world: World, ox, oy, z, phi, cam: Camera):
     return boxes, objs, ob | oo
 
 
-def _cast(world: World, ox, oy, z, dx, dy, dz, prims, t, ident):
+def cast_rays(world: World, ox, oy, z, dx, dy, dz, prims, t, ident):
     """Nearest hit along rays o + t d (o = (ox, oy, z); d not necessarily unit) from the carry (t, id).
 
     dx, dy, dz: ray direction components (broadcastable). Starts from the carry (t, ident) and folds
@@ -292,7 +292,9 @@ def _cast(world: World, ox, oy, z, dx, dy, dz, prims, t, ident):
     return _fold(cyl, objs, objs[0].shape[0], c)
 
 
-def _basis(pitch: float, phi):
+def camera_basis(pitch: float, phi):
+    """(forward, left, up) unit vectors of a camera at `pitch` (radians, static) and heading `phi`
+    (radians, any shape): tuples of 3 world-frame components each."""
     cp, sp = math.cos(pitch), math.sin(pitch)
     c, s = jnp.cos(phi), jnp.sin(phi)
     fwd = (cp * c, cp * s, sp)
@@ -360,16 +362,16 @@ def _render_one(world: World, pose, yaw, cam: Camera):
     phi = th + yaw
     z = jnp.float32(cam.z)
     pa, pb = _pixel_ab(cam)
-    fwd, left, up = _basis(cam.pitch, phi)
+    fwd, left, up = camera_basis(cam.pitch, phi)
     dx = fwd[0] + pa * left[0] + pb * up[0]
     dy = fwd[1] + pa * left[1] + pb * up[1]
     dz = jnp.asarray(fwd[2] + pb * up[2], jnp.float32)  # static per row
     dx = dx.astype(jnp.float32)
     dy = dy.astype(jnp.float32)
-    prims = _prims(world, ox, oy, z, phi, cam)
+    prims = camera_primitives(world, ox, oy, z, phi, cam)
     t0 = jnp.full(dx.shape, cam.max_depth, jnp.float32)
     i0 = jnp.full(dx.shape, -1, jnp.int32)
-    t, ident = _cast(world, ox, oy, z, dx, dy, dz, prims, t0, i0)
+    t, ident = cast_rays(world, ox, oy, z, dx, dy, dz, prims, t0, i0)
     m = world.obj_xy.shape[0]
     label = jnp.where(ident >= 2 + m, 1, ident)
     depth = jnp.where(ident >= 0, t, 0.0)
@@ -432,7 +434,7 @@ def visible_counts(world: World, pose, cam: Camera):
     lead = pose.shape[:-1]
 
     def one(p):
-        boxes, objs, _ = _prims(world, p[0], p[1], jnp.float32(cam.z), p[2] + cam.yaw, big)
+        boxes, objs, _ = camera_primitives(world, p[0], p[1], jnp.float32(cam.z), p[2] + cam.yaw, big)
         return jnp.sum(boxes[0] < FAR / 2).astype(jnp.int32), jnp.sum(jnp.isfinite(objs[2])).astype(jnp.int32)
 
     nb, no = jax.vmap(one)(pose.reshape(-1, 3))

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import os
 
+import jax
 import numpy as np
 
 from ..worlds.types import World
@@ -120,9 +121,6 @@ def episode_frames(env, key, steps: int = 100, policy=None, scale: float = 60.0)
     """Roll out `env` (an unbatched jaxrobot env with a world bank) for `steps` steps from `key` and
     draw each step. policy(obs, key) -> action; default uniform random in [-1, 1]. The rollout is one
     jitted `lax.scan`; drawing happens afterwards on the host. Returns (frames, summary metrics)."""
-    import jax
-    import jax.numpy as jnp
-
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
     if policy is None:

@@ -6,7 +6,7 @@ from .mjcf import to_mjcf
 __all__ = ["World", "stack_worlds", "index_world", "from_grid", "from_png", "add_objects", "pad_world",
            "merge_rectangles", "to_mjcf"]
 from .bank import Generator, WorldBank, free_starts, make_generator, register_generator, GENERATORS
-from . import generators  # registers the built-in generators
+from . import generators  # noqa: F401  (registers the built-in generators)
 from .generators import Apartment, Office, Rooms, TMaze
 
 __all__ += ["Generator", "WorldBank", "free_starts", "make_generator", "register_generator", "GENERATORS", "TMaze", "Office", "Apartment", "Rooms"]

@@ -10,11 +10,13 @@ from __future__ import annotations
 import dataclasses
 from typing import Callable
 
-import numpy as np
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
+from .._geometry import wrap_angle
+from .clearance import clearance
 from .grid import pad_world
 from .types import World, index_world, stack_worlds
 
@@ -48,8 +50,6 @@ class WorldBank:
         jit_xy = jax.random.uniform(k3, (2,), minval=-1.0, maxval=1.0) * self.position_jitter
         jit_th = jax.random.uniform(k4, (), minval=-1.0, maxval=1.0) * self.heading_jitter
         # keep the jittered start clear of obstacles: fall back to the stored pose if it would overlap
-        from ..robot import clearance, wrap_angle
-
         cand = pose[:2] + jit_xy
         ok = clearance(self.world(wid), cand) >= self.robot_radius
         xy = jnp.where(ok, cand, pose[:2])

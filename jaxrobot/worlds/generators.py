@@ -200,8 +200,12 @@ class _Objects:
 
     def add(self, xy, r, h, base, color, target=False):
         """Append one object: xy (2,) metres, radius / height / base metres, RGB colour, target flag."""
-        self.xy.append(tuple(xy)); self.r.append(r); self.h.append(h); self.base.append(base)
-        self.color.append(tuple(color)); self.target.append(bool(target))
+        self.xy.append(tuple(xy))
+        self.r.append(r)
+        self.h.append(h)
+        self.base.append(base)
+        self.color.append(tuple(color))
+        self.target.append(bool(target))
 
     def floor_xy_r(self):
         """Centres and radii of the objects standing on the floor (those that can block the robot)."""

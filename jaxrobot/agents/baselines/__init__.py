@@ -10,7 +10,7 @@ Behaviours re-exported here (add new ones below and to `__all__`):
   planning (`coverage`, `make_coverage`), object permanence by view-angle histograms (`permanence`)
   and the attention behaviour (`attention`, `make_attention`)
 """
-from ._runner import Behaviour, default_record, make_rollout, policy_with_plan, rollout
+from .runner import Behaviour, default_record, make_rollout, policy_with_plan, rollout
 from .informed import InformedConfig, InformedMemory, make_informed
 from .reactive import ReactiveConfig, ReactiveMemory, make_reactive
 from . import attention, coverage, frontier, permanence

@@ -34,11 +34,13 @@ import jax.numpy as jnp
 from flax import struct
 from jax import lax
 
+from ..._geometry import world_to_cell, wrap_angle
 from ...perception.saliency import BrightRegions, obstacle_map, salient_regions
 from ...perception.surfaces import backproject
 from . import coverage as cov
 from . import frontier as fr
 from . import permanence as pm
+from .runner import Behaviour
 
 __all__ = ["AttentionConfig", "PotentialObjects", "AttentionMemory", "empty_objects", "object_cells",
            "attend", "register_potential_objects", "choose_target", "views_in_frame", "init", "plan", "act",
@@ -131,7 +133,7 @@ def empty_objects(max_objects: int, bins: int) -> PotentialObjects:
 def object_cells(reg: PotentialObjects, res: float) -> jax.Array:
     """(P, 2) int32 (row, col) map cell of each potential object (floor(y / res), floor(x / res));
     (-1, -1) for empty slots."""
-    ij = jnp.floor(reg.xy[:, ::-1] / res).astype(jnp.int32)
+    ij = jnp.stack(world_to_cell(reg.xy, res), -1)
     return jnp.where(reg.valid[:, None], ij, -1)
 
 
@@ -222,7 +224,7 @@ def views_in_frame(reg: PotentialObjects, pose, pan, hfov: float, max_dist: floa
     margin of the gaze (heading + pan) and at most max_dist metres away."""
     d = reg.xy - pose[None, :2]
     b = jnp.arctan2(d[:, 1], d[:, 0])
-    e = jnp.abs((b - pose[2] - pan + jnp.pi) % (2 * jnp.pi) - jnp.pi)
+    e = jnp.abs(wrap_angle(b - pose[2] - pan))
     return reg.valid & (e <= hfov / 2 - margin) & (jnp.hypot(d[:, 0], d[:, 1]) <= max_dist)
 
 
@@ -282,22 +284,22 @@ def act(env_state, memory: AttentionMemory, key=None, cfg: AttentionConfig = Att
     p = fr.percept(env_state)
     navc = cfg.coverage.nav
     r = p.res * navc.factor
-    busy = fr._busy(p)
+    busy = fr.is_busy(p)
     objs = memory.objects
     approach = memory.mode == APPROACH
     t = jnp.maximum(memory.target, 0)
     txy = objs.xy[t]
     tb = jnp.arctan2(txy[1] - p.pose[1], txy[0] - p.pose[0])
     gaze = jnp.where(approach, tb, memory.gaze)
-    pan_t = jnp.clip((gaze - p.pose[2] + jnp.pi) % (2 * jnp.pi) - jnp.pi, -cfg.coverage.max_pan, cfg.coverage.max_pan)
+    pan_t = jnp.clip(wrap_angle(gaze - p.pose[2]), -cfg.coverage.max_pan, cfg.coverage.max_pan)
     at_vp = jnp.hypot(p.pose[0] - memory.vp[0], p.pose[1] - memory.vp[1]) <= cfg.vp_tol
     cam = p.pose[2] + p.pan
-    centred = jnp.abs((tb - cam + jnp.pi) % (2 * jnp.pi) - jnp.pi) <= cfg.aim_tol
+    centred = jnp.abs(wrap_angle(tb - cam)) <= cfg.aim_tol
     view_a = approach & at_vp & centred
     # looking back: an object that needs views, centred, at a usable distance, from a new direction
     d = objs.xy - p.pose[None, :2]
     dn = jnp.hypot(d[:, 0], d[:, 1])
-    e = jnp.abs((jnp.arctan2(d[:, 1], d[:, 0]) - cam + jnp.pi) % (2 * jnp.pi) - jnp.pi)
+    e = jnp.abs(wrap_angle(jnp.arctan2(d[:, 1], d[:, 0]) - cam))
     ang = pm.view_angle(objs.xy, p.pose[None, :2])
     b = jnp.floor(ang / (2 * jnp.pi) * cfg.bins).astype(jnp.int32) % cfg.bins
     score = jnp.take_along_axis(objs.hist, b[:, None], axis=1)[:, 0]
@@ -309,7 +311,7 @@ def act(env_state, memory: AttentionMemory, key=None, cfg: AttentionConfig = Att
                         views=objs.views + seen.astype(jnp.int32))
     drive = jnp.where(busy | view | (approach & at_vp), 0.0, fr.drive_to(memory.nav.field, p.pose, r, navc))
     # at the viewpoint: turn the body towards the object if the pan cannot reach it
-    rel = (tb - p.pose[2] + jnp.pi) % (2 * jnp.pi) - jnp.pi
+    rel = wrap_angle(tb - p.pose[2])
     turn = jnp.clip(2.0 * (rel - jnp.clip(rel, -cfg.coverage.max_pan * 0.8, cfg.coverage.max_pan * 0.8)), -1, 1)
     drive = jnp.where(approach & at_vp & ~busy & ~view, jnp.stack([0.0, turn]), drive)
     action = fr.make_action(drive, pan_t, p.pan, view)
@@ -328,9 +330,7 @@ def policy(env_state, memory: AttentionMemory, key=None, cfg: AttentionConfig = 
 
 
 def behaviour(cfg: AttentionConfig = AttentionConfig(), plan_every: int = 4, name: str = "attention"):
-    """The attention behaviour for `jaxrobot.agents.baselines._runner.rollout` (plan every
+    """The attention behaviour for `jaxrobot.agents.baselines.runner.rollout` (plan every
     `plan_every` steps, act every step). Use `config_for(env)` to match the env's camera."""
-    from ._runner import Behaviour
-
     return Behaviour(init=functools.partial(init, cfg=cfg), policy=functools.partial(act, cfg=cfg),
                      plan=functools.partial(plan, cfg=cfg), plan_every=int(plan_every), name=name)

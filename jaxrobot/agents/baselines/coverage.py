@@ -25,7 +25,9 @@ import jax.numpy as jnp
 from flax import struct
 from jax import lax
 
+from ..._geometry import world_to_cell, wrap_angle
 from . import frontier as fr
+from .runner import Behaviour
 
 __all__ = ["CoverageConfig", "CoverageMemory", "visible_window", "coverage_gains", "greedy_gazes",
            "coarse_counts", "candidate_headings", "gaze_step", "unseen_goal", "init", "plan", "act", "policy",
@@ -51,7 +53,7 @@ def visible_window(blocked, pose, res: float, max_range: float, samples: int = 2
     h, w = blocked.shape
     pose = jnp.asarray(pose, jnp.float32)
     rr = int(math.ceil(max_range / res))
-    i0, j0 = fr._cell_of(pose[:2], res, (h, w))
+    i0, j0 = world_to_cell(pose[:2], res, (h, w))
     o = jnp.arange(-rr, rr + 1, dtype=jnp.int32)
     ii = (i0 + o[:, None] + 0 * o[None, :]).reshape(-1)
     jj = (j0 + 0 * o[:, None] + o[None, :]).reshape(-1)
@@ -63,8 +65,7 @@ def visible_window(blocked, pose, res: float, max_range: float, samples: int = 2
     s = (jnp.arange(samples, dtype=jnp.float32) + 0.5) / samples  # (S,) in (0, 1)
     px = pose[0] + s[None, :] * dx[:, None]
     py = pose[1] + s[None, :] * dy[:, None]
-    pi = jnp.floor(py / res).astype(jnp.int32)
-    pj = jnp.floor(px / res).astype(jnp.int32)
+    pi, pj = world_to_cell(jnp.stack([px, py], -1), res)
     pin = (pi >= 0) & (pi < h) & (pj >= 0) & (pj < w)
     own = (pi == ii[:, None]) & (pj == jj[:, None])
     hit = jnp.where(pin & ~own, blocked[jnp.clip(pi, 0, h - 1), jnp.clip(pj, 0, w - 1)], False)
@@ -75,7 +76,7 @@ def visible_window(blocked, pose, res: float, max_range: float, samples: int = 2
 
 def _wedge(bearing, headings, hfov):
     """(A, N) bool: bearing (N,) within hfov / 2 of each heading (A,)."""
-    e = (bearing[None, :] - headings[:, None] + jnp.pi) % (2 * jnp.pi) - jnp.pi
+    e = wrap_angle(bearing[None, :] - headings[:, None])
     return jnp.abs(e) <= hfov / 2
 
 
@@ -185,13 +186,13 @@ def gaze_step(p: fr.Percept, gaze, cfg: CoverageConfig):
     cnt = coarse_counts(p.counts, cfg.nav.factor)
     hd = candidate_headings(cfg.headings)
     gains = coverage_gains(cnt, g, p.pose, hd, r, cfg.hfov, cfg.max_range, cfg.samples)
-    rel = (hd - p.pose[2] + jnp.pi) % (2 * jnp.pi) - jnp.pi
+    rel = wrap_angle(hd - p.pose[2])
     gains = jnp.where(jnp.abs(rel) <= cfg.max_pan + 1e-6, gains, -1.0)
     best = jnp.argmax(gains)
     cur = coverage_gains(cnt, g, p.pose, gaze[None], r, cfg.hfov, cfg.max_range, cfg.samples)[0]
     keep = cur >= cfg.keep * gains[best]
     new = jnp.where(keep, gaze, hd[best])
-    pan = jnp.clip((new - p.pose[2] + jnp.pi) % (2 * jnp.pi) - jnp.pi, -cfg.max_pan, cfg.max_pan)
+    pan = jnp.clip(wrap_angle(new - p.pose[2]), -cfg.max_pan, cfg.max_pan)
     return new, pan, gains
 
 
@@ -231,7 +232,7 @@ def act(env_state, memory: CoverageMemory, key=None, cfg: CoverageConfig = Cover
     max_pan). Returns (action (4,) (linear, angular, pan rate, view trigger), memory)."""
     p = fr.percept(env_state)
     a, nav = fr.act(p, memory.nav, key, cfg.nav)
-    pan = jnp.clip((memory.gaze - p.pose[2] + jnp.pi) % (2 * jnp.pi) - jnp.pi, -cfg.max_pan, cfg.max_pan)
+    pan = jnp.clip(wrap_angle(memory.gaze - p.pose[2]), -cfg.max_pan, cfg.max_pan)
     a = fr.make_action(a[:2], pan, p.pan, a[3] > 0)
     return a, CoverageMemory(nav=nav, gaze=memory.gaze)
 
@@ -242,9 +243,7 @@ def policy(env_state, memory: CoverageMemory, key=None, cfg: CoverageConfig = Co
 
 
 def behaviour(cfg: CoverageConfig = CoverageConfig(), plan_every: int = 4, name: str = "coverage"):
-    """The coverage behaviour for `jaxrobot.agents.baselines._runner.rollout` (plan every
+    """The coverage behaviour for `jaxrobot.agents.baselines.runner.rollout` (plan every
     `plan_every` steps, act every step)."""
-    from ._runner import Behaviour
-
     return Behaviour(init=functools.partial(init, cfg=cfg), policy=functools.partial(act, cfg=cfg),
                      plan=functools.partial(plan, cfg=cfg), plan_every=int(plan_every), name=name)

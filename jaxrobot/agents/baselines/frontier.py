@@ -12,7 +12,8 @@ Everything is a pure function of arrays with static shapes (works under `jit` an
 - `choose_frontier`: the frontier whose nearest cell is closest along the grid path (Yamauchi's
   rule), among those of at least `min_size` cells, with hysteresis towards the current goal.
 - `path_aim` / `steer`: the grid path from the goal back down the robot field, the farthest path
-  cell within `lookahead` metres, and a turn-then-drive command towards it.
+  cell within `lookahead` metres, and a turn-then-drive command towards it (the descent step and
+  the controller of `planning.wavefront.follow`: `descent_step`, `steer_to`).
 
 The behaviour: `plan` (every `plan_every` steps under the runner) re-chooses the frontier on the
 robot field (keeping the previous goal unless another frontier is cheaper by more than `hysteresis`
@@ -27,15 +28,16 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 
 import jax
 import jax.numpy as jnp
 from flax import struct
 from jax import lax
 
+from ..._geometry import world_to_cell, wrap_angle
 from ...mapping.frontiers import Frontiers, frontiers
-from ...planning.wavefront import SQRT2, follow, inflate, wavefront
+from ...planning.wavefront import descent_step, field_value, follow, inflate, steer_to, wavefront
+from .runner import Behaviour
 
 __all__ = ["Percept", "percept", "FrontierConfig", "FrontierMemory", "planning_grid", "free_space", "robot_field",
            "choose_frontier", "path_aim", "steer", "make_action", "goal_field", "explore_plan", "drive_to", "init",
@@ -89,7 +91,8 @@ def percept(env_state) -> Percept:
                    t=ps.t, depth=ps.depth, rgb=ps.rgb, busy=ps.busy, res=occ.resolution)
 
 
-def _busy(p: Percept):
+def is_busy(p: Percept) -> jax.Array:
+    """() bool: the robot is busy (a view is being taken); False when the percept has no busy count."""
     return jnp.zeros((), bool) if p.busy is None else p.busy > 0
 
 
@@ -128,13 +131,6 @@ def free_space(prob, res: float, radius: float) -> jax.Array:
     return (prob < 0.5) & ~inflate(prob > 0.5, res, radius)
 
 
-def _cell_of(xy, res: float, shape):
-    h, w = shape
-    i = jnp.clip(jnp.floor(xy[1] / res), 0, h - 1).astype(jnp.int32)
-    j = jnp.clip(jnp.floor(xy[0] / res), 0, w - 1).astype(jnp.int32)
-    return i, j
-
-
 def robot_field(free, pose, res: float, occupied=None, max_iters: int | None = None) -> jax.Array:
     """Path length (metres) from the robot to every cell through `free` (H, W) bool cells.
 
@@ -147,7 +143,7 @@ def robot_field(free, pose, res: float, occupied=None, max_iters: int | None = N
     free = jnp.asarray(free, bool)
     h, w = free.shape
     pose = jnp.asarray(pose, jnp.float32)
-    i, j = _cell_of(pose[:2], res, (h, w))
+    i, j = world_to_cell(pose[:2], res, (h, w))
     ii = jnp.arange(h)[:, None]
     jj = jnp.arange(w)[None, :]
     block = (jnp.abs(ii - i) <= 1) & (jnp.abs(jj - j) <= 1)
@@ -198,9 +194,6 @@ def choose_frontier(fr: Frontiers, dist, min_size: int = 2, current=None, hyster
     return slot, goal, cost
 
 
-_OFFS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
-
-
 def path_aim(dist, goal, pose, res: float, lookahead: float = 0.5, max_len: int = 256):
     """Where to drive now on the way to `goal` (2,) int32 (row, col) along the robot field `dist`.
 
@@ -214,27 +207,14 @@ def path_aim(dist, goal, pose, res: float, lookahead: float = 0.5, max_len: int 
     h, w = dist.shape
     goal = jnp.asarray(goal, jnp.int32)
 
-    def val(i, j):
-        inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
-        return jnp.where(inside, dist[jnp.clip(i, 0, h - 1), jnp.clip(j, 0, w - 1)], INF)
-
-    offs = jnp.asarray(_OFFS, jnp.int32)
-    mc = jnp.asarray([1.0] * 4 + [SQRT2] * 4, jnp.float32) * res
-
     def step(c, _):
         i, j, found, ai, aj = c
-        here = val(i, j)
-        hit = ~found & (here <= lookahead)
+        hit = ~found & (field_value(dist, i, j) <= lookahead)
         ai = jnp.where(hit, i, ai)
         aj = jnp.where(hit, j, aj)
         found = found | hit
-        ni, nj = i + offs[:, 0], j + offs[:, 1]
-        nv = val(ni, nj)
-        dok = jnp.isfinite(val(ni, j)) & jnp.isfinite(val(i, nj))
-        nv = jnp.where((jnp.arange(8) < 4) | dok, nv, INF) + mc
-        m = jnp.argmin(nv)
-        better = nv[m] - mc[m] < here
-        return (jnp.where(better, ni[m], i), jnp.where(better, nj[m], j), found, ai, aj), None
+        i, j = descent_step(dist, i, j, res)
+        return (i, j, found, ai, aj), None
 
     gi = jnp.clip(goal[0], 0, h - 1)
     gj = jnp.clip(goal[1], 0, w - 1)
@@ -243,23 +223,16 @@ def path_aim(dist, goal, pose, res: float, lookahead: float = 0.5, max_len: int 
     ai = jnp.where(found, ai, i)
     aj = jnp.where(found, aj, j)
     aim = jnp.stack([(aj.astype(jnp.float32) + 0.5) * res, (ai.astype(jnp.float32) + 0.5) * res])
-    remaining = jnp.where(goal[0] >= 0, val(goal[0], goal[1]), INF)
+    remaining = jnp.where(goal[0] >= 0, field_value(dist, goal[0], goal[1]), INF)
     return aim, remaining
 
 
 def steer(pose, aim, turn_gain: float = 2.0, heading_tol: float = 0.6) -> jax.Array:
-    """Turn-then-drive towards the point `aim` (2,) metres from pose (3,).
+    """Turn-then-drive towards the point `aim` (2,) metres from pose (3,) (`planning.wavefront.steer_to`).
 
     angular = clip(turn_gain * heading error, -1, 1); linear = cos(error) while |error| < heading_tol
     radians, else 0. Returns (2,) float32 (linear, angular) in [-1, 1]; zeros when on the aim point."""
-    pose = jnp.asarray(pose, jnp.float32)
-    d = jnp.asarray(aim, jnp.float32) - pose[:2]
-    err = jnp.arctan2(d[1], d[0]) - pose[2]
-    err = (err + jnp.pi) % (2 * jnp.pi) - jnp.pi
-    near = jnp.hypot(d[0], d[1]) < 1e-3
-    ang = jnp.where(near, 0.0, jnp.clip(turn_gain * err, -1.0, 1.0))
-    lin = jnp.where((jnp.abs(err) < heading_tol) & ~near, jnp.maximum(jnp.cos(err), 0.0), 0.0)
-    return jnp.stack([lin, ang]).astype(jnp.float32)
+    return steer_to(pose, aim, turn_gain=turn_gain, heading_tol=heading_tol, near_tol=1e-3)
 
 
 def make_action(drive, pan_target, pan, view, pan_gain: float = 2.0) -> jax.Array:
@@ -268,7 +241,7 @@ def make_action(drive, pan_target, pan, view, pan_gain: float = 2.0) -> jax.Arra
     drive: (2,) (linear, angular). pan_target / pan: desired and current camera yaw relative to the
     heading, radians; the pan rate is clip(pan_gain * wrapped difference, -1, 1). view: () bool, True
     = take a (foveal) view now (trigger 1, else -1)."""
-    e = (jnp.asarray(pan_target, jnp.float32) - pan + jnp.pi) % (2 * jnp.pi) - jnp.pi
+    e = wrap_angle(jnp.asarray(pan_target, jnp.float32) - pan)
     rate = jnp.clip(pan_gain * e, -1.0, 1.0)
     trig = jnp.where(view, 1.0, -1.0)
     return jnp.concatenate([jnp.asarray(drive, jnp.float32), jnp.stack([rate, trig])]).astype(jnp.float32)
@@ -284,7 +257,7 @@ class FrontierConfig:
     inflation radius in metres; min_size: smallest frontier (planning cells) worth a visit;
     hysteresis: metres another frontier must save to switch goal; lookahead: metres; pan: camera yaw
     (radians, relative to the heading) held; view_period: seconds between views (0 = never);
-    max_iters: wavefront sweep cap (None = to convergence); path_len: cells traced by `path_aim`."""
+    max_iters: wavefront sweep cap (None = to convergence)."""
 
     factor: int = 2
     radius: float = 0.2
@@ -295,7 +268,6 @@ class FrontierConfig:
     view_period: float = 0.0
     max_frontiers: int = 16
     max_iters: int | None = None
-    path_len: int = 160
     spin: float = 0.6  # angular command when there is nothing to explore (look around)
     goal_tol: float = 0.15  # metres: at the goal
 
@@ -377,7 +349,7 @@ def act(env_state, memory: FrontierMemory, key=None, cfg: FrontierConfig = Front
     pan at cfg.pan, trigger a view every cfg.view_period seconds. Returns (action (4,), memory)."""
     p = percept(env_state)
     r = p.res * cfg.factor
-    busy = _busy(p)
+    busy = is_busy(p)
     drive = jnp.where(busy, 0.0, drive_to(memory.field, p.pose, r, cfg))
     view = (cfg.view_period > 0) & (p.t - memory.last_view >= cfg.view_period) & ~busy
     action = make_action(drive, cfg.pan, p.pan, view)
@@ -391,9 +363,7 @@ def policy(env_state, memory: FrontierMemory, key=None, cfg: FrontierConfig = Fr
 
 
 def behaviour(cfg: FrontierConfig = FrontierConfig(), plan_every: int = 4, name: str = "frontier"):
-    """The frontier behaviour for `jaxrobot.agents.baselines._runner.rollout`: `plan` every
+    """The frontier behaviour for `jaxrobot.agents.baselines.runner.rollout`: `plan` every
     `plan_every` steps (skipped on the others even under vmap), `act` every step."""
-    from ._runner import Behaviour
-
     return Behaviour(init=functools.partial(init, cfg=cfg), policy=functools.partial(act, cfg=cfg),
                      plan=functools.partial(plan, cfg=cfg), plan_every=int(plan_every), name=name)

@@ -30,10 +30,11 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from ..._geometry import world_to_cell, wrap_angle
 from ...mapping.frontiers import frontier_mask
 from ...planning.viewpoints import viewpoints
 from ...planning.wavefront import follow, inflate, point_mask, wavefront
-from ._runner import Behaviour
+from .runner import Behaviour
 
 EXPLORE, VISUAL, APPROACH, ALIGN, CLASSIFY, DONE = range(6)
 MODE_NAMES = ("explore", "visual", "approach", "align", "classify", "done")
@@ -100,9 +101,6 @@ class InformedMemory:
     n_visual: jax.Array  # () int32 reachable unseen goal cells at the last plan
 
 
-def _wrap(a):
-    return (a + jnp.pi) % (2 * jnp.pi) - jnp.pi
-
 
 def make_informed(env, cfg: InformedConfig = InformedConfig()) -> Behaviour:
     """The informed search for an `ObjectSearch` env (uses its map grid, resolution, dt and pan limits)."""
@@ -139,8 +137,7 @@ def make_informed(env, cfg: InformedConfig = InformedConfig()) -> Behaviour:
         return vp.valid & jnp.all(d > cfg.visited_radius, axis=1)
 
     def _at(grid, xy):
-        i = jnp.clip(jnp.floor(xy[1] / res).astype(jnp.int32), 0, h - 1)
-        j = jnp.clip(jnp.floor(xy[0] / res).astype(jnp.int32), 0, w - 1)
+        i, j = world_to_cell(xy, res, (h, w))
         return grid[i, j]
 
     def plan(state, mem: InformedMemory, key):
@@ -195,7 +192,7 @@ def make_informed(env, cfg: InformedConfig = InformedConfig()) -> Behaviour:
         go = follow(mem.field, pose, res)
         arrive = (mode == APPROACH) & (jnp.hypot(pose[0] - mem.goal[0], pose[1] - mem.goal[1]) < cfg.arrive_dist)
         aligning = (mode == ALIGN) | arrive
-        err = _wrap(mem.goal_heading - pose[2])
+        err = wrap_angle(mem.goal_heading - pose[2])
         faced = aligning & (jnp.abs(err) < cfg.align_tol)
         released = (mode == CLASSIFY) & (ps.busy == 0)
         turn = jnp.stack([0.0, jnp.clip(cfg.turn_gain * err, -1.0, 1.0)])

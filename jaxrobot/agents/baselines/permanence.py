@@ -17,6 +17,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from ..._geometry import world_to_cell
+
 __all__ = ["view_angle", "bin_centres", "view_histogram_update", "best_view_angle", "angle_spread",
            "viewpoint_candidates", "choose_viewpoint"]
 
@@ -105,8 +107,7 @@ def choose_viewpoint(hist, obj_xy, distance: float, free, dist, res: float, path
     dist = jnp.asarray(dist, jnp.float32)
     pts = viewpoint_candidates(obj_xy, hist.shape[0], distance)  # (B, 2)
     h, w = free.shape
-    i = jnp.floor(pts[:, 1] / res).astype(jnp.int32)
-    j = jnp.floor(pts[:, 0] / res).astype(jnp.int32)
+    i, j = world_to_cell(pts, res)
     inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
     ci, cj = jnp.clip(i, 0, h - 1), jnp.clip(j, 0, w - 1)
     d = dist[ci, cj]

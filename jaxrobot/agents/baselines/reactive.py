@@ -20,7 +20,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from ._runner import Behaviour
+from ..._geometry import wrap_angle
+from .runner import Behaviour
 
 WANDER, TURN, CLASSIFY = 0, 1, 2
 MODE_NAMES = ("wander", "turn", "classify")
@@ -53,13 +54,10 @@ class ReactiveMemory:
     turns: jax.Array  # () int32 turn-and-classify manoeuvres started
 
 
-def _wrap(a):
-    return (a + jnp.pi) % (2 * jnp.pi) - jnp.pi
-
 
 def nearest_obstacle_bearing(ranges, angles, theta):
     """World heading (radians, wrapped) of the beam with the smallest range: theta + angles[argmin]."""
-    return _wrap(theta + angles[jnp.argmin(ranges)])
+    return wrap_angle(theta + angles[jnp.argmin(ranges)])
 
 
 def make_reactive(env, cfg: ReactiveConfig = ReactiveConfig()) -> Behaviour:
@@ -86,7 +84,7 @@ def make_reactive(env, cfg: ReactiveConfig = ReactiveConfig()) -> Behaviour:
         start_turn = (mem.mode == WANDER) & (timer >= cfg.period)
         target = jnp.where(start_turn, nearest_obstacle_bearing(r, angles, pose[2]), mem.target)
         turning = (mem.mode == TURN) | start_turn
-        err = _wrap(target - pose[2])
+        err = wrap_angle(target - pose[2])
         faced = turning & (jnp.abs(err) < cfg.turn_tol)
         t_act = jnp.stack([0.0, jnp.clip(cfg.turn_gain * err, -1.0, 1.0)])
         # CLASSIFY: wait for the env

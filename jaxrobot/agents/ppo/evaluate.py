@@ -9,10 +9,10 @@ import numpy as np
 
 from ...envs.base import raw_key
 
-__all__ = ["evaluate", "evaluate_episodes"]
+__all__ = ["evaluate", "evaluate_episodes", "fresh_episodes"]
 
 
-def _episodes(trainer, state, key, num_episodes: int, batch_size: int, deterministic: bool):
+def fresh_episodes(trainer, state, key, num_episodes: int, batch_size: int, deterministic: bool):
     """Per-episode arrays (num_episodes,) of fresh episodes of at most cfg.episode_length steps."""
     cfg = trainer.cfg
     n_chunks = math.ceil(num_episodes / batch_size)
@@ -22,16 +22,16 @@ def _episodes(trainer, state, key, num_episodes: int, batch_size: int, determini
 
     def chunk(k):
         k_reset, k_act = jax.random.split(k)
-        keys = trainer._shard_env(jax.random.split(k_reset, batch_size))
-        s = jax.vmap(lambda kk: trainer._reset1(kk, env_params))(keys)
-        s = trainer._shard_env(s)
+        keys = trainer.shard_env(jax.random.split(k_reset, batch_size))
+        s = jax.vmap(lambda kk: trainer.reset_one(kk, env_params))(keys)
+        s = trainer.shard_env(s)
         zeros = jnp.zeros((batch_size,), jnp.float32)
         mzero = {m: zeros for m in s.metrics}
 
         def step(carry, kt):
             s, alive, ret, length, msum, mfinal, success = carry
             a = trainer.policy(pp, s.obs, kt, deterministic=deterministic)
-            s = trainer._shard_env(jax.vmap(trainer._episode_env.step)(s, a))
+            s = trainer.shard_env(jax.vmap(trainer.episode_env.step)(s, a))
             done = s.done.astype(jnp.float32)
             ret = ret + alive * s.reward
             length = length + alive
@@ -68,10 +68,10 @@ def evaluate_episodes(trainer, state, key, num_episodes: int = 4096, batch_size:
         raise ValueError(f"evaluate: batch_size must be a positive multiple of the {len(trainer.devices)} "
                          f"devices, got {batch_size}")
     sig = (int(num_episodes), int(batch_size), bool(deterministic))
-    fn = trainer._eval_cache.get(sig)
+    fn = trainer.eval_cache.get(sig)
     if fn is None:
-        fn = jax.jit(lambda st, k: _episodes(trainer, st, k, *sig))
-        trainer._eval_cache[sig] = fn
+        fn = jax.jit(lambda st, k: fresh_episodes(trainer, st, k, *sig))
+        trainer.eval_cache[sig] = fn
     return jax.tree_util.tree_map(np.asarray, fn(state, raw_key(key)))
 
 

@@ -37,7 +37,6 @@ the state and metrics are global `jax.Array`s (read replicated metrics on any pr
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any, Sequence
 
 import jax
@@ -233,6 +232,33 @@ class Trainer:
         s = jax.vmap(self._episode_env.step)(state, action)
         slots = self.cfg.reset_slots or default_reset_slots(self.cfg.num_envs)
         return auto_reset_batch(self._episode_env, s, slots), s.obs
+
+    # ------------------------------------------------------------------ public pieces (traceable)
+    @property
+    def episode_env(self):
+        """The env wrapped with the episode-length limit (`EpisodeWrapper`), unbatched."""
+        return self._episode_env
+
+    @property
+    def eval_cache(self) -> dict:
+        """Compiled evaluation functions of this trainer, by (episodes, batch size, deterministic)."""
+        return self._eval_cache
+
+    def shard_env(self, tree, axis: int = 0):
+        """Every leaf of an env-batched tree constrained to be sharded over the devices on `axis`."""
+        return self._shard_env(tree, axis)
+
+    def reset_one(self, key, env_params=None):
+        """One env reset (episode-limited env) from `key`, with `env_params` if not None."""
+        return self._reset1(key, env_params)
+
+    def traced_init(self, key, hparams=None) -> TrainState:
+        """`init` without `jit`: traceable, so that `vmap` over (key, hparams) batches runs."""
+        return self._init(key, hparams)
+
+    def traced_run(self, state: TrainState, num_iterations: int):
+        """`run` without `jit` or donation: traceable, so that `vmap` over states batches runs."""
+        return self._run(state, num_iterations)
 
     # ------------------------------------------------------------------ hparams
     def _hparams(self, hparams):

@@ -1,5 +1,6 @@
 """Per-setting success rate (training episodes) by iteration, from a sweep's metrics.jsonl, and final eval."""
-import json, sys
+import json
+import sys
 import numpy as np
 d = sys.argv[1]
 rows = [json.loads(x) for x in open(f"{d}/metrics.jsonl")]

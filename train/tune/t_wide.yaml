@@ -1,12 +1,12 @@
 # Tuning sweep for the CPU default (jaxrobot train): the packaged slayo_tmaze env and PPO shape,
-# PPO hyperparameters vmapped as sweep settings x 8 seeds (run on a GPU: eval/tune/run.sh).
+# PPO hyperparameters vmapped as sweep settings x 8 seeds (run on a GPU: train/tune/run.sh).
 env:
   name: TMazeSearch
 ppo:
-  num_envs: 256
-  rollout_length: 64
-  num_minibatches: 16
-  update_epochs: 8
+  num_envs: 512
+  rollout_length: 32
+  num_minibatches: 8
+  update_epochs: 4
   learning_rate: 3.0e-4
   gamma: 0.99
   gae_lambda: 0.95

@@ -1,5 +1,5 @@
 # Tuning sweep for the CPU default (jaxrobot train): the packaged slayo_tmaze env and PPO shape,
-# PPO hyperparameters vmapped as sweep settings x 8 seeds (run on a GPU: eval/tune/run.sh).
+# PPO hyperparameters vmapped as sweep settings x 8 seeds (run on a GPU: train/tune/run.sh).
 env:
   name: TMazeSearch
 ppo:

@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
-__all__ = ["Behaviour", "rollout", "make_rollout", "default_record", "policy_with_plan"]
+__all__ = ["Behaviour", "rollout", "make_rollout", "default_record", "policy_with_plan", "env_fns"]
 
 
 class Behaviour(NamedTuple):
@@ -100,8 +100,9 @@ def make_rollout(env, behaviour: Behaviour, steps: int, record: Callable = defau
 _CACHE: dict = {}
 
 
-def _env_fns(env, freeze_done: bool):
-    """Jitted vmapped (reset, step) of `env`, cached per env: shared by every behaviour in "loop" mode."""
+def env_fns(env, freeze_done: bool):
+    """Jitted vmapped (reset, step) of `env`, cached per env: shared by every behaviour in "loop" mode;
+    with `freeze_done`, step leaves an episode's state unchanged once it is done."""
     ck = ("env", id(env), bool(freeze_done))
     if ck not in _CACHE:
         def step(st, action):
@@ -137,7 +138,7 @@ def _beh_fns(behaviour: Behaviour, record: Callable):
 
 def _loop(env, behaviour: Behaviour, keys, steps: int, record, freeze_done: bool, reset_kwargs):
     """Host loop over steps of separately jitted env / behaviour functions (same results as the scan)."""
-    reset, step = _env_fns(env, freeze_done)
+    reset, step = env_fns(env, freeze_done)
     init, plan, act, rec = _beh_fns(behaviour, record)
     k_reset, k_init, k_run = jnp.moveaxis(jax.vmap(lambda k: jax.random.split(k, 3))(keys), 1, 0)
     st = reset(k_reset, reset_kwargs or {})

@@ -1,0 +1,229 @@
+"""The RL-IAC simulation shared by `jaxrobot experiment rliac`, `rliac-ppo` and the
+`SaliencyExploration` env (Craye, Filliat, Goudou, IROS 2016).
+
+`RliacSimConfig` holds the world, region graph, camera, frame bank, meta-learner and learner
+settings. From it: the office world and its navigation graph of regions (`build_world`), the frame
+bank rendered and depth-segmented once (`build_bank`, `render_frames`), and one action of one robot
+(`make_act`: a move costs its displacement time, *learn* draws a frame of the current region,
+records the region error Err = 1 - F1 against the depth segmentation (Eq. 2) in the meta-learner
+and updates the online saliency learner). `progress_of` gives the learning progress per region.
+
+Every function takes any config object with `RliacSimConfig`'s fields (the experiment's
+`RliacConfig` has them all).
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from .._errors import ConfigError
+from ..curiosity import LearnerConfig, frame_errors, learner_learn, meta_record, region_progress
+from ..perception.features import rgb_features
+from ..perception.proposals import segboxes_xyxy
+from ..perception.segmentation import segment_depth
+from ..planning.regions import LEARN, office_regions, sample_pose
+from ..sensors.camera import Camera, render
+from ..worlds.generators import Office
+
+__all__ = ["RliacSimConfig", "SIM_FIELDS", "Act", "camera_of", "learner_config", "build_world", "render_frames",
+           "frame_key", "pose_sampler", "build_bank", "progress_of", "make_act"]
+
+
+@dataclasses.dataclass(frozen=True)
+class RliacSimConfig:
+    """World, regions, camera, frames, meta-learner and learner of the RL-IAC simulation (defaults:
+    the experiment's 2-core CPU size)."""
+
+    world_seed: int = 0
+    # regions / navigation graph
+    regions: str = "grid"  # grid | rooms
+    cell_size: float = 2.0  # metres (grid)
+    num_orientations: int = 2
+    distance: str = "euclidean"  # euclidean | wavefront
+    speed: float = 0.3  # m/s
+    turn_speed: float = 0.5  # rad/s
+    learn_time: float = 1.0  # s
+    # frames
+    frames_per_region: int = 6  # 0: render and segment live at every learn action
+    camera_width: int = 64
+    camera_height: int = 48
+    camera_hfov: float = 1.0  # radians (Kinect: 57 deg)
+    camera_z: float = 1.0  # metres (the paper's Kinect at 1 m)
+    camera_pitch: float = -0.35  # radians, tilted down
+    camera_max_depth: float = 6.0  # metres
+    # meta-learner
+    tau: int = 10
+    rmax_samples: int = 3
+    rmax_value: float = 1.0
+    smooth: int = 0
+    history: int = 16
+    # learner
+    learner: str = "logistic"  # logistic | mlp
+    random_features: int = 128
+    memory: int = 2048
+    samples_per_learn: int = 256
+    steps_per_learn: int = 8
+    batch_size: int = 128
+    lr: float = 0.01
+    threshold: float = 0.5
+
+    def validate(self, where: str = "RliacSimConfig"):
+        """Raise ConfigError naming the first impossible value (`where` prefixes the field name)."""
+        check_sim(self, where)
+
+
+SIM_FIELDS = tuple(f.name for f in dataclasses.fields(RliacSimConfig))
+
+
+def check_sim(cfg, where: str) -> None:
+    """ConfigError naming `where.field` for the first impossible `RliacSimConfig` field of `cfg`."""
+    for name in ("num_orientations", "camera_width", "camera_height", "tau", "history", "memory",
+                 "samples_per_learn", "batch_size"):
+        if getattr(cfg, name) < 1:
+            raise ConfigError(f"{where}.{name} must be >= 1, got {getattr(cfg, name)}")
+    for name in ("cell_size", "speed", "turn_speed", "learn_time", "camera_max_depth", "lr"):
+        if not getattr(cfg, name) > 0:
+            raise ConfigError(f"{where}.{name} must be > 0, got {getattr(cfg, name)}")
+    if cfg.frames_per_region < 0:
+        raise ConfigError(f"{where}.frames_per_region must be >= 0, got {cfg.frames_per_region}")
+    if cfg.regions not in ("grid", "rooms"):
+        raise ConfigError(f"{where}.regions must be 'grid' or 'rooms', got {cfg.regions!r}")
+    if cfg.distance not in ("euclidean", "wavefront"):
+        raise ConfigError(f"{where}.distance must be 'euclidean' or 'wavefront', got {cfg.distance!r}")
+    if cfg.learner not in ("logistic", "mlp"):
+        raise ConfigError(f"{where}.learner must be 'logistic' or 'mlp', got {cfg.learner!r}")
+    if not 0.0 <= cfg.threshold <= 1.0:
+        raise ConfigError(f"{where}.threshold must be in [0, 1], got {cfg.threshold}")
+    if cfg.history < cfg.tau + max(cfg.smooth, 1):
+        raise ConfigError(f"{where}.history ({cfg.history}) must be >= tau + max(smooth, 1) "
+                          f"({cfg.tau + max(cfg.smooth, 1)})")
+    if cfg.samples_per_learn > cfg.memory:
+        raise ConfigError(f"{where}.samples_per_learn must be <= memory")
+
+
+def camera_of(cfg) -> Camera:
+    """The robot's camera (pixels, radians, metres) of a sim config."""
+    return Camera(width=cfg.camera_width, height=cfg.camera_height, hfov=cfg.camera_hfov, z=cfg.camera_z,
+                  pitch=cfg.camera_pitch, max_depth=cfg.camera_max_depth)
+
+
+def learner_config(cfg) -> LearnerConfig:
+    """The online saliency learner's `LearnerConfig` of a sim config."""
+    return LearnerConfig(kind=cfg.learner, random_features=cfg.random_features, memory=cfg.memory,
+                         samples_per_learn=cfg.samples_per_learn, steps_per_learn=cfg.steps_per_learn,
+                         batch_size=cfg.batch_size, lr=cfg.lr)
+
+
+def build_world(cfg):
+    """Host: (World, Regions) of the simulation: the `Office` world of `world_seed` and its graph."""
+    world, _ = Office().make(cfg.world_seed)
+    kw = dict(num_orientations=cfg.num_orientations, speed=cfg.speed, turn_speed=cfg.turn_speed,
+              learn_time=cfg.learn_time, distance=cfg.distance, seed=cfg.world_seed)
+    if cfg.regions == "grid":
+        kw["cell_size"] = cfg.cell_size
+    return world, office_regions(world, kind=cfg.regions, **kw)
+
+
+def render_frames(world, cam: Camera, poses, chunk: int = 128):
+    """Host loop over chunks of poses (N, 3) [x m, y m, theta rad]: (rgb (N, H, W, 3) uint8, seg
+    classes (N, H, W) int8, label (N, H, W) int32, SegBoxes (N, K, 4) int32 [x0, y0, x1, y1]
+    pixels, SegBox valid (N, K) bool)."""
+
+    @jax.jit
+    def one(p):
+        f = render(world, p, cam)
+        sg = segment_depth(f.depth, cam)
+        return f.rgb, sg.classes.astype(jnp.int8), f.label, segboxes_xyxy(sg.boxes), sg.box_valid
+
+    n = poses.shape[0]
+    pad = (-n) % chunk
+    pp = jnp.concatenate([poses, jnp.repeat(poses[-1:], pad, 0)]) if pad else poses
+    outs = [one(pp[i:i + chunk]) for i in range(0, n + pad, chunk)]
+    return tuple(np.concatenate([np.asarray(o[k]) for o in outs])[:n] for k in range(5))
+
+
+def frame_key(cfg) -> jax.Array:
+    """The PRNG key of the frame poses (bank and evaluation set) of a sim config."""
+    return jax.random.PRNGKey(cfg.world_seed + 7919)
+
+
+def pose_sampler(regions):
+    """Jitted `draw(regions (N,) int32, keys (N, 2)) -> (N, 3)` random poses in the given regions."""
+    return jax.jit(jax.vmap(lambda r, k: sample_pose(regions, r, k)))
+
+
+def build_bank(cfg, world, regions):
+    """Host: the frame bank {rgb (R, F, H, W, 3) uint8, seg (R, F, H, W) int8, label (R, F, H, W),
+    pose (R, F, 3) [x m, y m, theta rad]} (F = frames_per_region), or None when F = 0."""
+    if cfg.frames_per_region <= 0:
+        return None
+    cam = camera_of(cfg)
+    n, f = regions.num_regions, cfg.frames_per_region
+    rr = jnp.repeat(jnp.arange(n, dtype=jnp.int32), f)
+    poses = pose_sampler(regions)(rr, jax.random.split(jax.random.fold_in(frame_key(cfg), 1), n * f))
+    rgb, seg, lab, _, _ = render_frames(world, cam, poses)
+    h, w = cfg.camera_height, cfg.camera_width
+    return {"rgb": rgb.reshape(n, f, h, w, 3), "seg": seg.reshape(n, f, h, w), "label": lab.reshape(n, f, h, w),
+            "pose": np.asarray(poses).reshape(n, f, -1)}
+
+
+def progress_of(cfg, meta) -> jax.Array:
+    """(R,) learning progress per region of a `MetaState` with the config's tau / R-MAX / smoothing."""
+    return region_progress(meta, tau=cfg.tau, rmax_samples=cfg.rmax_samples, rmax_value=cfg.rmax_value,
+                           smooth=cfg.smooth)
+
+
+@struct.dataclass
+class Act:
+    """Outcome of one action of one robot (`make_act`)."""
+
+    learner: object  # LearnerState after the action (updated only when a learn was taken)
+    meta: object  # MetaState (the region error recorded only when a learn was taken)
+    region: jax.Array  # () int32 region after the action
+    clock: jax.Array  # () float32 seconds after the action
+    learned: jax.Array  # () bool: the action was an active learn
+    err_seg: jax.Array  # () float32 region error of the frame before learning (Eq. 2)
+    rgb: jax.Array  # (H, W, 3) uint8 the frame the robot saw in its region (learnt when `learned`)
+    frame: jax.Array  # () int32 index of that frame in the region's bank (0 when rendered live)
+
+
+def make_act(cfg, world, regions, bank):
+    """`act(learner, meta, region, clock, a, active, k_frame, k_learn) -> Act`: one action `a` (an
+    action slot of `regions`, () int32) of one robot. A move takes the robot to
+    `next_region()[region, a]` and costs `action_time()[region, a]` seconds; *learn* (1 s) draws a
+    frame of the current region (bank frame with key k_frame, or a live render), measures
+    Err = 1 - F1 against the depth segmentation (Eq. 2), records it in the meta-learner and updates
+    the learner (key k_learn). `active` false: nothing changes (clock, region, learner, meta).
+    Pure, unbatched: vmap over robots."""
+    lc, cam = learner_config(cfg), camera_of(cfg)
+    nxt = regions.next_region()
+    dur = regions.action_time()
+    if bank is not None:
+        b_rgb, b_seg, b_lab = (jnp.asarray(bank[k]) for k in ("rgb", "seg", "label"))
+
+    def frame(region, key):
+        if bank is None:
+            f = render(world, sample_pose(regions, region, key), cam)
+            return f.rgb, segment_depth(f.depth, cam).classes, f.label, jnp.int32(0)
+        i = jax.random.randint(key, (), 0, b_rgb.shape[1])
+        return b_rgb[region, i], b_seg[region, i].astype(jnp.int32), b_lab[region, i], i
+
+    def act(learner, meta, region, clock, a, active, k_frame, k_learn) -> Act:
+        learn = a == LEARN
+        rgb, seg, lab, idx = frame(region, k_frame)
+        feats = rgb_features(rgb, space=lc.space)
+        err_seg, _ = frame_errors(lc, learner, rgb, seg, lab, cfg.threshold, feats=feats)
+        new_learner = learner_learn(lc, learner, feats, seg, k_learn)
+        do_learn = active & learn
+        learner = jax.tree.map(lambda n, o: jnp.where(do_learn, n, o), new_learner, learner)
+        meta = meta_record(meta, region, err_seg, valid=do_learn)
+        new_region = jnp.where(active, nxt[region, a], region)
+        new_clock = clock + jnp.where(active, dur[region, a], 0.0)
+        return Act(learner=learner, meta=meta, region=new_region.astype(jnp.int32),
+                   clock=new_clock.astype(jnp.float32), learned=do_learn, err_seg=err_seg, rgb=rgb, frame=idx)
+
+    return act
