@@ -160,13 +160,15 @@ def check(root: Path, package: str | None = None) -> list[str]:
     first_line: dict[tuple, tuple] = {}
     for m in mods.values():
         if m.layer() is None:
-            errors.append(f"{m.display}:1: rule (b): unit {m.unit!r} has no layer; add it to LAYERS in tests/test_layers.py")
+            errors.append(f"{m.display}:1: rule (b): unit {m.unit!r} has no layer; add it to LAYERS in "
+                          "tests/test_layers.py")
         aliases = {}  # local names bound to modules of the package
         for line, name, imported, in_fn, node in _imports(m, mods):
             top = name.split(".")[0]
             # (d) imports inside functions
             if in_fn and not (top in HEAVY and not getattr(node, "level", 0)):
-                errors.append(f"{m.display}:{line}: rule (d): import of {name + ('.' + imported if imported else '')!r} "
+                what = name + ("." + imported if imported else "")
+                errors.append(f"{m.display}:{line}: rule (d): import of {what!r} "
                               "inside a function; move it to the module top (only heavy extras stay lazy: "
                               f"{sorted(HEAVY)})")
             if top != package:

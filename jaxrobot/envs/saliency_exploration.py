@@ -3,12 +3,13 @@ reward (RL-IAC, Craye, Filliat, Goudou, IROS 2016).
 
 One episode is one exploration run of the RL-IAC experiment (`jaxrobot experiment rliac`) for one
 robot, with PPO choosing the actions instead of a planner. Everything physical is the RL-IAC
-simulation (`jaxrobot.tasks.rliac`, shared with the experiment): the office world and its navigation graph of regions
-(`build_world`), the frame bank rendered and depth-segmented once (`build_bank`), and one action
-of one robot (`make_act`: a move costs its displacement time at 0.3 m/s, *learn* costs 1 s, draws
-a frame of the current region, records the region error Err = 1 - F1 against the segmentation
-(Eq. 2) in the meta-learner and updates the online saliency learner). An episode ends when the
-simulated clock reaches `budget_s` seconds.
+simulation (`jaxrobot.tasks.rliac`, shared with the experiment; its settings are the config's nested
+`sim`): the office world and its navigation graph of regions (`build_world`), the frame bank
+rendered and depth-segmented once (`build_bank`), and one action of one robot (`make_act`: a move
+costs its displacement time at 0.3 m/s, *learn* costs 1 s, draws a frame of the current region,
+records the region error Err = 1 - F1 against the segmentation (Eq. 2) in the meta-learner and
+updates the online saliency learner). An episode ends when the simulated clock reaches `budget_s`
+seconds.
 
 Action (8,) in [-1, 1]: decoded as the argmax over the action slots available in the current
 region (stay, up, down, left, right, ccw, cw, learn; `jaxrobot.planning.regions`), so PPO's Gaussian

@@ -129,7 +129,8 @@ def run(cfg: RliacPPOConfig, out: str | None = None, verbose: bool = True) -> di
     budget = env0.config.budget_s
     if cfg.eval_every > budget:
         raise ConfigError(f"RliacPPOConfig.eval_every ({cfg.eval_every}) must be <= the env's budget_s ({budget})")
-    rcfg = X.RliacConfig.from_sim(env0.config.sim, runs=cfg.runs, duration_s=budget, eval_every=cfg.eval_every, seed=cfg.seed,
+    rcfg = X.RliacConfig.from_sim(env0.config.sim, runs=cfg.runs, duration_s=budget, eval_every=cfg.eval_every,
+                                   seed=cfg.seed,
                                    eval_frames=cfg.eval_frames, eval_min_object_px=cfg.eval_min_object_px,
                                    proposals=False)
     rcfg.validate()

@@ -8,8 +8,8 @@ from .viewpoints import Viewpoints, farthest_point_init, kmeans, ring_cells, vie
 from .wavefront import (cell_mask, descent_step, field_value, follow, inflate, obstacle_grid, path_length, point_mask,
                         steer_to, wavefront)
 
-__all__ = ["wavefront", "path_length", "follow", "field_value", "descent_step", "steer_to", "inflate", "obstacle_grid", "cell_mask", "point_mask",
-           "viewpoints", "Viewpoints", "kmeans", "farthest_point_init", "ring_cells", "viewpoint_candidates",
-           "Regions", "grid_regions", "room_regions", "office_regions", "sample_pose", "region_of", "MOVES", "LEARN",
-           "NUM_ACTIONS", "OFFICE_AREAS", "PlannerConfig", "STRATEGIES", "value_iteration", "q_learning", "plan",
-           "rliac_action", "select_action", "strategy_init", "strategy_update"]
+__all__ = ["wavefront", "path_length", "follow", "field_value", "descent_step", "steer_to", "inflate", "obstacle_grid",
+           "cell_mask", "point_mask", "viewpoints", "Viewpoints", "kmeans", "farthest_point_init", "ring_cells",
+           "viewpoint_candidates", "Regions", "grid_regions", "room_regions", "office_regions", "sample_pose",
+           "region_of", "MOVES", "LEARN", "NUM_ACTIONS", "OFFICE_AREAS", "PlannerConfig", "STRATEGIES",
+           "value_iteration", "q_learning", "plan", "rliac_action", "select_action", "strategy_init", "strategy_update"]
