@@ -6,6 +6,14 @@ import dataclasses
 import os
 import sys
 
+import jax
+
+import jaxrobot as jr
+
+from .agents.runner import RunError, eval_run, main_train
+from .config import ConfigError, build, merge, parse_sets, read_mapping
+from .experiments import EXPERIMENTS, run
+
 RENDER_KEYS = {"env", "steps", "seed", "out", "scale", "fps", "overrides"}
 
 
@@ -30,8 +38,6 @@ class RenderConfig:
 
 def load_config(path: str | None, name: str) -> dict:
     """A YAML config (default: the packaged `configs/<name>.yaml`); errors name the file."""
-    from .config import ConfigError, read_mapping
-
     try:
         return read_mapping(path, name)[0]
     except ConfigError as e:
@@ -40,8 +46,6 @@ def load_config(path: str | None, name: str) -> dict:
 
 def _parse_set(items: list[str]) -> dict:
     """`--set key.sub=value` items as a nested mapping (`jaxrobot.config.parse_sets`)."""
-    from .config import ConfigError, parse_sets
-
     try:
         return parse_sets(items)
     except ConfigError as e:
@@ -49,11 +53,6 @@ def _parse_set(items: list[str]) -> dict:
 
 
 def cmd_render(args) -> int:
-    import jax
-
-    import jaxrobot as jr
-    from .config import ConfigError, build, merge
-
     raw = load_config(args.config, "render")
     for k in ("env", "steps", "seed", "out"):
         v = getattr(args, k)
@@ -82,8 +81,6 @@ def cmd_render(args) -> int:
 
 
 def cmd_world(args) -> int:
-    import jaxrobot as jr
-
     if args.seed < 0:
         raise SystemExit(f"error: --seed must be >= 0, got {args.seed}")
     opts = _parse_set(args.set)
@@ -104,22 +101,16 @@ def cmd_world(args) -> int:
 
 
 def cmd_envs(args) -> int:
-    import jaxrobot as jr
-
     for n in jr.registered():
         print(n)
     return 0
 
 
 def cmd_train(args) -> int:
-    from .agents.runner import main_train
-
     return main_train(args.config, args.out, args.set, args.resume)
 
 
 def cmd_eval(args) -> int:
-    from .agents.runner import RunError, eval_run
-
     try:
         eval_run(args.run, episodes=args.episodes, seed=args.seed)
     except (RunError, ValueError) as e:
@@ -128,9 +119,6 @@ def cmd_eval(args) -> int:
 
 
 def cmd_experiment(args) -> int:
-    from .config import ConfigError
-    from .experiments import run
-
     try:
         return run(args.name, args.config, args.out, args.set)
     except ConfigError as e:
@@ -153,8 +141,8 @@ def main(argv: list[str] | None = None) -> int:
     ev.add_argument("--episodes", type=int, help="number of fresh episodes (default: the run's eval_episodes)")
     ev.add_argument("--seed", type=int, help="evaluation seed (default: the run's eval_seed + 1)")
     ev.set_defaults(fn=cmd_eval)
-    x = sub.add_parser("experiment", help="run one of the papers' experiments (rliac, informed-search, curious-george)")
-    x.add_argument("name", help="rliac | informed-search | curious-george")
+    x = sub.add_parser("experiment", help=f"run one of the papers' experiments ({', '.join(EXPERIMENTS)})")
+    x.add_argument("name", help=" | ".join(EXPERIMENTS))
     x.add_argument("--config", help="YAML config (default: the experiment's CPU defaults)")
     x.add_argument("--out", help="output directory (new or empty; default runs/<name>-<timestamp>)")
     x.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config value")

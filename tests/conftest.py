@@ -89,10 +89,10 @@ CONTRACT_CONFIGS = {
     "TMazeSearch": dict(bank_size=2, map_beams=2, camera_width=16, camera_height=12, episode_length=8),
     "ObjectSearch": dict(bank_size=2, lidar_beams=16, obs_lidar=4, camera_width=16, camera_height=12, seam_rays=8,
                          coverage_rays=4, crop=3, camera_max_boxes=4, camera_max_objects=4, episode_length=8),
-    "SaliencyExploration": dict(regions="rooms", num_orientations=1, frames_per_region=1, camera_width=16,
-                                camera_height=12, random_features=16, memory=256, samples_per_learn=64,
-                                steps_per_learn=2, batch_size=32, budget_s=40.0, rnd_features=8, rnd_hidden=16,
-                                novelty_cell=1.0, episode_length=8),
+    "SaliencyExploration": dict(sim=dict(regions="rooms", num_orientations=1, frames_per_region=1, camera_width=16,
+                                         camera_height=12, random_features=16, memory=256, samples_per_learn=64,
+                                         steps_per_learn=2, batch_size=32),
+                                budget_s=40.0, rnd_features=8, rnd_hidden=16, novelty_cell=1.0, episode_length=8),
 }
 
 

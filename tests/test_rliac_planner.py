@@ -5,7 +5,6 @@ time) grow; Bellman residual property; the RND / IAC / RND+learn / RL-IAC strate
 from __future__ import annotations
 
 import functools
-import itertools
 
 import jax
 import jax.numpy as jnp

@@ -21,7 +21,9 @@ import dataclasses
 from typing import Any
 
 from .. import config as _cfg
+from .. import envs
 from ..config import ConfigError
+from .ppo import PPOConfig
 
 __all__ = ["ConfigError", "RunConfig", "RUN_DEFAULTS", "TrainSpec", "validate", "load", "read_config",
            "apply_sets", "packaged_config", "SECTIONS", "HPARAM_KEYS", "WEIGHT_KEYS"]
@@ -94,8 +96,6 @@ class TrainSpec:
 
     def make_env(self):
         """The unbatched env of the `env` section (`jr.make(name, **overrides)`)."""
-        from .. import envs
-
         try:
             return envs.make(self.env_name, **self.env_overrides)
         except (KeyError, ValueError, TypeError) as e:
@@ -104,9 +104,6 @@ class TrainSpec:
 
 def validate(cfg: dict) -> TrainSpec:
     """Check a config mapping against the schema; returns a TrainSpec or raises ConfigError."""
-    from .. import envs
-    from .ppo import PPOConfig
-
     if not isinstance(cfg, dict):
         raise ConfigError(f"a training config must be a mapping of sections, got {cfg!r}")
     bad = sorted(set(cfg) - set(SECTIONS))

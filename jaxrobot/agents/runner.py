@@ -20,18 +20,21 @@ chunked loop (callbacks after each chunk, checkpoints, early stop); `train_run` 
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
 import time
 from typing import Any, Callable, NamedTuple, Sequence
 
+import jax
 import numpy as np
 
 from .. import config as _cfg
 from .checkpoint import Checkpointer, CheckpointError
 from .config import ConfigError, TrainSpec, load, validate
 from .logging import MetricsLog, ProgressBar, TensorBoardLog, jsonable, metric_rows, progress_callback
+from .ppo import make_train
 
 __all__ = ["train_run", "eval_run", "load_run", "load_trained", "TrainedRun", "RunError", "train_loop", "Chunk",
            "prepare_dir", "build", "checkpointer", "restore_checkpoint", "plot_curves"]
@@ -101,8 +104,6 @@ def train_loop(run_chunk: Callable, state, iteration: int, total_iterations: int
     last one. With `stop_after_chunks` > 0 the loop stops early after that many chunks (as if
     killed; for tests of resuming). `wall_s`: seconds already spent (a resumed run).
     Returns (state, iteration, finished: bool)."""
-    import jax
-
     meta = meta or (lambda it, wall: {"iteration": it, "wall_s": wall})
     t0 = time.perf_counter() - wall_s
     chunks = 0
@@ -152,10 +153,6 @@ def plot_curves(rows: list[dict], path: str, title: str = "") -> str:
 
 
 def _policy_video(trainer, state, env, path: str, steps: int, seed: int) -> dict:
-    import jax
-
-    from .. import viz
-
     pp = jax.device_get(state.policy_params)
 
     def policy(obs, k):
@@ -181,10 +178,6 @@ def load_run(out: str) -> TrainSpec:
 
 def build(spec: TrainSpec):
     """(env, PPOConfig with the env's episode length, Trainer) of a TrainSpec."""
-    import dataclasses
-
-    from .ppo import make_train
-
     env = spec.make_env()
     ppo = dataclasses.replace(spec.ppo, episode_length=int(env.config.episode_length))
     return env, ppo, make_train(ppo, env)
@@ -198,8 +191,6 @@ def train_run(spec: TrainSpec, out: str, resume: bool = False, log=print, progre
     Returns the contents of eval.json. With `resume`, continues from the latest checkpoint in `out`
     (the config saved there wins; `spec` must then be that config). `progress_fn(env_steps,
     metrics)` (Brax style), if given, is called after every chunk with the last iteration's metrics."""
-    import jax
-
     if spec.sweep is not None:
         from .sweep import sweep_run
 
@@ -263,10 +254,6 @@ def train_run(spec: TrainSpec, out: str, resume: bool = False, log=print, progre
 
 
 def _evaluate(trainer, state, env, ppo, run, out, train_wall, t_start, prior_wall, rows, log) -> dict:
-    import jax
-
-    from .ppo import evaluate
-
     ev = evaluate(trainer, state, jax.random.PRNGKey(run["eval_seed"]), num_episodes=run["eval_episodes"])
     env_steps = int(state.iteration) * ppo.steps_per_iteration
     wall = prior_wall + time.perf_counter() - t_start
@@ -304,8 +291,6 @@ def load_trained(out: str, untrained: bool = False) -> TrainedRun:
     """Restore the latest checkpoint of the (single, not sweep) run directory `out`; with
     `untrained`, the run's initial state instead (`trainer.init(PRNGKey(run.seed))`, iteration 0).
     RunError naming the problem when `out` is not a run, is a sweep, or has no checkpoint."""
-    import jax
-
     spec = load_run(out)
     if spec.sweep is not None:
         raise RunError(f"{out} is a sweep; its evaluation is in {out}/sweep_eval.json")
@@ -323,10 +308,6 @@ def load_trained(out: str, untrained: bool = False) -> TrainedRun:
 def eval_run(out: str, episodes: int | None = None, seed: int | None = None, log=print) -> dict:
     """Evaluate the latest checkpoint of run directory `out` on fresh episodes; writes
     DIR/eval_<seed>.json and returns its contents."""
-    import jax
-
-    from .ppo import evaluate
-
     run = load_trained(out)
     spec, trainer, state = run.spec, run.trainer, run.state
     episodes = int(episodes or spec.run["eval_episodes"])

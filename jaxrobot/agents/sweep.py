@@ -15,14 +15,22 @@ evaluation episodes (each seed's value is itself a mean over thousands of episod
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import time
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ..config import dump_yaml
+from ..envs.registry import fields_of, with_params
+from . import runner
+from .config import HPARAM_KEYS
 from .logging import MetricsLog, ProgressBar, jsonable, metric_rows, progress_callback
+from .ppo import make_train
+from .ppo.evaluate import episodes
 
 __all__ = ["sweep_run", "bootstrap_ci"]
 
@@ -46,8 +54,6 @@ def _weights(spec, names):
     `env.default_params()`, e.g. TMazeSearch's reward weights exp / yolo / hit / step) over the env's
     defaults; a setting's PPO hyperparameter keys are left to the trainer. None per setting when the
     env has no dynamic params."""
-    from ..envs.registry import fields_of, with_params
-
     env = spec.make_env()
     base = env.default_params()
     own = set(fields_of(base))
@@ -62,16 +68,6 @@ def sweep_run(spec, out: str, resume: bool = False, log=print, progress_fn=None)
     """Train every (setting, seed) of `spec.sweep` in one vmapped program into `out`; returns the
     contents of sweep_eval.json. `progress_fn(env_steps_per_run, metrics)` (Brax style), if given,
     is called after every chunk (each metric a list over the runs)."""
-    import dataclasses
-
-    import jax
-    import jax.numpy as jnp
-
-    from . import runner
-    from .config import HPARAM_KEYS
-    from .ppo import make_train
-    from .ppo.evaluate import episodes
-
     runner.prepare_dir(out, resume)
     if resume and os.path.exists(os.path.join(out, "config.yaml")):
         spec = runner.load_run(out)

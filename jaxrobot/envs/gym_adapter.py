@@ -26,6 +26,7 @@ try:
 except ImportError as e:  # pragma: no cover - exercised only without the extra
     raise ImportError("jaxrobot.envs.gym_adapter needs gymnasium: pip install -e \".[gym]\"") from e
 
+from ..viz import draw_robots, draw_world
 from . import specs
 from .wrappers import AutoResetWrapper, EpisodeWrapper
 
@@ -154,8 +155,6 @@ class GymEnv(gym.Env):
         return _np(self._s.obs), float(self._s.reward), bool(done and not truncated), bool(truncated), info
 
     def render(self):
-        from ..viz import draw_robots, draw_world
-
         env = self._ep.env
         ps = self._s.pipeline_state
         world = env.world(ps)

@@ -69,7 +69,7 @@ def _check(name: str) -> None:
         raise UnknownKeyError(f"unknown environment {name!r}; registered: {registered()}")
 
 
-def _coerce(overrides: dict[str, Any]) -> dict[str, Any]:
+def coerce_overrides(overrides: dict[str, Any]) -> dict[str, Any]:
     """`overrides` with a `world_options` mapping as sorted (key, value) pairs (what the type rules of
     `jaxrobot.config` do for every bare-tuple field; kept for callers that build configs directly)."""
     out = {}

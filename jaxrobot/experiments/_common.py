@@ -9,7 +9,10 @@ import time
 
 import numpy as np
 
+from ..agents.sweep import bootstrap_ci
 from ..config import ConfigError, apply_sets, build, dump_yaml, read_mapping
+from ..envs.base import apply_overrides
+from ..envs.object_search import ObjectSearch, ObjectSearchConfig
 
 
 def parse_config(cls, path: str | None, sets: list[str], default: str | None = None):
@@ -40,8 +43,6 @@ def out_dir(out: str | None, name: str, config=None) -> str:
 
 def mean_ci(values, level: float = 0.95, resamples: int = 10_000, seed: int = 0) -> dict:
     """{"mean": m, "ci95": [lo, hi]} of `values` (N,): mean and percentile-bootstrap interval."""
-    from ..agents.sweep import bootstrap_ci
-
     m, lo, hi = bootstrap_ci(np.asarray(values, np.float64).ravel(), level, resamples, seed)
     return {"mean": m, "ci95": [lo, hi]}
 
@@ -81,9 +82,6 @@ def search_env(name: str, cfg, log=print, base: dict | None = None):
     ObjectSearchConfig overrides, e.g. a trained PPO run's env section; applied first) and then
     `cfg.env_set` ("key=value" strings, YAML values) applied to ObjectSearchConfig, a bank of
     `cfg.runs` apartments from `cfg.bank_seed`, and the step count of `cfg.time_budget` simulated seconds."""
-    from ..envs.base import apply_overrides
-    from ..envs.object_search import ObjectSearch, ObjectSearchConfig
-
     over = apply_sets(base, cfg.env_set)  # the configs' validate() checked the form
     ecfg = apply_overrides(ObjectSearchConfig(), over, where="ObjectSearch (env_set)")
     ecfg = dataclasses.replace(ecfg, bank_size=cfg.runs, bank_seed=cfg.bank_seed)

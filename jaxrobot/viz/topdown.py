@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import os
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ..worlds.types import World
@@ -123,9 +125,6 @@ def episode_frames(env, key, steps: int = 100, policy=None, scale: float = 60.0)
     its beams. policy(obs, key) -> action; default uniform random in [-1, 1]. The rollout is one
     jitted `lax.scan` that keeps only what is drawn; drawing happens afterwards on the host. Returns
     (frames, summary metrics: steps, return, success, collisions; a metric the env lacks counts 0)."""
-    import jax
-    import jax.numpy as jnp
-
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
     if policy is None:

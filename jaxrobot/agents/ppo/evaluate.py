@@ -69,10 +69,10 @@ def evaluate_episodes(trainer, state, key, num_episodes: int = 4096, batch_size:
         raise ValueError(f"evaluate: batch_size must be a positive multiple of the {len(trainer.devices)} "
                          f"devices, got {batch_size}")
     sig = (int(num_episodes), int(batch_size), bool(deterministic))
-    fn = trainer._eval_cache.get(sig)
+    fn = trainer.eval_cache.get(sig)
     if fn is None:
         fn = jax.jit(lambda st, k: episodes(trainer, st, k, *sig))
-        trainer._eval_cache[sig] = fn
+        trainer.eval_cache[sig] = fn
     return jax.tree_util.tree_map(np.asarray, fn(state, raw_key(key)))
 
 

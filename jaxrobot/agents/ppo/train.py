@@ -43,7 +43,6 @@ the state and metrics are global `jax.Array`s (read replicated metrics on any pr
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any, Sequence
 
 import jax
@@ -244,6 +243,20 @@ class Trainer:
         s = jax.vmap(self.episode_env.step)(state, action)
         slots = self.cfg.reset_slots or default_reset_slots(self.cfg.num_envs)
         return auto_reset_batch(self.episode_env, s, slots), s.obs
+
+    # ------------------------------------------------------------------ public pieces (traceable)
+    @property
+    def eval_cache(self) -> dict:
+        """Compiled evaluation functions of this trainer, by (episodes, batch size, deterministic)."""
+        return self._eval_cache
+
+    def traced_init(self, key, hparams=None) -> TrainState:
+        """`init` without `jit`: traceable, so that `vmap` over (key, hparams) batches runs."""
+        return self._init(key, hparams)
+
+    def traced_run(self, state: TrainState, num_iterations: int):
+        """`run` without `jit` or donation: traceable, so that `vmap` over states batches runs."""
+        return self._run(state, num_iterations)
 
     # ------------------------------------------------------------------ hparams
     def _hparams(self, hparams):
