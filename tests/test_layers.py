@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parent.parent / "jaxrobot"
 # layer of each top-level unit of the package (module or sub-package); lower imports nothing higher.
 # Top-level private modules (`_geometry`, `_errors`) are package-internal leaves that any layer may import.
 LAYERS = {
-    "_*": 0,
+    "_*": 0, "config": 0,
     "worlds": 1,
     "robot": 2, "sensors": 2,
     "perception": 3, "mapping": 3, "planning": 3, "curiosity": 3, "viz": 3,

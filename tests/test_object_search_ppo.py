@@ -34,16 +34,16 @@ def _write_run(path: str, env: dict = TINY_ENV):
                        "run": {"progress": False, "tensorboard": False, "video": False, "plots": False}})
     os.makedirs(path)
     with open(os.path.join(path, "config.yaml"), "w") as f:
-        yaml.safe_dump(runner._jsonable(spec.raw), f, sort_keys=False)
-    _, _, trainer = runner._build(spec)
+        yaml.safe_dump(runner.jsonable(spec.raw), f, sort_keys=False)
+    _, _, trainer = runner.build(spec)
     init = jax.device_get(trainer.init(jax.random.PRNGKey(spec.run["seed"])))
     leaves, tree = jax.tree_util.tree_flatten(init.params["actor"])
     keys = jax.random.split(jax.random.PRNGKey(7), len(leaves))
     noisy = [x + 0.5 * jax.random.normal(k, x.shape, x.dtype) for x, k in zip(leaves, keys)]
     saved = init.replace(params={**init.params, "actor": jax.tree_util.tree_unflatten(tree, noisy)},
                          iteration=jnp.int32(3))
-    mngr = runner._checkpointer(path, 2)
-    runner._save(mngr, saved, {"iteration": 3, "wall_s": 0.0, "env_steps": 24})
+    mngr = runner.checkpointer(path, 2)
+    runner.save_checkpoint(mngr, saved, {"iteration": 3, "wall_s": 0.0, "env_steps": 24})
     mngr.wait_until_finished()
     return spec, saved, init
 

@@ -18,6 +18,7 @@ import math
 import os
 from typing import Any
 
+import jax
 import numpy as np
 
 __all__ = ["Checkpointer", "CheckpointError", "save", "restore", "latest"]
@@ -76,7 +77,6 @@ class Checkpointer:
         """(state, meta) of checkpoint `step` (default: the latest), shaped like `template`; None when
         there is no checkpoint. CheckpointError naming the folder when it is unreadable or does not
         match `template`; the checkpoint is left untouched."""
-        import jax
         import orbax.checkpoint as ocp
 
         step = self.latest_step() if step is None else int(step)

@@ -16,6 +16,8 @@ import os
 from typing import Any, Callable
 
 import numpy as np
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 __all__ = ["jsonable", "metric_rows", "MetricsLog", "TensorBoardLog", "ProgressBar", "progress_callback"]
 
@@ -121,9 +123,6 @@ class ProgressBar:
     def __init__(self, enabled: bool, total: int, done: int = 0, label: str = "train"):
         self._prog = self._task = None
         if enabled:
-            from rich.console import Console
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
             self._prog = Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(),
                                   TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
                                   console=Console(stderr=True), transient=False)

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..config import dump_yaml
 from ..envs.registry import fields_of, with_params
-from . import runner
+from . import loop
 from .config import HPARAM_KEYS
 from .logging import MetricsLog, ProgressBar, jsonable, metric_rows, progress_callback
 from .ppo import make_train
@@ -68,9 +68,9 @@ def sweep_run(spec, out: str, resume: bool = False, log=print, progress_fn=None)
     """Train every (setting, seed) of `spec.sweep` in one vmapped program into `out`; returns the
     contents of sweep_eval.json. `progress_fn(env_steps_per_run, metrics)` (Brax style), if given,
     is called after every chunk (each metric a list over the runs)."""
-    runner.prepare_dir(out, resume)
+    loop.prepare_dir(out, resume)
     if resume and os.path.exists(os.path.join(out, "config.yaml")):
-        spec = runner.load_run(out)
+        spec = loop.load_run(out)
     t_start = time.perf_counter()
     names = list(spec.sweep["settings"])
     n_seeds = spec.sweep["seeds"]
@@ -88,11 +88,11 @@ def sweep_run(spec, out: str, resume: bool = False, log=print, progress_fn=None)
         vals = [float(spec.sweep["settings"][n].get(k, getattr(ppo, k))) for n in names]
         hparams[k] = jnp.repeat(jnp.asarray(vals, jnp.float32), n_seeds)
     state = trainer.init_batch(keys, hparams)
-    ck = runner.checkpointer(out, run["max_checkpoints"])
+    ck = loop.checkpointer(out, run["max_checkpoints"])
     prior_wall = 0.0
     done_it = None
     if resume:
-        got = runner.restore_checkpoint(ck, state, out)
+        got = loop.restore_checkpoint(ck, state, out)
         if got is not None:
             state, meta = got
             prior_wall = float(meta.get("wall_s", 0.0))
@@ -119,7 +119,7 @@ def sweep_run(spec, out: str, resume: bool = False, log=print, progress_fn=None)
 
     callbacks = [on_chunk] + ([progress_callback(progress_fn, ppo.steps_per_iteration)] if progress_fn else [])
     with prog:
-        state, it, finished = runner.train_loop(
+        state, it, finished = loop.train_loop(
             trainer.run_batch, state, it, ppo.num_iterations, run["chunk_iterations"], callbacks, ck,
             run["checkpoint_every"], run["stop_after_chunks"], wall_s=prior_wall + time.perf_counter() - t_start)
     if not finished:

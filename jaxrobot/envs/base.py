@@ -70,7 +70,7 @@ class JaxRobotEnv(Env):
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
         step = cls.__dict__.get("step")
-        if step is None or getattr(step, "_checks_action", False):
+        if step is None or getattr(step, "checks_action", False):
             return
 
         @functools.wraps(step)
@@ -78,7 +78,7 @@ class JaxRobotEnv(Env):
             check_action(self, action)
             return step(self, state, action, *args, **kw)
 
-        checked_step._checks_action = True
+        checked_step.checks_action = True
         cls.step = checked_step
 
     @property

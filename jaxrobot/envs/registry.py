@@ -4,6 +4,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, Callable
 
+import jax.numpy as jnp
+
 from ..config import UnknownKeyError
 from .base import apply_overrides
 
@@ -52,8 +54,6 @@ def fields_of(params) -> tuple[str, ...]:
 def with_params(params, values: dict[str, Any]):
     """`params` (a dataclass pytree or a dict, from `default_params()`) with the entries named in
     `values` replaced by float32 scalars; a name that is not a field raises KeyError naming it."""
-    import jax.numpy as jnp
-
     names = fields_of(params)
     bad = sorted(set(values) - set(names))
     if bad:

@@ -1,0 +1,113 @@
+"""Run directories and the chunked training loop shared by `agents.runner` (one run) and
+`agents.sweep` (many runs in one program): directory checks, checkpoints (`agents.checkpoint`),
+`train_loop` with per-chunk callbacks, and reading a run's resolved config back."""
+from __future__ import annotations
+
+import os
+import time
+from typing import Any, Callable, NamedTuple, Sequence
+
+import jax
+import numpy as np
+
+from .. import config as _cfg
+from .checkpoint import Checkpointer, CheckpointError
+from .config import ConfigError, TrainSpec, validate
+
+__all__ = ["RunError", "prepare_dir", "checkpointer", "restore_checkpoint", "save_checkpoint", "Chunk",
+           "train_loop", "load_run"]
+
+
+class RunError(RuntimeError):
+    """A run directory cannot be used (not empty, no checkpoint, corrupt checkpoint, ...)."""
+
+
+def prepare_dir(out: str, resume: bool) -> None:
+    """Create run directory `out`; RunError when it is a file, or (without `resume`) not empty."""
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise RunError(f"--out {out} exists and is not a directory")
+    os.makedirs(out, exist_ok=True)
+    if not resume and os.listdir(out):
+        raise RunError(f"--out {out} is not empty; pass --resume to continue the run there, or name a "
+                       "new or empty directory")
+
+
+def checkpointer(out: str, max_to_keep: int) -> Checkpointer:
+    """The Checkpointer of run directory `out` (DIR/checkpoints)."""
+    return Checkpointer(os.path.join(out, "checkpoints"), max_to_keep)
+
+
+def restore_checkpoint(ck: Checkpointer, template, where: str):
+    """(state, meta) of the latest checkpoint, or None when there is none; RunError naming the
+    checkpoint when it is unreadable (it is left untouched)."""
+    try:
+        return ck.restore(template)
+    except CheckpointError as e:
+        raise RunError(f"{e} (run {where})") from e
+
+
+def save_checkpoint(ck: Checkpointer, state, meta: dict) -> None:
+    """Checkpoint `state` as step `meta["iteration"]` with `meta` (JSON) beside it."""
+    ck.save(int(meta["iteration"]), state, meta)
+
+
+class Chunk(NamedTuple):
+    """What a `train_loop` callback receives after each chunk: iteration (iterations done after
+    it), n (iterations in it), metrics (host numpy dict, leaves (..., n): (n,) for one run, (R, n)
+    for a batch), wall_s (seconds since the run started, resumed time included), index (chunks
+    done in this call, from 1)."""
+
+    iteration: int
+    n: int
+    metrics: dict
+    wall_s: float
+    index: int
+
+
+def train_loop(run_chunk: Callable, state, iteration: int, total_iterations: int, chunk_iterations: int,
+               callbacks: Sequence[Callable[[Chunk], Any]] = (), ckpt: Checkpointer | None = None,
+               checkpoint_every: int = 1, stop_after_chunks: int = 0,
+               meta: Callable[[int, float], dict] | None = None, wall_s: float = 0.0):
+    """The chunked training loop: `run_chunk(state, n) -> (state, metrics)` (one compiled call of n
+    iterations, e.g. `trainer.run` or `trainer.run_batch`) until `total_iterations` are done, from
+    `iteration`. After each chunk: the metrics are fetched to the host, every callback gets a
+    `Chunk`, and the state is checkpointed as step `iteration` with `meta(iteration, wall_s)` (default
+    {"iteration", "wall_s"}) after every `checkpoint_every` chunks (0: only the last) and after the
+    last one. With `stop_after_chunks` > 0 the loop stops early after that many chunks (as if
+    killed; for tests of resuming). `wall_s`: seconds already spent (a resumed run).
+    Returns (state, iteration, finished: bool)."""
+    meta = meta or (lambda it, wall: {"iteration": it, "wall_s": wall})
+    t0 = time.perf_counter() - wall_s
+    chunks = 0
+    while iteration < total_iterations:
+        n = min(chunk_iterations, total_iterations - iteration)
+        state, metrics = run_chunk(state, n)
+        metrics = {k: np.asarray(v) for k, v in jax.device_get(metrics).items()}
+        iteration += n
+        chunks += 1
+        chunk = Chunk(iteration, n, metrics, time.perf_counter() - t0, chunks)
+        for cb in callbacks:
+            cb(chunk)
+        final = iteration >= total_iterations
+        if ckpt is not None and (final or (checkpoint_every and chunks % checkpoint_every == 0)):
+            ckpt.save(iteration, state, meta(iteration, chunk.wall_s))
+        if stop_after_chunks and chunks >= stop_after_chunks and not final:
+            if ckpt is not None:
+                ckpt.wait()
+            return state, iteration, False
+    if ckpt is not None:
+        ckpt.wait()
+    return state, iteration, True
+
+
+def load_run(out: str) -> TrainSpec:
+    """The TrainSpec of an existing run directory (its config.yaml)."""
+    path = os.path.join(out, "config.yaml")
+    if not os.path.isfile(path):
+        raise RunError(f"{out} is not a run directory (no config.yaml)")
+    try:
+        cfg = _cfg.load_yaml(path)
+    except ConfigError as e:
+        raise RunError(str(e)) from e
+    cfg.get("ppo", {}).pop("episode_length", None)  # written by older runs; it is the env's limit
+    return validate(cfg)
