@@ -27,6 +27,10 @@ from jaxrobot.envs.registry import fields_of, with_params
 from jaxrobot.worlds.types import World
 
 ENVS = jr.envs.registered()
+# Envs whose construction alone compiles for minutes on the 2-core CPU (SaliencyExploration renders its
+# frame bank over the office world) run their contract cases in the slow tier.
+SLOW_ENVS = {"SaliencyExploration"}
+CASES = [pytest.param(n, marks=pytest.mark.slow) if n in SLOW_ENVS else n for n in ENVS]
 KEY = jax.random.PRNGKey(0)
 KEY_SDS = jax.ShapeDtypeStruct((2,), jnp.uint32)
 
@@ -93,7 +97,7 @@ def test_spec_sample_and_zeros_conform(lo, width, seed, open_side):
 
 
 # ------------------------------------------------------------------ fast tier: traced, not compiled
-@pytest.mark.parametrize("name", ENVS)
+@pytest.mark.parametrize("name", CASES)
 def test_specs_describe_reset_and_step(name, contract_env):
     env = contract_env(name)
     s0 = jax.eval_shape(env.reset, KEY)
@@ -119,7 +123,7 @@ def test_specs_describe_reset_and_step(name, contract_env):
     specs.validate(env.action_spec, specs.sample(env.action_spec, KEY))
 
 
-@pytest.mark.parametrize("name", ENVS)
+@pytest.mark.parametrize("name", CASES)
 def test_metric_keys_are_stable_and_outer_keys_kept(name, contract_env):
     env = contract_env(name)
     s0 = jax.eval_shape(env.reset, KEY)
@@ -131,7 +135,7 @@ def test_metric_keys_are_stable_and_outer_keys_kept(name, contract_env):
     assert set(jax.eval_shape(env.step, extra, _act(env)).metrics) == set(s0.metrics) | {"reward"}
 
 
-@pytest.mark.parametrize("name", ENVS)
+@pytest.mark.parametrize("name", CASES)
 def test_wrong_shaped_action_is_a_named_trace_time_error(name, contract_env):
     env = contract_env(name)
     n = env.action_size
@@ -157,7 +161,7 @@ def test_wrong_shaped_action_is_a_named_trace_time_error(name, contract_env):
     jax.eval_shape(jax.vmap(env.step), sb, _act(env, (3,)))
 
 
-@pytest.mark.parametrize("name", ENVS)
+@pytest.mark.parametrize("name", CASES)
 def test_step_traces_once_fed_by_reset_or_step(name, contract_env):
     """One compiled `step` (and one vmapped step) serves states from reset and from step: the second
     and third calls hit the trace cache (no retrace for a weak type or a structure change)."""
@@ -182,7 +186,7 @@ def test_step_traces_once_fed_by_reset_or_step(name, contract_env):
         sb = jax.eval_shape(vstep, sb, _act(env, (4,)))
 
 
-@pytest.mark.parametrize("name", ENVS)
+@pytest.mark.parametrize("name", CASES)
 def test_params_world_and_viewer_hooks(name, contract_env):
     env = contract_env(name)
     p = env.default_params()
@@ -210,7 +214,7 @@ def test_params_world_and_viewer_hooks(name, contract_env):
     assert env.viewer_radius > 0
 
 
-@pytest.mark.parametrize("name", ENVS)
+@pytest.mark.parametrize("name", CASES)
 def test_brax_training_wrappers_stack(name, contract_env):
     from brax.envs.wrappers import training
 
@@ -272,7 +276,7 @@ def _hostile(env, steps, batch, key):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ENVS)
+@pytest.mark.parametrize("name", CASES)
 def test_compiled_rollout_honours_specs_deterministic_and_survives_hostile_actions(name, contract_env):
     env = contract_env(name)
     steps, batch = 4, 4
@@ -331,7 +335,7 @@ def _sweep_config(name, setting_a, setting_b):
             "sweep": {"settings": {"a": setting_a, "b": setting_b}, "seeds": 1}}
 
 
-@pytest.mark.parametrize("name", ENVS)
+@pytest.mark.parametrize("name", CASES)
 def test_sweep_settings_select_the_envs_own_params(name, contract_env):
     """`sweep._weights`: each setting's values of the env's dynamic params over its defaults."""
     from jaxrobot.agents import config as C
@@ -350,7 +354,7 @@ def test_sweep_settings_select_the_envs_own_params(name, contract_env):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ENVS)
+@pytest.mark.parametrize("name", CASES)
 def test_sweep_runs_for_every_env(name, tmp_path):
     from jaxrobot.agents import config as C
     from jaxrobot.agents import sweep as S

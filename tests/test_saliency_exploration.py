@@ -39,6 +39,7 @@ def with_reward(env, kind):
     return e
 
 
+@pytest.mark.slow
 def test_registered_and_sizes(env):
     assert "SaliencyExploration" in jr.registered()
     r = env.regions.max_regions
@@ -51,6 +52,7 @@ def test_registered_and_sizes(env):
         SaliencyExplorationConfig(rnd_pool=5)
 
 
+@pytest.mark.slow
 def test_rewards_equal_independent_functions(env):
     s0 = env.reset(jax.random.PRNGKey(1))
     ps = s0.pipeline_state
@@ -99,6 +101,7 @@ def test_rewards_equal_independent_functions(env):
     assert int(s1.pipeline_state.meta.count[reg]) == 5 and int(s1.pipeline_state.region) == reg
 
 
+@pytest.mark.slow
 def test_move_earns_nothing_and_costs_its_time(env):
     s0 = env.reset(jax.random.PRNGKey(2))
     ps = s0.pipeline_state
@@ -115,6 +118,7 @@ def test_move_earns_nothing_and_costs_its_time(env):
     assert int(s1.pipeline_state.learner.updates) == 0
 
 
+@pytest.mark.slow
 def test_decode_masks_unavailable_slots(env):
     mask = np.asarray(env.regions.action_mask())
     r = int(np.flatnonzero(~mask[:env.regions.num_regions].all(1))[0])  # a region with a missing move
@@ -125,6 +129,7 @@ def test_decode_masks_unavailable_slots(env):
     assert int(env.decode(jnp.int32(r), a)) == LEARN
 
 
+@pytest.mark.slow
 def test_episode_ends_at_budget_and_compiles_once(env):
     traces = [0]
 
@@ -171,6 +176,7 @@ class _FixedPolicy:
         return jnp.broadcast_to(onehot(self.slot), obs.shape[:-1] + (NUM_ACTIONS,))
 
 
+@pytest.mark.slow
 def test_policy_simulation_bookkeeping(env):
     """rliac-ppo's evaluation loop with fixed policies: a learn-only policy learns once per simulated
     second until the budget (40 s); a stay-only policy never learns, so its error stays at the
