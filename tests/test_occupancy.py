@@ -14,7 +14,18 @@ from jaxrobot.sensors.lidar import lidar, uniform_angles
 
 RMAX = 6.0
 ANG = uniform_angles(120)
-upd = jax.jit(occ.update, static_argnames=("max_range", "mode", "softness"))
+_JITTED = {}
+
+
+def upd(grid, pose, ranges, angles, max_range, mode="soft", softness=None, method="auto"):
+    """occ.update jitted with the angles closed over (so that 'auto' picks the dense form)."""
+    a = np.asarray(angles, np.float32)
+    key = (a.tobytes(), grid.shape, grid.resolution, float(max_range), mode, softness, method)
+    if key not in _JITTED:
+        ang = jnp.asarray(a)
+        _JITTED[key] = jax.jit(lambda g, p, r: occ.update(g, p, r, ang, float(max_range), mode=mode,
+                                                          softness=softness, method=method))
+    return _JITTED[key](grid, pose, ranges)
 
 
 def ref_cells(o, th, length, res):
@@ -69,9 +80,18 @@ def _build(world, poses, mode, softness=None):
     return g
 
 
+def near_hits(hits, shape):
+    """(H, W) bool: the hit cells and their 8 neighbours (where soft occupied evidence may reach)."""
+    out = np.zeros(shape, bool)
+    for i, j in hits:
+        out[max(i - 1, 0):i + 2, max(j - 1, 0):j + 2] = True
+    return out
+
+
 @pytest.mark.parametrize("mode", ["soft", "hard"])
 def test_contract_single_scan_office(office, mode):
-    """One scan: every hit cell > 0.5, every crossed cell without a hit < 0.5, the rest exactly 0.5."""
+    """One scan: every hit cell > 0.5, every crossed cell without a hit < 0.5, the rest exactly 0.5
+    (hard), the rest farther than one cell from a hit cell exactly 0.5 (soft)."""
     world, starts = office
     for p in starts[:2]:
         g = _build(world, [p], mode)
@@ -83,6 +103,8 @@ def test_contract_single_scan_office(office, mode):
         unseen = np.ones(world.shape, bool)
         for c in crossed | hits:
             unseen[c] = False
+        if mode == "soft":
+            unseen &= ~near_hits(hits, world.shape)
         assert np.all(prob[unseen] == 0.5)
 
 
@@ -110,10 +132,19 @@ def test_multi_scan_matches_floor_plan(office):
         wall_hits = [c for c in hits if np.asarray(world.occupancy)[c]]
         assert np.mean([prob[c] > 0.5 for c in wall_hits]) > 0.995
         free = [c for c in crossed - hits]
-        assert all(prob[c] < 0.5 for c in free)
+        if mode == "soft":
+            # soft occupied evidence reaches one cell past a hit: a cell of an object that one scan
+            # crosses and another reaches past its hit may read occupied; it is solid in the plan
+            near = near_hits(hits, world.shape)
+            assert all(prob[c] < 0.5 or (near[c] and solid[c]) for c in free)
+            assert np.mean([prob[c] < 0.5 for c in free]) > 0.999
+        else:
+            assert all(prob[c] < 0.5 for c in free)
         seen = np.zeros(world.shape, bool)
         for c in crossed | hits:
             seen[c] = True
+        if mode == "soft":
+            seen |= near_hits(hits, world.shape)
         assert np.all(prob[~seen] == 0.5)
 
 
@@ -218,9 +249,11 @@ def test_plain_jit_with_traced_max_range(office):
     p = jnp.asarray(starts[1], jnp.float32)
     r = lidar(world, p, ANG, RMAX)
     g0 = occ.init(world.shape, world.resolution)
-    a = jax.jit(occ.update)(g0, p, r, ANG, RMAX)
+    a = jax.jit(occ.update)(g0, p, r, ANG, RMAX)  # traced angles too: the exact traversal
     b = upd(g0, p, r, ANG, max_range=RMAX)
-    np.testing.assert_allclose(np.asarray(a.log_odds), np.asarray(b.log_odds), atol=1e-6)
+    np.testing.assert_allclose(np.asarray(a.log_odds), np.asarray(b.log_odds), atol=1e-4)
+    c = jax.jit(lambda g, p, r, m: occ.update(g, p, r, ANG, m))(g0, p, r, RMAX)  # dense, traced max_range
+    np.testing.assert_allclose(np.asarray(c.log_odds), np.asarray(b.log_odds), atol=1e-6)
     from jaxrobot.mapping import slam
     ph = jax.jit(slam.match_scan)(b, r, ANG, p + jnp.array([0.03, -0.02, 0.02]), RMAX)
     assert np.hypot(*(np.asarray(ph[:2]) - np.asarray(p[:2]))) < 0.01
@@ -230,15 +263,16 @@ def test_plain_jit_with_traced_max_range(office):
 @given(st.floats(0.05, 1.95), st.floats(0.05, 1.95), st.floats(-np.pi, np.pi), st.floats(0.0, 3.0))
 def test_single_beam_property(x, y, th, r):
     """A single beam in an empty 2 m x 2 m grid: exactly the reference's crossed cells are free, the
-    1 mm-past cell occupied (when r < max range), everything else unknown."""
+    1 mm-past cell occupied (when r < max range), everything else unknown (soft: everything else
+    farther than one cell from the hit cell)."""
     # an origin on a cell boundary (x or y a multiple of 0.1 m) has two valid start cells: float32
     # rounding of x / res picks one, the float64 reference the other; such measure-zero cases are skipped
     assume(min(abs(v / 0.1 - round(v / 0.1)) for v in (x, y)) > 1e-3)
     pose = np.array([x, y, th], np.float32)
     rng = np.array([r], np.float32)
-    for mode in ("hard", "soft"):
+    for mode, method in (("hard", "dense"), ("soft", "dense"), ("hard", "exact"), ("soft", "exact")):
         g = upd(occ.init((20, 20), 0.1), jnp.asarray(pose), jnp.asarray(rng), jnp.zeros(1, jnp.float32),
-                max_range=2.5, mode=mode)
+                max_range=2.5, mode=mode, method=method)
         prob = np.asarray(occ.occupancy_probability(g))
         crossed, hits = ref_scan(pose.astype(np.float64), rng, np.zeros(1), 0.1, (20, 20), rmax=2.5)
         for c in hits:
@@ -252,6 +286,8 @@ def test_single_beam_property(x, y, th, r):
         for c in near | hits:
             if 0 <= c[0] < 20 and 0 <= c[1] < 20:
                 mask[c] = False
+        if mode == "soft":
+            mask &= ~near_hits(hits, (20, 20))
         assert np.all(prob[mask] == 0.5)
 
 
@@ -262,7 +298,7 @@ def test_sort_and_scatter_updates_agree(office, mode):
     world, starts = office
     maps = {}
     for m in ("sort", "scatter"):
-        f = jax.jit(lambda g, p, r, m=m: occ.update(g, p, r, ANG, RMAX, mode=mode, dedup=m))
+        f = jax.jit(lambda g, p, r, m=m: occ.update(g, p, r, ANG, RMAX, mode=mode, method="exact", dedup=m))
         g = occ.init(world.shape, world.resolution)
         for p in starts:
             for d in (0.0, 0.07, 0.15):
@@ -275,7 +311,7 @@ def test_sort_and_scatter_updates_agree(office, mode):
         p0 = jnp.asarray(starts[0], jnp.float32)
         r = lidar(world, p0, ANG, RMAX)
         g0 = occ.init(world.shape, world.resolution)
-        grads = [np.asarray(jax.grad(lambda p, m=m: jnp.sum(occ.occupancy_probability(
-            occ.update(g0, p, r, ANG, RMAX, dedup=m))))(p0)) for m in ("sort", "scatter")]
+        grads = [np.asarray(jax.jit(jax.grad(lambda p, m=m: jnp.sum(occ.occupancy_probability(
+            occ.update(g0, p, r, ANG, RMAX, method="exact", dedup=m)))))(p0)) for m in ("sort", "scatter")]
         np.testing.assert_allclose(grads[0], grads[1], rtol=1e-4, atol=1e-4)
         assert np.abs(grads[0]).max() > 1.0

@@ -38,6 +38,8 @@ from flax import struct
 HIT_OFFSET = 1e-3  # metres past the hit: the hard form's occupied cell holds this point
 _TOL = 1e-4  # cells: segments shorter than this count as not crossed (hard form, exploration)
 _MIN_SOFT = 1e-6  # metres: softness is floored at this
+_OCC_FLOOR = 1e-4  # soft form: least occupied evidence of a hit cell, as a fraction of l_occ
+_BIG = 1e3  # free-channel code of a hit cell
 
 
 @struct.dataclass
@@ -172,77 +174,324 @@ def _ramp_int(u):
     return jnp.where(u <= 0, 0.0, jnp.where(u < 1, 0.5 * u * u, u - 0.5))
 
 
-def scan_evidence(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode: str = "soft",
-                  softness: float | None = None):
-    """Per-candidate evidence of one scan, before it is combined per cell.
+def _smootherstep(u):
+    """C2 step from 0 (u <= 0) to 1 (u >= 1): the integral of the bump 30 u^2 (1 - u)^2 on [0, 1]."""
+    u = jnp.clip(u, 0.0, 1.0)
+    return u * u * u * (10.0 + u * (6.0 * u - 15.0))
 
-    Returns (flat index (M,) int32 into the row-major (H*W) grid, H*W for nothing; occupied
-    evidence (M,) >= 0; free evidence (M,) <= 0), M = N * candidates (+ N in hard mode).
-    See `update` for the arguments.
-    """
-    who = "mapping.update"
-    pose, ranges, angles = _check_scan(pose, ranges, angles, who)
+
+def _check_options(mode, softness, who):
     if mode not in ("soft", "hard"):
         raise ValueError(f"{who}: mode must be 'soft' or 'hard', got {mode!r}")
     if softness is not None and not float(softness) >= 0:
         raise ValueError(f"{who}: softness must be >= 0 metres, got {softness}")
-    res = grid.resolution
-    h, w = grid.shape
-    rmax, bound = _range_and_bound(max_range, who, (h, w), res)
+
+
+def _check_pose_value(pose, who):
+    """Raise on a concrete non-finite pose (a traced one poisons the map instead, see `update`)."""
+    if not isinstance(pose, jax.core.Tracer):
+        p = np.asarray(pose)
+        if not np.all(np.isfinite(p)):
+            raise ValueError(f"{who}: pose must be finite, got {p}")
+
+
+def _beams(grid_res, pose, ranges, angles, rmax, mode, softness, l_free, l_occ, h, w):
+    """Per-beam quantities in cell units, shared by the exact and the dense updates."""
+    res = grid_res
     s = max(float(0.5 * res if softness is None else softness), _MIN_SOFT)
     u, v, dx, dy = _beam_frame(pose, angles, res)
     r = jnp.clip(jnp.where(jnp.isfinite(ranges), ranges, rmax), 0.0, rmax)
     hit = r < rmax
     rc = r / res
     rmc = rmax / res
-    if mode == "soft":
-        sc = s / res
-        reach = jnp.where(hit, rc, rmc)
-        flat, t_in, t_out, ok = _traverse(u, v, dx, dy, reach, num_candidates(bound), h, w)
-        a = jnp.clip(t_in, 0.0, reach[:, None])
-        b = jnp.clip(t_out, 0.0, reach[:, None])
-        lf_hit = sc * (_ramp_int((reach[:, None] - a) / sc) - _ramp_int((reach[:, None] - b) / sc))
-        lf = jnp.where(hit[:, None], lf_hit, b - a)
-        free = jnp.where(ok, grid.l_free * jnp.tanh(lf / sc), 0.0).reshape(-1)
-        flat = flat.reshape(-1)
-    else:
-        reach = jnp.where(hit, rc, rmc)
-        flat, t_in, t_out, ok = _traverse(u, v, dx, dy, reach, num_candidates(bound), h, w)
-        seg = jnp.minimum(t_out, reach[:, None]) - jnp.maximum(t_in, 0.0)
-        ok = ok & (seg > _TOL)
-        flat = jnp.where(ok, flat, h * w).reshape(-1)
-        free = jnp.where(ok, grid.l_free, 0.0).reshape(-1)
-    # the occupied cell (both forms): the one holding the point HIT_OFFSET past the hit
-    th = rc + HIT_OFFSET / res
+    reach = jnp.where(hit, rc, rmc)  # end of the free evidence
+    th = rc + HIT_OFFSET / res  # the hit cell holds this point
     hi = jnp.floor(v + th * dy)
     hj = jnp.floor(u + th * dx)
     hok = hit & (hi >= 0) & (hi < h) & (hj >= 0) & (hj < w)
-    hflat = jnp.where(hok, hi.astype(jnp.int32) * w + hj.astype(jnp.int32), h * w)
-    nb = hflat.shape[0]
+    a = max(min(s, res - HIT_OFFSET), _MIN_SOFT)  # occupied spread past the hit: within one cell
+    return dict(u=u, v=v, dx=dx, dy=dy, hit=hit, rc=rc, rmc=rmc, reach=reach, r1=th, hi=hi, hj=hj, hok=hok,
+                sc=s / res, ac=a / res)
+
+
+def _pair_evidence(t_in, t_out, ok, b, mode, l_free, l_occ):
+    """(occupied >= 0, free <= 0) evidence of beams on cells whose segment along the beam is
+    [t_in, t_out] (cell units, t_out >= t_in); `ok`: the pair is valid. `b`: beam quantities
+    broadcast to the pairs (see `_beams`)."""
+    reach, hit = b["reach"], b["hit"]
+    if mode == "soft":
+        # normalised coordinates are clipped directly (not the distances), so that two ends past
+        # the same bound give bit-identical values and exactly zero evidence
+        sc = b["sc"]
+        xa = jnp.clip((reach - t_in) / sc, 0.0, reach / sc)
+        xe = jnp.clip((reach - t_out) / sc, 0.0, reach / sc)
+        lf_hit = sc * (_ramp_int(xa) - _ramp_int(xe))
+        lf = jnp.where(hit, lf_hit, jnp.clip(t_out, 0.0, reach) - jnp.clip(t_in, 0.0, reach))
+        free = jnp.where(ok & (t_in < reach), l_free * jnp.tanh(lf / sc), 0.0)
+        r1, ac = b["r1"], b["ac"]
+        w1 = _smootherstep((t_in - r1) / ac)
+        w2 = _smootherstep((t_out - r1) / ac)
+        occ = jnp.where(ok & hit & (t_in < r1 + ac) & (t_out > r1), l_occ * (w2 - w1), 0.0)
+        return occ, free
+    seg = jnp.minimum(t_out, reach) - jnp.maximum(t_in, 0.0)
+    free = jnp.where(ok & (seg > _TOL), l_free, 0.0)
+    return jnp.zeros_like(free), free
+
+
+def _hit_evidence(mode, l_occ):
+    """Occupied evidence of the hit cell itself (the soft form's smooth evidence adds to it by max)."""
+    return l_occ if mode == "hard" else l_occ * _OCC_FLOOR
+
+
+def _combine(o, fcode):
+    """Per-cell increment from O = max occupied evidence and the min of the free channel, in which
+    a hit cell is coded as -_BIG: a hit cell takes O; a crossed cell its free evidence; a cell
+    only reached past a hit (soft form) its occupied evidence. Returns (increment, touched)."""
+    is_hit = fcode < -0.5 * _BIG
+    f = jnp.where(is_hit, 0.0, fcode)
+    inc = jnp.where(is_hit, o, jnp.where(f < 0, f, o))
+    return inc, is_hit | (f < 0) | (o > 0)
+
+
+def scan_evidence(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode: str = "soft",
+                  softness: float | None = None):
+    """Per-candidate evidence of one scan by exact traversal, before it is combined per cell.
+
+    Returns (flat index (M,) int32 into the row-major (H*W) grid, H*W for nothing; occupied
+    evidence (M,) >= 0; free channel (M,) <= 0, -1000 marking the cell that holds the point 1 mm
+    past a hit), M = N * (candidates + 1). See `update` for the arguments.
+    """
+    who = "mapping.update"
+    pose, ranges, angles = _check_scan(pose, ranges, angles, who)
+    _check_options(mode, softness, who)
+    res = grid.resolution
+    h, w = grid.shape
+    rmax, bound = _range_and_bound(max_range, who, (h, w), res)
+    b = _beams(res, pose, ranges, angles, rmax, mode, softness, grid.l_free, grid.l_occ, h, w)
+    extra = (HIT_OFFSET / res + b["ac"]) if mode == "soft" else 0.0
+    trav = jnp.where(b["hit"], b["rc"] + extra, b["rmc"])
+    flat, t_in, t_out, ok = _traverse(b["u"], b["v"], b["dx"], b["dy"], trav, num_candidates(bound + extra), h, w)
+    bb = {k: (val[:, None] if isinstance(val, jax.Array) and val.ndim == 1 else val) for k, val in b.items()}
+    occ, free = _pair_evidence(t_in, t_out, ok, bb, mode, grid.l_free, grid.l_occ)
+    flat = jnp.where(ok, flat, h * w).reshape(-1)
+    hflat = jnp.where(b["hok"], b["hi"].astype(jnp.int32) * w + b["hj"].astype(jnp.int32), h * w)
     flat = jnp.concatenate([flat, hflat])
-    occ = jnp.concatenate([jnp.zeros(free.shape, jnp.float32), jnp.where(hok, grid.l_occ, 0.0)])
-    free = jnp.concatenate([free, jnp.zeros((nb,), jnp.float32)])
+    occ = jnp.concatenate([occ.reshape(-1), jnp.where(b["hok"], _hit_evidence(mode, grid.l_occ), 0.0)])
+    free = jnp.concatenate([free.reshape(-1), jnp.where(b["hok"], -_BIG, 0.0)])
     return flat, occ.astype(jnp.float32), free.astype(jnp.float32)
 
 
+# ------------------------------------------------------------------------------------------------
+# Dense per-cell formulation over the robot's window.
+
+def angle_layout(angles):
+    """Static description of a beam layout from concrete angles (N,) radians, or None for traced
+    angles: dict(n, order (sorting by angle mod 2 pi), sorted, min_gap (smallest circular gap,
+    radians), uniform ((a0, step) when the angles rise by a constant step, else None))."""
+    if isinstance(angles, jax.core.Tracer):
+        return None
+    try:
+        a = np.asarray(angles, np.float64).reshape(-1)
+    except Exception:  # noqa: BLE001 (any non-concrete value)
+        return None
+    n = a.size
+    wrapped = np.mod(a, 2 * np.pi)
+    order = np.argsort(wrapped, kind="stable")
+    s = wrapped[order]
+    gaps = np.diff(np.concatenate([s, s[:1] + 2 * np.pi])) if n > 1 else np.array([2 * np.pi])
+    d = np.diff(a)
+    uniform = None
+    if n > 1 and d[0] > 0 and np.all(np.abs(d - d[0]) <= 1e-6) and d[0] * n <= 2 * np.pi + 1e-5:
+        uniform = (float(a[0]), float(d[0]))
+    return dict(n=n, order=order.astype(np.int32), sorted=s.astype(np.float32), min_gap=float(gaps.min()),
+                uniform=uniform)
+
+
+def _near_patch(m: int, min_gap: float) -> int:
+    """Chebyshev radius P (cells) beyond which every beam crossing a cell is among the m beams on
+    each side of the cell centre's bearing: a cell at Chebyshev distance > P has its centre at
+    least (P + 1/2) cells away and subtends at most asin(sqrt(2)/2 / (P + 1/2)) either side."""
+    x = min(0.98 * m * min_gap, 0.5 * math.pi)
+    if x <= 0:
+        return 1 << 20
+    return max(1, int(math.floor(math.sqrt(0.5) / math.sin(x) - 0.5)) + 1)
+
+
+def dense_plan(layout, window_cells: int):
+    """(m, P): beams per side of a cell's bearing and the near patch radius (cells) in which every
+    beam is tested, minimising window_cells * 2m + (2P + 1)^2 * N; (0, 0) tests every beam
+    everywhere (few beams)."""
+    n = layout["n"]
+    best = (window_cells * n, 0, 0)
+    for m in range(1, 5):
+        if 2 * m >= n:
+            break
+        p = _near_patch(m, layout["min_gap"])
+        cost = window_cells * 2 * m + min((2 * p + 1) ** 2, window_cells) * n
+        if cost < best[0]:
+            best = (cost, m, p)
+    return best[1], best[2]
+
+
+def _window(lo_dim: int, reach_cells, centre):
+    """(static length, dynamic start) of a window along one axis of length lo_dim."""
+    if reach_cells is None:
+        return lo_dim, jnp.zeros((), jnp.int32)
+    r = int(math.ceil(reach_cells)) + 2
+    length = min(lo_dim, 2 * r + 1)
+    if length == lo_dim:
+        return lo_dim, jnp.zeros((), jnp.int32)
+    c = jnp.floor(jnp.where(jnp.isfinite(centre), centre, 0.0)).astype(jnp.int32)
+    return length, jnp.clip(c - r, 0, lo_dim - length)
+
+
+def _cell_pairs(ii, jj, b, cand, layout, m, fn):
+    """Apply fn(t_in, t_out, ok, beams) to the pairs (cell, candidate beam) of the cells
+    ii (A, 1) x jj (1, B) (absolute float cell indices) and reduce over the candidates.
+
+    cand: 'all' (every beam) or 'near' (the m beams on each side of the cell centre's bearing)."""
+    u, v = b["u"], b["v"]
+    n = layout["n"]
+    if cand == "all":
+        bb = {k: (val[None, None, :] if isinstance(val, jax.Array) and val.ndim == 1 else val) for k, val in b.items()}
+    else:
+        cx = jj + 0.5 - u
+        cy = ii + 0.5 - v
+        phi = jnp.arctan2(cy, cx) - b["theta"]
+        if layout["uniform"] is not None:
+            a0, step = layout["uniform"]
+            rel = jnp.mod(phi - a0, 2 * math.pi) / step
+            pos = jnp.clip(jnp.ceil(rel), 0, n).astype(jnp.int32)
+            offs = jnp.arange(-m, m, dtype=jnp.int32)
+            idx = jnp.mod(pos[..., None] + offs, n)
+        else:
+            pos = jnp.searchsorted(jnp.asarray(layout["sorted"]), jnp.mod(phi, 2 * math.pi)).astype(jnp.int32)
+            offs = jnp.arange(-m, m, dtype=jnp.int32)
+            idx = jnp.asarray(layout["order"])[jnp.mod(pos[..., None] + offs, n)]
+        bb = {k: (val[idx] if isinstance(val, jax.Array) and val.ndim == 1 else val) for k, val in b.items()}
+    dx, dy = bb["dx"], bb["dy"]
+    big = 1e12
+    ix = jnp.where(jnp.abs(dx) > 1e-12, 1.0 / jnp.where(dx == 0, 1.0, dx), big)
+    iy = jnp.where(jnp.abs(dy) > 1e-12, 1.0 / jnp.where(dy == 0, 1.0, dy), big)
+    j3 = jj[..., None]
+    i3 = ii[..., None]
+    tx1 = (j3 - u) * ix
+    tx2 = (j3 + 1.0 - u) * ix
+    ty1 = (i3 - v) * iy
+    ty2 = (i3 + 1.0 - v) * iy
+    t_in = jnp.maximum(jnp.minimum(tx1, tx2), jnp.minimum(ty1, ty2))
+    t_out = jnp.minimum(jnp.maximum(tx1, tx2), jnp.maximum(ty1, ty2))
+    ok = t_out > jnp.maximum(t_in, 0.0)
+    t_out = jnp.minimum(t_out, 1e9)
+    t_in = jnp.minimum(t_in, t_out)
+    return fn(t_in, t_out, ok, bb, i3, j3)
+
+
+def _dense_cells(shape, res, b, layout, reach_cells, fn, reducers, fills):
+    """Evaluate per-cell reductions over the robot's window: the far cells with their near
+    candidate beams, the near patch with every beam. Returns (window start (i0, j0), lengths,
+    list of (Lh, Lw) reduced arrays)."""
+    h, w = shape
+    lh, i0 = _window(h, reach_cells, b["v"])
+    lw, j0 = _window(w, reach_cells, b["u"])
+    m, p = dense_plan(layout, lh * lw)
+    ii = (i0 + jnp.arange(lh, dtype=jnp.int32)).astype(jnp.float32)[:, None]
+    jj = (j0 + jnp.arange(lw, dtype=jnp.int32)).astype(jnp.float32)[None, :]
+
+    def reduce(vals):
+        return [red(x, axis=-1) for red, x in zip(reducers, vals)]
+
+    if m == 0:
+        return (i0, j0), (lh, lw), reduce(_cell_pairs(ii, jj, b, "all", layout, 0, fn))
+    out = reduce(_cell_pairs(ii, jj, b, "near", layout, m, fn))
+    ph, pw = min(2 * p + 1, lh), min(2 * p + 1, lw)
+    vi = jnp.floor(jnp.where(jnp.isfinite(b["v"]), b["v"], 0.0)).astype(jnp.int32)
+    uj = jnp.floor(jnp.where(jnp.isfinite(b["u"]), b["u"], 0.0)).astype(jnp.int32)
+    pi0 = jnp.clip(vi - p - i0, 0, lh - ph)
+    pj0 = jnp.clip(uj - p - j0, 0, lw - pw)
+    pii = (i0 + pi0 + jnp.arange(ph, dtype=jnp.int32)).astype(jnp.float32)[:, None]
+    pjj = (j0 + pj0 + jnp.arange(pw, dtype=jnp.int32)).astype(jnp.float32)[None, :]
+    near = reduce(_cell_pairs(pii, pjj, b, "all", layout, 0, fn))
+    out = [jax.lax.dynamic_update_slice(o, q.astype(o.dtype), (pi0, pj0)) for o, q in zip(out, near)]
+    return (i0, j0), (lh, lw), out
+
+
+def _dense_update(grid: OccupancyGrid, pose, ranges, angles, max_range, mode, softness, layout):
+    who = "mapping.update"
+    res = grid.resolution
+    h, w = grid.shape
+    rmax, bound = _range_and_bound(max_range, who, (h, w), res)
+    b = _beams(res, pose, ranges, angles, rmax, mode, softness, grid.l_free, grid.l_occ, h, w)
+    b["theta"] = pose[2]
+    extra = HIT_OFFSET / res + (b["ac"] if mode == "soft" else 0.0)
+    traced = isinstance(rmax, jax.Array)
+    reach_cells = None if traced else bound + extra
+    l_free, l_occ = grid.l_free, grid.l_occ
+    hit_occ = _hit_evidence(mode, l_occ)
+
+    def fn(t_in, t_out, ok, bb, i3, j3):
+        o, f = _pair_evidence(t_in, t_out, ok, bb, mode, l_free, l_occ)  # window cells lie in the grid
+        is_hit = bb["hok"] & (bb["hi"] == i3) & (bb["hj"] == j3)
+        o = jnp.where(is_hit, jnp.maximum(o, hit_occ), o)
+        f = jnp.where(is_hit, -_BIG, f)
+        return o, f
+
+    (i0, j0), (lh, lw), (o, fcode) = _dense_cells((h, w), res, b, layout, reach_cells, fn, (jnp.max, jnp.min), None)
+    inc, touched = _combine(o, fcode)
+    lo = jax.lax.dynamic_slice(grid.log_odds, (i0, j0), (lh, lw))
+    new = jnp.where(touched, jnp.clip(lo + inc, grid.l_min, grid.l_max), lo)
+    out = jax.lax.dynamic_update_slice(grid.log_odds, new.astype(grid.log_odds.dtype), (i0, j0))
+    finite = jnp.all(jnp.isfinite(pose))
+    return grid.replace(log_odds=jnp.where(finite, out, jnp.nan))
+
+
+def update_method(method: str, angles) -> str:
+    """The update formulation used for `method` ('auto', 'dense' or 'exact') and these angles:
+    'auto' is 'dense' for concrete angles and 'exact' for traced ones (the dense form needs the
+    beam layout at trace time; 'dense' with traced angles raises)."""
+    if method not in ("auto", "dense", "exact"):
+        raise ValueError(f"mapping.update: method must be 'auto', 'dense' or 'exact', got {method!r}")
+    layout_known = angle_layout(angles) is not None
+    if method == "auto":
+        return "dense" if layout_known else "exact"
+    if method == "dense" and not layout_known:
+        raise ValueError("mapping.update: method='dense' needs concrete angles (close over them instead of "
+                         "passing them as a traced argument), or use method='exact'")
+    return method
+
+
 def update(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode: str = "soft",
-           softness: float | None = None, dedup: str = "auto") -> OccupancyGrid:
+           softness: float | None = None, method: str = "auto", dedup: str = "auto") -> OccupancyGrid:
     """Fuse one lidar scan into the grid: per touched cell one log-odds increment, then clamp.
 
     pose: (3,) (x, y, theta) metres / radians of the lidar. ranges: (N,) metres (>= max_range or
     non-finite: no hit). angles: (N,) radians relative to the heading. max_range: metres (a Python
-    float fixes the static work per beam; a traced value costs a grid-diagonal's worth per beam). mode: 'soft' (default, differentiable in pose) or 'hard' (cell indices). softness: metres,
-    width of the soft model's free-to-hit transition (default resolution / 2; unused in hard mode).
+    float fixes the static work per beam; a traced value costs a grid-diagonal's worth per beam).
+    mode: 'soft' (default, differentiable in pose, through the hits too) or 'hard' (cell indices).
+    softness: metres, width of the soft model's free-to-hit transition (default resolution / 2;
+    unused in hard mode).
 
-    Per scan and cell: O = max over beams of the occupied evidence (l_occ or 0), F = min over beams
-    of the free evidence; the increment is O if O > 0 else F: a hit in this scan overrides the
-    misses of other beams of the same scan. Touches only the cells along the beams (scatters into two scratch channels that are
-    zero again on return); no pass over the whole map. jit / vmap / grad friendly.
-    dedup: how evidence for the same cell is combined: 'scatter' (max / min scatters into the
-    scratch channels; fastest on GPU), 'sort' (sort by cell, segmented max / min scan, one gather and
-    one scatter; faster on CPU) or 'auto' (by backend); the maps are identical.
+    Per scan and cell, with O = max over beams of the occupied evidence and F = min over beams of
+    the free evidence: a hit cell (the one holding the point 1 mm past some beam's hit) takes O, a
+    crossed cell F, a cell only reached past a hit (soft form, at most one cell from the hit) O.
+
+    method: 'dense' (every cell of the robot's window finds the beams that can cross it by index
+    arithmetic (uniform angles) or a binary search (others), tests them exactly and reduces: no
+    scatter, coalesced reads and writes), 'exact' (the traversal of each beam's cells, reduced by
+    scatters or a sort, see `dedup`) or 'auto' ('dense' when the angles are concrete at trace time,
+    as when closed over; 'exact' for traced angles). The two give the same map up to float
+    rounding. dedup ('exact' only): 'scatter', 'sort' or 'auto' (by backend).
+    A concrete non-finite pose raises ValueError; under jit a non-finite pose makes the whole map
+    NaN (never a silent no-op). jit / vmap / grad friendly.
     """
-    flat, occ, free = scan_evidence(grid, pose, ranges, angles, max_range, mode=mode, softness=softness)
+    who = "mapping.update"
+    pose, ranges, angles_a = _check_scan(pose, ranges, angles, who)
+    _check_options(mode, softness, who)
+    _range_and_bound(max_range, who, grid.shape, grid.resolution)
+    _check_pose_value(pose, who)
+    if update_method(method, angles) == "dense":
+        return _dense_update(grid, pose, ranges, angles_a, max_range, mode, softness, angle_layout(angles))
+    flat, occ, free = scan_evidence(grid, pose, ranges, angles_a, max_range, mode=mode, softness=softness)
     h, w = grid.shape
     n = h * w
     if dedup_method(dedup) == "sort":
@@ -251,7 +500,7 @@ def update(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode: str = 
     fm = grid.scratch[1].at[flat].min(free, mode="drop")
     o = om.at[flat].get(mode="fill", fill_value=0.0)
     f = fm.at[flat].get(mode="fill", fill_value=0.0)
-    inc = jnp.where(o > 0, o, f)
+    inc, _ = _combine(o, f)
     lo = grid.log_odds.reshape(n)
     # every copy of a cell carries the same value, so the duplicate writes agree
     val = jnp.clip(lo.at[flat].get(mode="fill", fill_value=0.0) + inc, grid.l_min, grid.l_max)
@@ -274,7 +523,7 @@ def _update_sorted(grid: OccupancyGrid, flat, occ, free) -> OccupancyGrid:
 
     _, o, f = jax.lax.associative_scan(comb, (start, o, f))
     last = (s != jnp.concatenate([s[1:], jnp.full((1,), n, s.dtype)])) & (s < n)
-    inc = jnp.where(o > 0, o, f)
+    inc, _ = _combine(o, f)
     lo = grid.log_odds.reshape(n)
     idx = jnp.where(last, s, n)
     val = jnp.clip(lo.at[idx].get(mode="fill", fill_value=0.0) + inc, grid.l_min, grid.l_max)
