@@ -40,6 +40,11 @@ _TOL = 1e-4  # cells: segments shorter than this count as not crossed (hard form
 _MIN_SOFT = 1e-6  # metres: softness is floored at this
 _OCC_FLOOR = 1e-4  # soft form: least occupied evidence of a hit cell, as a fraction of l_occ
 _BIG = 1e3  # free-channel code of a hit cell
+_PEN = 0.2  # soft free evidence fades in over a line penetration of this many softness units
+_CHORD = 0.1  # cells: ... and a chord this long ...
+_CHORD_LEVEL = 0.025  # ... gives at least this fraction of l_free (2 _BLEND for l_free = -0.4)
+_FREE_FLOOR = 1e-6  # soft: least free evidence of a crossed cell, as a fraction of l_free
+_BLEND = 0.005  # log-odds: free evidence over which a crossed cell's occupied evidence fades out
 
 
 @struct.dataclass
@@ -116,7 +121,8 @@ def num_candidates(reach_cells: float) -> int:
 def _traverse(u, v, dx, dy, reach, ncand: int, h: int, w: int):
     """Exact grid traversal of beams from (u, v) (cell units, scalars) along unit (dx, dy) (N,) up to
     `reach` (N,) cells. Returns flat index (N, C) int32 (h*w where invalid / outside the grid), entry
-    and exit distances t_in, t_out (N, C) in cells (t_out >= t_in), and valid (N, C) bool."""
+    and exit distances t_in, t_out (N, C) in cells (t_out >= t_in), valid (N, C) bool and the cells'
+    (row, column) (N, C) float."""
     dx = dx[:, None]
     dy = dy[:, None]
     reach = reach[:, None]
@@ -161,7 +167,7 @@ def _traverse(u, v, dx, dy, reach, ncand: int, h: int, w: int):
     inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
     ok = valid & inside
     flat = jnp.where(ok, i.astype(jnp.int32) * w + j.astype(jnp.int32), h * w)
-    return flat, t_in, t_out, ok
+    return flat, t_in, t_out, ok, (i, j)
 
 
 def _beam_frame(pose, angles, res):
@@ -198,7 +204,7 @@ def _check_pose_value(pose, who):
 def _beams(grid_res, pose, ranges, angles, rmax, mode, softness, l_free, l_occ, h, w):
     """Per-beam quantities in cell units, shared by the exact and the dense updates."""
     res = grid_res
-    s = max(float(0.5 * res if softness is None else softness), _MIN_SOFT)
+    s = max(float(res if softness is None else softness), _MIN_SOFT)
     u, v, dx, dy = _beam_frame(pose, angles, res)
     r = jnp.clip(jnp.where(jnp.isfinite(ranges), ranges, rmax), 0.0, rmax)
     hit = r < rmax
@@ -209,15 +215,45 @@ def _beams(grid_res, pose, ranges, angles, rmax, mode, softness, l_free, l_occ, 
     hi = jnp.floor(v + th * dy)
     hj = jnp.floor(u + th * dx)
     hok = hit & (hi >= 0) & (hi < h) & (hj >= 0) & (hj < w)
-    a = max(min(s, res - HIT_OFFSET), _MIN_SOFT)  # occupied spread past the hit: within one cell
+    # soft occupied evidence: the cells' indicators smoothed by a bump of width kw (cells), read
+    # at the point q, kq metres past the hit: the 2 x 2 cells whose centres lie within one cell of q
+    kw = min(2.0 * s / res, 1.0)
+    kq = (HIT_OFFSET + min(s, 0.5 * res)) / res
     return dict(u=u, v=v, dx=dx, dy=dy, hit=hit, rc=rc, rmc=rmc, reach=reach, r1=th, hi=hi, hj=hj, hok=hok,
-                sc=s / res, ac=a / res)
+                sc=s / res, kw=kw, qx=u + (rc + kq) * dx, qy=v + (rc + kq) * dy)
 
 
-def _pair_evidence(t_in, t_out, ok, b, mode, l_free, l_occ):
-    """(occupied >= 0, free <= 0) evidence of beams on cells whose segment along the beam is
-    [t_in, t_out] (cell units, t_out >= t_in); `ok`: the pair is valid. `b`: beam quantities
-    broadcast to the pairs (see `_beams`)."""
+def _kernel_1d(q, kw):
+    """(first cell (N,) float, weights (N, 2)) of the two cells along one axis around q (cell units):
+    the indicator of each cell smoothed by a C2 bump of width kw (partition of unity)."""
+    base = jnp.floor(q - 0.5 * kw)
+    x = (q - base - 1.0) / kw + 0.5  # where q sits relative to the boundary between the two cells
+    w1 = _smootherstep(x)
+    return base, jnp.stack([1.0 - w1, w1], -1)
+
+
+def _hit_kernel(b, l_occ, h, w, i0=0, j0=0, lh=None, lw=None):
+    """Soft occupied evidence of every beam: (flat index (N, 4) int32 into the (lh, lw) block at
+    (i0, j0) (default the grid), lh*lw for nothing; evidence (N, 4) >= 0)."""
+    lh = h if lh is None else lh
+    lw = w if lw is None else lw
+    bi, wi = _kernel_1d(b["qy"], b["kw"])
+    bj, wj = _kernel_1d(b["qx"], b["kw"])
+    ii = bi[:, None, None] + jnp.arange(2.0)[None, :, None]
+    jj = bj[:, None, None] + jnp.arange(2.0)[None, None, :]
+    val = l_occ * wi[:, :, None] * wj[:, None, :]
+    ok = b["hit"][:, None, None] & (ii >= 0) & (ii < h) & (jj >= 0) & (jj < w) & (val > 0)
+    ri = ii.astype(jnp.int32) - i0
+    rj = jj.astype(jnp.int32) - j0
+    ok = ok & (ri >= 0) & (ri < lh) & (rj >= 0) & (rj < lw)
+    flat = jnp.where(ok, ri * lw + rj, lh * lw)
+    return flat.reshape(-1, 4), jnp.where(ok, val, 0.0).reshape(-1, 4)
+
+
+def _pair_evidence(t_in, t_out, ok, b, mode, l_free, l_occ, ci, cj):
+    """(0, free evidence <= 0) of beams on the cells (row ci, column cj; float cell indices) whose
+    segment along the beam is [t_in, t_out] (cell units, t_out >= t_in); `ok`: the pair is valid.
+    `b`: beam quantities broadcast to the pairs (see `_beams`)."""
     reach, hit = b["reach"], b["hit"]
     if mode == "soft":
         # normalised coordinates are clipped directly (not the distances), so that two ends past
@@ -227,12 +263,19 @@ def _pair_evidence(t_in, t_out, ok, b, mode, l_free, l_occ):
         xe = jnp.clip((reach - t_out) / sc, 0.0, reach / sc)
         lf_hit = sc * (_ramp_int(xa) - _ramp_int(xe))
         lf = jnp.where(hit, lf_hit, jnp.clip(t_out, 0.0, reach) - jnp.clip(t_in, 0.0, reach))
-        free = jnp.where(ok & (t_in < reach), l_free * jnp.tanh(lf / sc), 0.0)
-        r1, ac = b["r1"], b["ac"]
-        w1 = _smootherstep((t_in - r1) / ac)
-        w2 = _smootherstep((t_out - r1) / ac)
-        occ = jnp.where(ok & hit & (t_in < r1 + ac) & (t_out > r1), l_occ * (w2 - w1), 0.0)
-        return occ, free
+        # how deep the beam's line cuts into the cell, perpendicular to the line (cells): it grows
+        # at unit rate with the line's offset whatever the incidence, unlike the chord length, which
+        # jumps for lines nearly parallel to a cell row; the evidence fades in smoothly with it
+        dx, dy = b["dx"], b["dy"]
+        dist = jnp.abs(dx * (ci + 0.5 - b["v"]) - dy * (cj + 0.5 - b["u"]))
+        pen = 0.5 * (jnp.abs(dx) + jnp.abs(dy)) - dist
+        fade = _smootherstep(pen / (_PEN * sc))
+        # near the hit the ramp makes the evidence weak: a crossing's chord keeps it above 2 _BLEND
+        chord = jnp.clip(t_out, 0.0, reach) - jnp.clip(t_in, 0.0, reach)
+        strength = jnp.maximum(jnp.tanh(lf / sc), _CHORD_LEVEL * _smootherstep(chord / _CHORD))
+        free = l_free * jnp.maximum(strength * fade, _FREE_FLOOR)
+        free = jnp.where(ok & (t_in < reach) & (lf > 0), free, 0.0)
+        return jnp.zeros_like(free), free
     seg = jnp.minimum(t_out, reach) - jnp.maximum(t_in, 0.0)
     free = jnp.where(ok & (seg > _TOL), l_free, 0.0)
     return jnp.zeros_like(free), free
@@ -249,7 +292,9 @@ def _combine(o, fcode):
     only reached past a hit (soft form) its occupied evidence. Returns (increment, touched)."""
     is_hit = fcode < -0.5 * _BIG
     f = jnp.where(is_hit, 0.0, fcode)
-    inc = jnp.where(is_hit, o, jnp.where(f < 0, f, o))
+    # a crossed cell's free evidence takes over from its occupied evidence smoothly as |F| grows
+    # to _BLEND (log-odds): continuous in F, and exactly F once |F| >= _BLEND
+    inc = jnp.where(is_hit, o, f + o * (1.0 - _smootherstep(-f / _BLEND)))
     return inc, is_hit | (f < 0) | (o > 0)
 
 
@@ -259,7 +304,7 @@ def scan_evidence(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode:
 
     Returns (flat index (M,) int32 into the row-major (H*W) grid, H*W for nothing; occupied
     evidence (M,) >= 0; free channel (M,) <= 0, -1000 marking the cell that holds the point 1 mm
-    past a hit), M = N * (candidates + 1). See `update` for the arguments.
+    past a hit), M = N * (candidates + 1) (+ 4 N soft kernel entries). See `update` for the arguments.
     """
     who = "mapping.update"
     pose, ranges, angles = _check_scan(pose, ranges, angles, who)
@@ -268,16 +313,20 @@ def scan_evidence(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode:
     h, w = grid.shape
     rmax, bound = _range_and_bound(max_range, who, (h, w), res)
     b = _beams(res, pose, ranges, angles, rmax, mode, softness, grid.l_free, grid.l_occ, h, w)
-    extra = (HIT_OFFSET / res + b["ac"]) if mode == "soft" else 0.0
-    trav = jnp.where(b["hit"], b["rc"] + extra, b["rmc"])
-    flat, t_in, t_out, ok = _traverse(b["u"], b["v"], b["dx"], b["dy"], trav, num_candidates(bound + extra), h, w)
+    flat, t_in, t_out, ok, (ci, cj) = _traverse(b["u"], b["v"], b["dx"], b["dy"], b["reach"], num_candidates(bound),
+                                                h, w)
     bb = {k: (val[:, None] if isinstance(val, jax.Array) and val.ndim == 1 else val) for k, val in b.items()}
-    occ, free = _pair_evidence(t_in, t_out, ok, bb, mode, grid.l_free, grid.l_occ)
+    occ, free = _pair_evidence(t_in, t_out, ok, bb, mode, grid.l_free, grid.l_occ, ci, cj)
     flat = jnp.where(ok, flat, h * w).reshape(-1)
     hflat = jnp.where(b["hok"], b["hi"].astype(jnp.int32) * w + b["hj"].astype(jnp.int32), h * w)
     flat = jnp.concatenate([flat, hflat])
     occ = jnp.concatenate([occ.reshape(-1), jnp.where(b["hok"], _hit_evidence(mode, grid.l_occ), 0.0)])
     free = jnp.concatenate([free.reshape(-1), jnp.where(b["hok"], -_BIG, 0.0)])
+    if mode == "soft":
+        kflat, kocc = _hit_kernel(b, grid.l_occ, h, w)
+        flat = jnp.concatenate([flat, kflat.reshape(-1)])
+        occ = jnp.concatenate([occ, kocc.reshape(-1)])
+        free = jnp.concatenate([free, jnp.zeros((kocc.size,), jnp.float32)])
     return flat, occ.astype(jnp.float32), free.astype(jnp.float32)
 
 
@@ -423,20 +472,23 @@ def _dense_update(grid: OccupancyGrid, pose, ranges, angles, max_range, mode, so
     rmax, bound = _range_and_bound(max_range, who, (h, w), res)
     b = _beams(res, pose, ranges, angles, rmax, mode, softness, grid.l_free, grid.l_occ, h, w)
     b["theta"] = pose[2]
-    extra = HIT_OFFSET / res + (b["ac"] if mode == "soft" else 0.0)
+    extra = HIT_OFFSET / res + (2.0 if mode == "soft" else 0.0)  # the kernel: <= 1/2 + 3/2 cells past the hit
     traced = isinstance(rmax, jax.Array)
     reach_cells = None if traced else bound + extra
     l_free, l_occ = grid.l_free, grid.l_occ
     hit_occ = _hit_evidence(mode, l_occ)
 
     def fn(t_in, t_out, ok, bb, i3, j3):
-        o, f = _pair_evidence(t_in, t_out, ok, bb, mode, l_free, l_occ)  # window cells lie in the grid
+        o, f = _pair_evidence(t_in, t_out, ok, bb, mode, l_free, l_occ, i3, j3)  # window cells lie in the grid
         is_hit = bb["hok"] & (bb["hi"] == i3) & (bb["hj"] == j3)
         o = jnp.where(is_hit, jnp.maximum(o, hit_occ), o)
         f = jnp.where(is_hit, -_BIG, f)
         return o, f
 
     (i0, j0), (lh, lw), (o, fcode) = _dense_cells((h, w), res, b, layout, reach_cells, fn, (jnp.max, jnp.min), None)
+    if mode == "soft":  # the smooth occupied evidence: 4 cells per beam, one small scatter-max
+        kflat, kocc = _hit_kernel(b, l_occ, h, w, i0, j0, lh, lw)
+        o = o.reshape(-1).at[kflat.reshape(-1)].max(kocc.reshape(-1), mode="drop").reshape(lh, lw)
     inc, touched = _combine(o, fcode)
     lo = jax.lax.dynamic_slice(grid.log_odds, (i0, j0), (lh, lw))
     new = jnp.where(touched, jnp.clip(lo + inc, grid.l_min, grid.l_max), lo)
@@ -468,7 +520,7 @@ def update(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode: str = 
     non-finite: no hit). angles: (N,) radians relative to the heading. max_range: metres (a Python
     float fixes the static work per beam; a traced value costs a grid-diagonal's worth per beam).
     mode: 'soft' (default, differentiable in pose, through the hits too) or 'hard' (cell indices).
-    softness: metres, width of the soft model's free-to-hit transition (default resolution / 2;
+    softness: metres, width of the soft model's free-to-hit transition (default one resolution;
     unused in hard mode).
 
     Per scan and cell, with O = max over beams of the occupied evidence and F = min over beams of
@@ -547,7 +599,7 @@ def observed_cells(pose, ranges, angles, max_range, shape, resolution: float):
     r = jnp.clip(jnp.where(jnp.isfinite(ranges), ranges, rmax), 0.0, rmax)
     hit = r < rmax
     reach = jnp.where(hit, (r + HIT_OFFSET) / res, rmax / res)
-    flat, t_in, t_out, ok = _traverse(u, v, dx, dy, reach, num_candidates(bound + HIT_OFFSET / res), h, w)
+    flat, t_in, t_out, ok, _ = _traverse(u, v, dx, dy, reach, num_candidates(bound + HIT_OFFSET / res), h, w)
     seg = jnp.minimum(t_out, reach[:, None]) - jnp.maximum(t_in, 0.0)
     ok = ok & (seg > 0.5 * _TOL)
     return jnp.where(ok, flat, h * w).reshape(-1)
