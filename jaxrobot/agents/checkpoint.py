@@ -96,6 +96,8 @@ class Checkpointer:
         """Block until every pending save is on disk."""
         self._mngr.wait_until_finished()
 
+    wait_until_finished = wait  # orbax's CheckpointManager spelling
+
     def close(self) -> None:
         """Wait for pending saves and release the manager."""
         self._mngr.wait_until_finished()
