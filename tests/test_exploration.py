@@ -130,7 +130,7 @@ def test_sort_and_scatter_dedup_agree_exactly(tmaze):
     """The CPU ('sort') and GPU ('scatter') formulations give bit-identical maps, sums and R_exp."""
     world, start = tmaze
     states = {m: ex.init(world.shape, world.resolution, step=64) for m in ("sort", "scatter")}
-    fns = {m: jax.jit(lambda s, p, r, m=m: ex.update(s, p, r, ANG, RMAX, dedup=m)) for m in states}
+    fns = {m: jax.jit(lambda s, p, r, m=m: ex.update(s, p, r, ANG, RMAX, method="exact", dedup=m)) for m in states}
     for k in range(12):
         p = jnp.asarray(start + np.array([0.05 * k, 0.3 * k, 0.5 * math.sin(k)]), jnp.float32)
         r = lidar(world, p, ANG, RMAX)
@@ -141,4 +141,24 @@ def test_sort_and_scatter_dedup_agree_exactly(tmaze):
             np.testing.assert_array_equal(np.asarray(getattr(states["sort"], f)), np.asarray(getattr(states["scatter"], f)))
     assert int(states["sort"].seen) > 50
     with pytest.raises(ValueError, match="dedup"):
-        ex.update(states["sort"], p, r, ANG, RMAX, dedup="bogus")
+        ex.update(states["sort"], p, r, ANG, RMAX, method="exact", dedup="bogus")
+
+
+def test_dense_and_exact_updates_agree_exactly(tmaze):
+    """The dense (window mask) and exact (cell list) exploration updates give identical counts, sums
+    and R_exp, also for a full-circle layout and with the robot at the grid's corner."""
+    world, start = tmaze
+    for ang in (ANG, ex.mapping_angles(48, 2 * math.pi)):
+        states = {m: ex.init(world.shape, world.resolution, step=64) for m in ("dense", "exact")}
+        fns = {m: jax.jit(lambda s, p, r, m=m, ang=ang: ex.update(s, p, r, ang, RMAX, method=m)) for m in states}
+        for k in range(8):
+            p = start + np.array([0.05 * k, 0.3 * k, 0.5 * math.sin(k)]) if k else np.array([0.01, 0.01, 0.8])
+            p = jnp.asarray(p, jnp.float32)
+            r = lidar(world, p, ang, RMAX)
+            out = {m: fns[m](states[m], p, r) for m in states}
+            assert float(out["dense"][1]) == float(out["exact"][1])
+            states = {m: o[0] for m, o in out.items()}
+            for f in ("counts", "total", "seen"):
+                np.testing.assert_array_equal(np.asarray(getattr(states["dense"], f)),
+                                              np.asarray(getattr(states["exact"], f)))
+        assert int(states["dense"].seen) > 50

@@ -261,8 +261,9 @@ def test_plain_jit_with_traced_max_range(office):
     a = jax.jit(occ.update)(g0, p, r, ANG, RMAX)  # traced angles too: the exact traversal
     b = upd(g0, p, r, ANG, max_range=RMAX)
     np.testing.assert_allclose(np.asarray(a.log_odds), np.asarray(b.log_odds), atol=1e-4)
-    c = jax.jit(lambda g, p, r, m: occ.update(g, p, r, ANG, m))(g0, p, r, RMAX)  # dense, traced max_range
-    np.testing.assert_allclose(np.asarray(c.log_odds), np.asarray(b.log_odds), atol=1e-6)
+    c = jax.jit(lambda g, p, r, m: occ.update(g, p, r, ANG, m, method="dense"))(g0, p, r, RMAX)  # traced max_range
+    d = upd(g0, p, r, ANG, max_range=RMAX, method="dense")
+    np.testing.assert_allclose(np.asarray(c.log_odds), np.asarray(d.log_odds), atol=1e-6)
     from jaxrobot.mapping import slam
     ph = jax.jit(slam.match_scan)(b, r, ANG, p + jnp.array([0.03, -0.02, 0.02]), RMAX)
     assert np.hypot(*(np.asarray(ph[:2]) - np.asarray(p[:2]))) < 0.01

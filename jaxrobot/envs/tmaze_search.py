@@ -89,6 +89,7 @@ class TMazeSearchConfig:
     slam_levels: tuple = (2, 1)  # scan-matching pyramid (max-pool factors, coarse to fine)
     slam_iters: tuple = (3, 3)  # Gauss-Newton iterations per level and step
     slam_gate: float = 0.3  # metres: a match moving the pose more than this from odometry is rejected
+    map_method: str = "auto"  # SLAM map and exploration-map update: "auto" (dense), "dense" or "exact"
     # detector camera (YOLO's view) and the detector's noise model (applied by the env)
     detector: str = "geometric"  # "geometric" (projected cylinder + occlusion rays) | "render"
     camera_width: int = 64
@@ -136,6 +137,8 @@ class TMazeSearchConfig:
         if self.max_speed * self.dt / self.substeps > self.robot_radius:
             raise ValueError("TMazeSearch: max_speed * dt / substeps must not exceed robot_radius "
                              "(a sub-step could jump through a thin wall); raise substeps")
+        if self.map_method not in ("auto", "dense", "exact"):
+            raise ValueError(f"TMazeSearch: map_method must be 'auto', 'dense' or 'exact', got {self.map_method!r}")
         if self.pose_source not in POSE_SOURCES:
             raise ValueError(f"TMazeSearch: pose_source must be one of {POSE_SOURCES}, got {self.pose_source!r}")
         if self.linear_action not in LINEAR_ACTIONS:
@@ -324,7 +327,7 @@ class TMazeSearch(JaxRobotEnv):
             pose = jnp.where(use, matched, pred)
         else:
             pose = pred
-        grid = mp.update(slam.grid, pose, ranges, self.slam_angles, c.map_max_range, mode="hard")
+        grid = mp.update(slam.grid, pose, ranges, self.slam_angles, c.map_max_range, mode="hard", method=c.map_method)
         return sl.SlamState(grid=grid, pose=pose, steps=slam.steps + 1), odom
 
     # ------------------------------------------------------------------ reset / step
@@ -342,9 +345,10 @@ class TMazeSearch(JaxRobotEnv):
         slam = sl.slam_init(self.map_shape, c.map_resolution, pose)
         if c.pose_source == "slam":
             slam = slam.replace(grid=mp.update(slam.grid, pose, self._slam_scan(world, pose), self.slam_angles,
-                                               c.map_max_range, mode="hard"), steps=slam.steps + 1)
+                                               c.map_max_range, mode="hard", method=c.map_method),
+                                steps=slam.steps + 1)
         explore = ex.init(self.map_shape, c.map_resolution, step=c.exp_increment)
-        explore, _ = ex.update(explore, pose, map_ranges, self.map_angles, c.map_max_range)
+        explore, _ = ex.update(explore, pose, map_ranges, self.map_angles, c.map_max_range, method=c.map_method)
         frame = self._frame(world, pose)
         box = self._detect(world, pose, k_det, frame)
         ps = TMazeState(robot=robot, world_id=wid, key=key, t=jnp.zeros((), jnp.int32),
@@ -369,7 +373,8 @@ class TMazeSearch(JaxRobotEnv):
         ranges = self._scan(world, pose, k_scan)
         map_ranges = self._map_scan(world, pose)
         slam, prev_odom = self._slam_update(ps.slam, ps.prev_odom, robot.odom_pose, world, pose)
-        explore, exp_inc = ex.update(ps.explore, pose, map_ranges, self.map_angles, c.map_max_range)
+        explore, exp_inc = ex.update(ps.explore, pose, map_ranges, self.map_angles, c.map_max_range,
+                                     method=c.map_method)
         frame = self._frame(world, pose)
         box = self._detect(world, pose, k_det, frame)
         gap = self._target_gap(world, pose[:2])

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from ..sensors.lidar import uniform_angles
-from .occupancy import dedup_method, observed_cells, unique_first, unique_sorted
+from .occupancy import dedup_method, observed_cells, observed_window, unique_first, unique_sorted, update_method
 
 
 @struct.dataclass
@@ -77,16 +77,28 @@ def mapping_angles(n: int = 32, fov: float = math.radians(60.0)) -> jax.Array:
     return uniform_angles(n, fov)
 
 
-def update(state: ExplorationState, pose, ranges, angles, max_range, *,
+def update(state: ExplorationState, pose, ranges, angles, max_range, *, method: str = "auto",
            dedup: str = "auto") -> tuple[ExplorationState, jax.Array]:
     """Add one mapping-lidar scan; returns (new state, R_exp () float32 (Eq. 2)).
 
     pose: (3,) metres / radians; ranges, angles: (N,) metres / radians relative to the heading
-    (range >= max_range: no hit); max_range: metres (a Python float is cheapest). Only the observed cells are
-    read and written; jit / vmap friendly. dedup: how repeated cells are counted once ('auto',
-    'scatter' or 'sort', see `occupancy.dedup_method`; the results are identical).
+    (range >= max_range: no hit); max_range: metres (a Python float is cheapest). jit / vmap
+    friendly. method: 'dense' (a mask of the observed cells over the robot's window, no scatter),
+    'exact' (the traversal's cell list; only the observed cells are read and written) or 'auto'
+    ('dense' for concrete angles, see `occupancy.update_method`); the counts are the same.
+    dedup ('exact' only): how repeated cells are counted once ('auto', 'scatter' or 'sort', see
+    `occupancy.dedup_method`; the results are identical).
     """
     h, w = state.counts.shape
+    if update_method(method, angles) == "dense":
+        (i0, j0), obs = observed_window(pose, ranges, angles, max_range, (h, w), state.resolution)
+        old = jax.lax.dynamic_slice(state.counts, (i0, j0), obs.shape).astype(jnp.int32)
+        new = jnp.where(obs, jnp.minimum(old + state.step, 255), old)
+        dsum = jnp.sum(new - old)
+        dseen = jnp.sum(obs & (old == 0))
+        counts = jax.lax.dynamic_update_slice(state.counts, new.astype(jnp.uint8), (i0, j0))
+        out = state.replace(counts=counts, total=state.total + dsum, seen=state.seen + dseen)
+        return out, dsum.astype(jnp.float32) / (255.0 * h * w)
     flat = observed_cells(pose, ranges, angles, max_range, (h, w), state.resolution)
     if dedup_method(dedup) == "sort":
         flat, first = unique_sorted(flat, h * w)

@@ -1,30 +1,32 @@
-"""Log-odds occupancy grids updated from lidar scans: a soft (differentiable) and a hard form.
+"""Log-odds occupancy grids updated from lidar scans: a soft (differentiable) and a hard form, each
+computed by a dense per-cell formulation (default) or an exact beam traversal (reference).
 
 Grid convention (the world's): cell (i, j) covers x in [j*res, (j+1)*res], y in [i*res, (i+1)*res]
 (metres), row i grows with y. A cell's log-odds is 0 (probability 0.5) until a beam touches it.
 
-Beam traversal is exact and touches only the cells a beam crosses: for each beam, the cell of its
-origin plus the cell entered at each crossing of a vertical grid line and at each crossing of a
-horizontal grid line (closed form, no sorting, no loop over steps; one static list of
-`1 + ceil(sqrt(2) * reach / res) + 4` candidates per beam, the unused ones dropped). Each candidate
-carries its entry and exit distance along the beam, so evidence can be integrated over the segment
-inside the cell. Updates are scatters of a flat cell index; no (beams, H, W) tensor exists.
+Dense ('dense'): every cell of the robot's window (the cells within reach, a static-size slice)
+finds the beams that can cross it (the m beams on each side of its centre's bearing: index
+arithmetic for uniform angles, a binary search otherwise; every beam in a near patch around the
+robot, sized so that no crossing beam is missed) and tests each exactly (slab test: entry and exit
+distance of the beam in the cell). No scatter except the soft form's 4 cells per hit.
+Exact ('exact'): for each beam, the cell of its origin plus the cell entered at each crossing of a
+vertical and of a horizontal grid line (closed form; `1 + ceil(sqrt(2) * reach / res) + 4`
+candidates per beam), combined per cell by scatters or a sort.
 
 Inverse sensor model, per beam of range r (r >= max_range: no hit):
   hard: every cell whose segment before the hit has positive length gets `l_free` once; the cell
         containing the point `HIT_OFFSET` (1 mm) beyond the hit gets `l_occ`; nothing past that. A
         beam without a hit frees the cells up to max_range and touches nothing beyond.
   soft: free density 1 along the beam, ramping linearly down to 0 over the last `softness` metres
-        before the hit; a cell's free evidence is l_free * tanh(L / softness) with L the integral of
-        that density over the cell's segment (metres). It is a continuous, piecewise smooth
-        function of the pose (segment ends move with it), so `jax.grad` through update and readout
-        is finite and informative. The occupied evidence is the hard form's (l_occ on the cell 1 mm
-        past the hit): a bump any wider spills into cells behind the hit cell at corners, which
-        the contract requires to stay unknown. As softness -> 0, tanh -> 1 for every crossed
-        cell and the soft map tends to the hard one.
-Per scan, a cell takes one increment: l_occ if a beam of the scan hit it (hits override the misses
-of other beams of the same scan), otherwise the strongest free evidence of the scan.
-Log-odds are clamped to [l_min, l_max] after each update.
+        before the hit; a cell's free evidence is l_free * tanh(L / softness) * fade, L the integral
+        of that density over the cell's segment, fade a C2 step in the line's penetration of the
+        cell (perpendicular to the line). Occupied evidence: the point 1 mm + min(softness, res/2)
+        past the hit spreads l_occ over the 2 x 2 cells around it, weighted by the cells'
+        indicators smoothed by a C2 bump (a partition of unity): a smooth function of the hit point
+        that reaches at most one cell from the hit cell. As softness -> 0 it tends to the hard form.
+Per scan and cell: O = max over beams of the occupied evidence, F = min of the free evidence. The
+hit cell (1 mm past a hit) takes O; other cells take F + O * (1 - smoothstep(|F| / 0.05)) (hard: F),
+so a crossed cell's free evidence takes over continuously. Log-odds are clamped to [l_min, l_max].
 """
 from __future__ import annotations
 
@@ -499,13 +501,14 @@ def _dense_update(grid: OccupancyGrid, pose, ranges, angles, max_range, mode, so
 
 def update_method(method: str, angles) -> str:
     """The update formulation used for `method` ('auto', 'dense' or 'exact') and these angles:
-    'auto' is 'dense' for concrete angles and 'exact' for traced ones (the dense form needs the
-    beam layout at trace time; 'dense' with traced angles raises)."""
+    'auto' is 'dense' on an accelerator backend when the angles are concrete at trace time, and
+    'exact' on the CPU (where the traversal with a sort is as fast or faster: measured in
+    docs/benchmarks.md) or for traced angles. 'dense' with traced angles raises."""
     if method not in ("auto", "dense", "exact"):
         raise ValueError(f"mapping.update: method must be 'auto', 'dense' or 'exact', got {method!r}")
     layout_known = angle_layout(angles) is not None
     if method == "auto":
-        return "dense" if layout_known else "exact"
+        return "dense" if layout_known and jax.default_backend() != "cpu" else "exact"
     if method == "dense" and not layout_known:
         raise ValueError("mapping.update: method='dense' needs concrete angles (close over them instead of "
                          "passing them as a traced argument), or use method='exact'")
@@ -530,9 +533,10 @@ def update(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode: str = 
     method: 'dense' (every cell of the robot's window finds the beams that can cross it by index
     arithmetic (uniform angles) or a binary search (others), tests them exactly and reduces: no
     scatter, coalesced reads and writes), 'exact' (the traversal of each beam's cells, reduced by
-    scatters or a sort, see `dedup`) or 'auto' ('dense' when the angles are concrete at trace time,
-    as when closed over; 'exact' for traced angles). The two give the same map up to float
-    rounding. dedup ('exact' only): 'scatter', 'sort' or 'auto' (by backend).
+    scatters or a sort, see `dedup`) or 'auto' ('dense' on GPU / TPU when the angles are concrete at
+    trace time, as when closed over; 'exact' on the CPU and for traced angles, see
+    `update_method`). The two give the same map up to float rounding (<= 1e-4 in log-odds).
+    dedup ('exact' only): 'scatter', 'sort' or 'auto' (by backend).
     A concrete non-finite pose raises ValueError; under jit a non-finite pose makes the whole map
     NaN (never a silent no-op). jit / vmap / grad friendly.
     """
@@ -543,7 +547,12 @@ def update(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode: str = 
     _check_pose_value(pose, who)
     if update_method(method, angles) == "dense":
         return _dense_update(grid, pose, ranges, angles_a, max_range, mode, softness, angle_layout(angles))
-    flat, occ, free = scan_evidence(grid, pose, ranges, angles_a, max_range, mode=mode, softness=softness)
+    out = _exact_update(grid, pose, ranges, angles_a, max_range, mode, softness, dedup)
+    return out.replace(log_odds=jnp.where(jnp.all(jnp.isfinite(pose)), out.log_odds, jnp.nan))
+
+
+def _exact_update(grid, pose, ranges, angles, max_range, mode, softness, dedup):
+    flat, occ, free = scan_evidence(grid, pose, ranges, angles, max_range, mode=mode, softness=softness)
     h, w = grid.shape
     n = h * w
     if dedup_method(dedup) == "sort":
@@ -603,6 +612,32 @@ def observed_cells(pose, ranges, angles, max_range, shape, resolution: float):
     seg = jnp.minimum(t_out, reach[:, None]) - jnp.maximum(t_in, 0.0)
     ok = ok & (seg > 0.5 * _TOL)
     return jnp.where(ok, flat, h * w).reshape(-1)
+
+
+def observed_window(pose, ranges, angles, max_range, shape, resolution: float):
+    """The cells of `observed_cells` as a dense mask over the robot's window (no scatter).
+
+    pose (3,), ranges (N,), angles (N,) (concrete at trace time) as for `update`; shape (H, W);
+    resolution metres. Returns ((i0, j0) () int32 window origin, (Lh, Lw) bool mask of the window)."""
+    who = "observed_cells"
+    pose, ranges, angles_a = _check_scan(pose, ranges, angles, who)
+    layout = angle_layout(angles)
+    if layout is None:
+        raise ValueError(f"{who}: the dense form needs concrete angles (close over them)")
+    h, w = int(shape[0]), int(shape[1])
+    res = float(resolution)
+    rmax, bound = _range_and_bound(max_range, who, (h, w), res)
+    b = _beams(res, pose, ranges, angles_a, rmax, "hard", None, -1.0, 1.0, h, w)
+    b["theta"] = pose[2]
+    b["reach"] = jnp.where(b["hit"], b["rc"] + HIT_OFFSET / res, b["rmc"])
+    reach_cells = None if isinstance(rmax, jax.Array) else bound + HIT_OFFSET / res
+
+    def fn(t_in, t_out, ok, bb, i3, j3):
+        seg = jnp.minimum(t_out, bb["reach"]) - jnp.maximum(t_in, 0.0)
+        return (ok & (seg > 0.5 * _TOL),)
+
+    (i0, j0), _, (obs,) = _dense_cells((h, w), res, b, layout, reach_cells, fn, (jnp.any,), None)
+    return (i0, j0), obs
 
 
 def dedup_method(method: str = "auto") -> str:
