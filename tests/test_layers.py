@@ -38,12 +38,9 @@ HEAVY = {"brax", "mujoco", "mujoco_playground", "gymnasium", "matplotlib", "cv2"
          "imageio"}
 # attributes of other objects that are public API despite the underscore (NamedTuple, sys)
 PUBLIC_UNDERSCORE = {"_replace", "_fields", "_asdict", "_make", "_field_defaults", "_getframe", "_exit"}
-# violations in modules that another change is rewriting now (mapping/occupancy.py, mapping/slam.py);
-# each entry must still occur (test_known_exceptions_still_occur), so it is deleted once fixed.
-KNOWN = {
-    "jaxrobot/mapping/slam.py: rule (c): imports private name '_check_scan' of jaxrobot.mapping.occupancy",
-    "jaxrobot/mapping/slam.py: rule (c): imports private name '_range_and_bound' of jaxrobot.mapping.occupancy",
-}
+# known violations, each allowed until fixed; each entry must still occur
+# (test_known_exceptions_still_occur), so it is deleted once fixed. None today.
+KNOWN: set[str] = set()
 
 
 def _private(name: str) -> bool:

@@ -91,7 +91,7 @@ def occupancy_probability(grid: OccupancyGrid) -> jax.Array:
     return jax.nn.sigmoid(grid.log_odds)
 
 
-def _range_and_bound(max_range, who: str, shape, res: float):
+def range_and_bound(max_range, who: str, shape, res: float):
     """(max_range as given (float or traced scalar), static candidate reach in cells). A traced
     max_range works too: the candidate list then spans the grid's diagonal (+2 cells), which covers
     every beam that starts inside the grid."""
@@ -104,7 +104,8 @@ def _range_and_bound(max_range, who: str, shape, res: float):
     return m, m / res
 
 
-def _check_scan(pose, ranges, angles, who: str):
+def check_scan(pose, ranges, angles, who: str):
+    """(pose (3,), ranges (N,), angles (N,)) as float32 arrays; ValueError naming `who` on a wrong shape."""
     pose = jnp.asarray(pose, jnp.float32)
     ranges = jnp.asarray(ranges, jnp.float32)
     angles = jnp.asarray(angles, jnp.float32)
@@ -309,11 +310,11 @@ def scan_evidence(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode:
     past a hit), M = N * (candidates + 1) (+ 4 N soft kernel entries). See `update` for the arguments.
     """
     who = "mapping.update"
-    pose, ranges, angles = _check_scan(pose, ranges, angles, who)
+    pose, ranges, angles = check_scan(pose, ranges, angles, who)
     _check_options(mode, softness, who)
     res = grid.resolution
     h, w = grid.shape
-    rmax, bound = _range_and_bound(max_range, who, (h, w), res)
+    rmax, bound = range_and_bound(max_range, who, (h, w), res)
     b = _beams(res, pose, ranges, angles, rmax, mode, softness, grid.l_free, grid.l_occ, h, w)
     flat, t_in, t_out, ok, (ci, cj) = _traverse(b["u"], b["v"], b["dx"], b["dy"], b["reach"], num_candidates(bound),
                                                 h, w)
@@ -471,7 +472,7 @@ def _dense_update(grid: OccupancyGrid, pose, ranges, angles, max_range, mode, so
     who = "mapping.update"
     res = grid.resolution
     h, w = grid.shape
-    rmax, bound = _range_and_bound(max_range, who, (h, w), res)
+    rmax, bound = range_and_bound(max_range, who, (h, w), res)
     b = _beams(res, pose, ranges, angles, rmax, mode, softness, grid.l_free, grid.l_occ, h, w)
     b["theta"] = pose[2]
     extra = HIT_OFFSET / res + (2.0 if mode == "soft" else 0.0)  # the kernel: <= 1/2 + 3/2 cells past the hit
@@ -541,9 +542,9 @@ def update(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode: str = 
     NaN (never a silent no-op). jit / vmap / grad friendly.
     """
     who = "mapping.update"
-    pose, ranges, angles_a = _check_scan(pose, ranges, angles, who)
+    pose, ranges, angles_a = check_scan(pose, ranges, angles, who)
     _check_options(mode, softness, who)
-    _range_and_bound(max_range, who, grid.shape, grid.resolution)
+    range_and_bound(max_range, who, grid.shape, grid.resolution)
     _check_pose_value(pose, who)
     if update_method(method, angles) == "dense":
         return _dense_update(grid, pose, ranges, angles_a, max_range, mode, softness, angle_layout(angles))
@@ -600,10 +601,10 @@ def observed_cells(pose, ranges, angles, max_range, shape, resolution: float):
     Returns flat indices (M,) int32 into the row-major grid (H*W for nothing; duplicates possible).
     """
     who = "observed_cells"
-    pose, ranges, angles = _check_scan(pose, ranges, angles, who)
+    pose, ranges, angles = check_scan(pose, ranges, angles, who)
     h, w = int(shape[0]), int(shape[1])
     res = float(resolution)
-    rmax, bound = _range_and_bound(max_range, who, (h, w), res)
+    rmax, bound = range_and_bound(max_range, who, (h, w), res)
     u, v, dx, dy = _beam_frame(pose, angles, res)
     r = jnp.clip(jnp.where(jnp.isfinite(ranges), ranges, rmax), 0.0, rmax)
     hit = r < rmax
@@ -620,13 +621,13 @@ def observed_window(pose, ranges, angles, max_range, shape, resolution: float):
     pose (3,), ranges (N,), angles (N,) (concrete at trace time) as for `update`; shape (H, W);
     resolution metres. Returns ((i0, j0) () int32 window origin, (Lh, Lw) bool mask of the window)."""
     who = "observed_cells"
-    pose, ranges, angles_a = _check_scan(pose, ranges, angles, who)
+    pose, ranges, angles_a = check_scan(pose, ranges, angles, who)
     layout = angle_layout(angles)
     if layout is None:
         raise ValueError(f"{who}: the dense form needs concrete angles (close over them)")
     h, w = int(shape[0]), int(shape[1])
     res = float(resolution)
-    rmax, bound = _range_and_bound(max_range, who, (h, w), res)
+    rmax, bound = range_and_bound(max_range, who, (h, w), res)
     b = _beams(res, pose, ranges, angles_a, rmax, "hard", None, -1.0, 1.0, h, w)
     b["theta"] = pose[2]
     b["reach"] = jnp.where(b["hit"], b["rc"] + HIT_OFFSET / res, b["rmc"])

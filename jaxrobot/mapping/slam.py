@@ -15,7 +15,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from ..robot import wrap_angle
-from .occupancy import OccupancyGrid, _check_scan, _range_and_bound, init as _init_grid, occupancy_probability, update
+from .occupancy import OccupancyGrid, check_scan, range_and_bound, init as _init_grid, occupancy_probability, update
 
 LEVELS = (4, 2, 1)  # max-pool factors, coarse to fine
 ITERS = (10, 10, 15)  # Gauss-Newton iterations per level
@@ -72,8 +72,8 @@ def match_scan(grid: OccupancyGrid, ranges, angles, pose_guess, max_range, *, le
     levels: max-pool factors (coarse to fine); iters: Gauss-Newton iterations per level.
     With no usable endpoint (no hit, or an empty map) the guess is returned unchanged.
     """
-    pose_guess, ranges, angles = _check_scan(pose_guess, ranges, angles, "match_scan")
-    rmax, _ = _range_and_bound(max_range, "match_scan", grid.shape, grid.resolution)
+    pose_guess, ranges, angles = check_scan(pose_guess, ranges, angles, "match_scan")
+    rmax, _ = range_and_bound(max_range, "match_scan", grid.shape, grid.resolution)
     if len(levels) != len(iters) or any(int(f) < 1 for f in levels):
         raise ValueError("match_scan: levels and iters must have equal length, levels >= 1")
     hit = (ranges < rmax) & (ranges > 0) & jnp.isfinite(ranges)
