@@ -16,6 +16,7 @@ def _sig(tree):
         (a.shape, a.dtype, getattr(a, "weak_type", False)) for a in jax.tree_util.tree_leaves(tree)]
 
 
+@pytest.mark.slow
 def test_reset_and_step_have_identical_structure_shapes_dtypes_no_weak_types(tmaze_env):
     s0 = tmaze_env.reset(jax.random.PRNGKey(0))
     s1 = tmaze_env.step(s0, jnp.array([0.5, 0.2]))
@@ -28,6 +29,7 @@ def test_reset_and_step_have_identical_structure_shapes_dtypes_no_weak_types(tma
     assert s0.info["t"] == 0 and s1.info["t"] == 1
 
 
+@pytest.mark.slow
 def test_step_compiles_once_whether_fed_by_reset_or_step(tmaze_env):
     @jax.jit
     @chex.assert_max_traces(n=1)
@@ -42,7 +44,7 @@ def test_step_compiles_once_whether_fed_by_reset_or_step(tmaze_env):
     assert vstep._cache_size() == 1
 
 
-@pytest.mark.parametrize("b", [1, 3, pytest.param(4096, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("b", [pytest.param(1, marks=pytest.mark.slow), 3, pytest.param(4096, marks=pytest.mark.slow)])
 def test_vmap_batches(b, tmaze_env, tmaze_vmapped):
     vreset, vstep = tmaze_vmapped
     keys = jax.random.split(jax.random.PRNGKey(2), b)

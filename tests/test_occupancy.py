@@ -158,6 +158,7 @@ def test_multi_scan_matches_floor_plan(office):
         assert np.all(prob[~seen] == 0.5)
 
 
+@pytest.mark.slow
 def test_soft_tends_to_hard(office):
     world, starts = office
     hard = np.asarray(_build(world, starts[:2], "hard").log_odds)
@@ -172,6 +173,7 @@ def test_soft_tends_to_hard(office):
     assert np.mean(np.sign(soft) == np.sign(hard)) > 0.9999
 
 
+@pytest.mark.slow
 def test_gradient_nonzero_on_world_scan(office):
     world, starts = office
     p0 = jnp.asarray(starts[0], jnp.float32)
@@ -212,6 +214,7 @@ def test_gradient_matches_finite_differences():
     assert checked >= 0.7 * total, (checked, total)
 
 
+@pytest.mark.slow
 def test_vmap_matches_loop_and_prob_range(office):
     world, starts = office
     poses = jnp.asarray(starts[:3], jnp.float32)
@@ -227,6 +230,7 @@ def test_vmap_matches_loop_and_prob_range(office):
     assert p.min() >= 0 and p.max() <= 1
 
 
+@pytest.mark.slow
 def test_clamp_and_max_range_beam():
     g = occ.init((20, 20), 0.1, l_min=-1.0, l_max=1.0)
     ang = jnp.array([0.0], jnp.float32)
@@ -253,6 +257,7 @@ def test_errors():
         occ.update(g, jnp.zeros(3), jnp.ones(4), jnp.zeros(4), -1.0)
 
 
+@pytest.mark.slow
 def test_plain_jit_with_traced_max_range(office):
     """jax.jit(update) traces max_range: same map as the static form."""
     world, starts = office
@@ -302,6 +307,7 @@ def test_single_beam_property(x, y, th, r):
         assert np.all(prob[mask] == 0.5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["soft", "hard"])
 def test_sort_and_scatter_updates_agree(office, mode):
     """The CPU ('sort') and GPU ('scatter') combinations of a scan's evidence give the same map and
