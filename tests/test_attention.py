@@ -5,6 +5,7 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from jaxrobot.agents.baselines import attention as A
 from jaxrobot.agents.baselines import frontier as F
@@ -32,6 +33,7 @@ def _scene(with_object=True):
     return w
 
 
+@pytest.mark.slow
 def test_potential_object_registered_at_the_objects_cell():
     world = _scene()
     pose = jnp.array([0.8, 2.0, 0.0])
@@ -147,6 +149,7 @@ def test_act_triggers_view_at_viewpoint_and_votes_the_right_bin():
     assert float(a3[3]) == -1.0 and float(a3[2]) < 0
 
 
+@pytest.mark.slow
 def test_plan_and_act_compile_once_and_vmap():
     world = _scene()
     prob = np.full((40, 40), 0.5, np.float32)

@@ -178,6 +178,7 @@ def free_poses(rng, occ, objs, n):
 # ------------------------------------------------------------------------------------------------
 # agreement with the reference
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(3))
 def test_random_scenes_match_reference(seed):
     rng, occ, hts, cols, objs = scene(seed)

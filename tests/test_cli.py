@@ -50,6 +50,7 @@ def read_png_rgb(path):
 # render
 
 
+@pytest.mark.slow
 def test_render_writes_gif_png_and_summary(tmp_path, spy, capsys):
     out = tmp_path / "tmp" / "ep.gif"
     assert cli.main(["render", "--steps", "5", "--out", str(out)]) == 0

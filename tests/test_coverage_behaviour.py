@@ -4,6 +4,7 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from hypothesis import given, settings, strategies as st
 from _hyp import examples
 
@@ -138,6 +139,7 @@ def test_gains_scale_with_uniform_counts(x, y, th, seen):
     assert np.all(g0 >= 0) and np.all(g0 <= math.pi * 1.0 ** 2 * HFOV / (2 * math.pi) + 4 * RES)
 
 
+@pytest.mark.slow
 def test_policy_pans_to_unseen_side_compiles_once_vmaps():
     p = _room(24, 24)
     counts = np.zeros((24, 24), np.int32)

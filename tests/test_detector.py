@@ -50,6 +50,7 @@ def test_box_convention_hand_built():
     np.testing.assert_allclose(np.asarray(box_from_labels(jnp.asarray(one), 2)), [0, 0, 1 / 8, 1 / 6])
 
 
+@pytest.mark.slow
 def test_detect_single_object_straight_ahead():
     """An object dead ahead at pitch 0: its box is centred horizontally and matches the projection."""
     occ = np.zeros((H, W), bool)
@@ -100,6 +101,7 @@ def _random_scene(seed):
     return world, poses
 
 
+@pytest.mark.slow
 def test_geometric_agrees_with_exact_on_random_scenes():
     """Over random scenes: the visible / not-visible decision agrees for >= 90% of (pose, object)
     pairs, and where both see an unoccluded object the boxes match (IoU high)."""

@@ -214,6 +214,7 @@ def test_params_world_and_viewer_hooks(name, contract_env):
     assert env.viewer_radius > 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", CASES)
 def test_brax_training_wrappers_stack(name, contract_env):
     from brax.envs.wrappers import training

@@ -78,6 +78,7 @@ def _rollout(env, key, steps=40):
     return jax.tree_util.tree_map(np.asarray, _ROLLOUTS[(env, steps)](key))
 
 
+@pytest.mark.slow
 def test_same_key_gives_bitwise_identical_trajectories_and_typed_keys_agree(tmaze_env):
     a = _rollout(tmaze_env, jax.random.PRNGKey(7))
     b = _rollout(tmaze_env, jax.random.PRNGKey(7))
@@ -150,12 +151,14 @@ def test_registry_errors_name_the_problem():
     assert "TMazeSearch" in jr.registered()
 
 
+@pytest.mark.slow
 def test_other_worlds_plug_in():
     env = jr.make("TMazeSearch", world="rooms", bank_size=2)
     s = jax.jit(env.step)(env.reset(jax.random.PRNGKey(0)), jnp.array([1.0, 0.0]))
     assert np.isfinite(np.asarray(s.obs)).all()
 
 
+@pytest.mark.slow
 def test_episode_wrapper_truncates_and_auto_reset_draws_fresh_worlds(tmaze_env):
     env = jr.envs.wrap(tmaze_env, episode_length=5)
     keys = jax.random.split(jax.random.PRNGKey(5), 64)
@@ -188,6 +191,7 @@ def test_auto_reset_on_success_starts_a_new_episode(tmaze_env):
     assert gap > 1.0  # back at the foot of the T
 
 
+@pytest.mark.slow
 def test_brax_training_wrappers_accept_the_env(tmaze_env):
     from brax.envs.wrappers import training
 
@@ -201,6 +205,7 @@ def test_brax_training_wrappers_accept_the_env(tmaze_env):
 _DENSE = {}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("slots", [2, 64])
 def test_sparse_auto_reset_equals_dense(slots, tmaze_env):
     """auto_reset_batch with few reset slots gives exactly the states of vmap(AutoResetWrapper):

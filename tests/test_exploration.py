@@ -65,6 +65,7 @@ def test_incremental_map_exp_equals_full_formula(tmaze):
     assert float(r_exp) == 0.0
 
 
+@pytest.mark.slow
 def test_exploration_vmap_and_errors(tmaze):
     world, start = tmaze
     s0 = ex.init(world.shape, world.resolution)

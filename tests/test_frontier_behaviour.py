@@ -58,6 +58,7 @@ def _two_frontier_map():
     return p
 
 
+@pytest.mark.slow
 def test_choose_frontier_shortest_path_not_straight_line():
     p = _two_frontier_map()
     pose = jnp.array([1.55, 0.95, 0.0])
@@ -104,6 +105,7 @@ def test_choose_frontier_hysteresis_keeps_current():
     assert int(s2) == int(slot_b)
 
 
+@pytest.mark.slow
 def test_choose_frontier_none_left():
     p = np.zeros((10, 10), np.float32)
     p[0, :] = p[-1, :] = p[:, 0] = p[:, -1] = 1.0
@@ -113,6 +115,7 @@ def test_choose_frontier_none_left():
     assert int(slot) == -1 and tuple(map(int, goal)) == (-1, -1) and np.all(np.isinf(np.asarray(cost)))
 
 
+@pytest.mark.slow
 def test_min_size_skips_small_frontiers():
     p = np.zeros((12, 20), np.float32)
     p[0, :] = p[-1, :] = p[:, 0] = p[:, -1] = 1.0

@@ -50,6 +50,7 @@ def _check(prob, res):
     return f
 
 
+@pytest.mark.slow
 def test_frontiers_of_a_lidar_map():
     world, starts = jr.worlds.make_generator("apartment").make(2)
     ang = uniform_angles(90)

@@ -14,6 +14,7 @@ def env():
     return jr.make("TMazeSearch", episode_length=5)
 
 
+@pytest.mark.slow
 def test_vector_env_truncates_and_autoresets(env):
     v = VectorEnv(env, 3, seed=1)
     obs, info = v.reset(seed=2)
@@ -33,12 +34,14 @@ def test_vector_env_truncates_and_autoresets(env):
         v.step(np.zeros((2, 2)))
 
 
+@pytest.mark.slow
 def test_vector_env_reset_seed_is_reproducible(env):
     a = VectorEnv(env, 2).reset(seed=7)[0]
     b = VectorEnv(env, 2).reset(seed=7)[0]
     np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.slow
 def test_gym_env_passes_gymnasium_checker(env):
     from gymnasium.utils.env_checker import check_env
 

@@ -149,6 +149,7 @@ def test_reactive_turns_to_nearest_obstacle(env):
     assert TRACES["reactive_policy"] == n["reactive_policy"] == 1
 
 
+@pytest.mark.slow
 def test_runner_scan_equals_loop_and_plan_schedule():
     env = PointGoal(PointGoalConfig(goal_radius=0.05))
     calls = {"plan": 0}

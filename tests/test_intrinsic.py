@@ -193,6 +193,7 @@ def test_rnd_learns_seen_not_unseen():
                            st0.target, s.target)
 
 
+@pytest.mark.slow
 def test_rnd_vmap_equals_separate():
     keys = jax.random.split(jax.random.PRNGKey(7), 2)
     states = jax.jit(jax.vmap(_rnd_init))(keys)

@@ -63,6 +63,7 @@ def test_f1_property(rows):
     assert abs(float(f1(t, p, m)) - float(f1(p, t, m))) < 1e-6  # symmetric in pred / target
 
 
+@pytest.mark.slow
 def test_frame_errors_vs_numpy():
     cfg = LearnerConfig(kind="logistic", random_features=16, steps_per_learn=8, samples_per_learn=64, memory=256)
     rng = np.random.default_rng(1)
@@ -151,6 +152,7 @@ def test_no_training_on_empty_memory_and_validation():
 # ---------------------------------------------------------------------------------------------
 # learning
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind,random", [("logistic", "fourier"), ("logistic", "relu"), ("mlp", "fourier")])
 def test_learns_separable_problem(kind, random):
     """Salient pixels have features around +1 on the first 3 dims and on a ring, not salient ones
@@ -175,6 +177,7 @@ def test_learns_separable_problem(kind, random):
     assert f1_ref(p > 0.5, cls == SALIENT, lab) > 0.9
 
 
+@pytest.mark.slow
 def test_vmap_over_robots_matches_single():
     cfg = LearnerConfig(kind="mlp", num_features=6, memory=128, samples_per_learn=32, steps_per_learn=4,
                         batch_size=32, hidden=8)

@@ -55,6 +55,7 @@ def _set_pose(state, pose, pan=0.0):
     return state.replace(pipeline_state=ps.replace(robot=robot, pan=jnp.float32(pan)))
 
 
+@pytest.mark.slow
 def test_step_physics_and_time(env, fns):
     reset, step = fns
     c = env.config
@@ -133,6 +134,7 @@ def test_observation_layout(env, fns):
     assert env.action_size == 4
 
 
+@pytest.mark.slow
 def test_reset_determinism_and_vmap(env):
     keys = jax.random.split(jax.random.PRNGKey(3), 3)
     s = jax.jit(jax.vmap(lambda k: env.reset(k)))(keys)

@@ -137,6 +137,7 @@ def test_ppo_entry_matches_an_independent_count(tmp_path):
     assert os.path.getsize(tmp_path / "metrics.png") > 1000
 
 
+@pytest.mark.slow
 def test_ppo_run_errors_name_the_problem(tmp_path):
     with pytest.raises(ConfigError, match="ppo_run"):
         parse_config(IS.InformedSearchConfig, None, ["policies=[informed, ppo]"])

@@ -89,6 +89,7 @@ def near_hits(hits, shape):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["soft", "hard"])
 def test_contract_single_scan_office(office, mode):
     """One scan: every hit cell > 0.5, every crossed cell without a hit < 0.5, the rest exactly 0.5
@@ -183,6 +184,7 @@ def test_gradient_nonzero_on_world_scan(office):
     assert np.all(np.isfinite(np.asarray(grad))) and np.abs(np.asarray(grad)).max() > 1.0
 
 
+@pytest.mark.slow
 def test_gradient_matches_finite_differences():
     """Where the map is smooth in the pose, the central difference over [p - h, p + h] equals the
     integral of the analytic gradient (Simpson's rule on 5 points) to 3 %."""

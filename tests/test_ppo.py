@@ -190,6 +190,7 @@ def _leaves(tree):
     return [np.asarray(x) for x in jax.tree_util.tree_leaves(tree)]
 
 
+@pytest.mark.slow
 def test_autoreset_matches_lead_wrapper_and_keeps_final_obs(TR):
     from jaxrobot.envs.wrappers import AutoResetWrapper, EpisodeWrapper, VmapWrapper
 
@@ -215,6 +216,7 @@ def test_autoreset_matches_lead_wrapper_and_keeps_final_obs(TR):
     assert saw_trunc
 
 
+@pytest.mark.slow
 def test_chunked_runs_equal_one_program_and_run_compiles_once(TR):
     key = jax.random.PRNGKey(0)
     s4, m4 = TR.train(key, HP0)  # init + 4 iterations in one program

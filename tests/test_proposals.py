@@ -8,6 +8,7 @@ import math
 import cv2
 import jax
 import numpy as np
+import pytest
 from hypothesis import given, settings, strategies as st
 from _hyp import examples
 
@@ -120,6 +121,7 @@ def edge_ref(e, b, kappa=1.5, ring=2):
     return max(0.0, tot - cen - (big - tot)) / (2.0 * (bw + bh)) ** kappa
 
 
+@pytest.mark.slow
 def test_edge_scores_vs_numpy_and_prefers_the_object():
     img = np.full((36, 48, 3), 120, np.uint8)
     img[10:22, 14:30] = (230, 40, 40)  # one object, 16 x 12
@@ -201,6 +203,7 @@ def test_gt_boxes_vs_numpy():
     assert not bool(gt_boxes(lab, 4, min_pixels=2)[1][2])  # object 2 has one pixel
 
 
+@pytest.mark.slow
 def test_detection_rate_vs_numpy_loop():
     rng = np.random.default_rng(5)
     f, p, g = 3, 30, 5

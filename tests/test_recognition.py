@@ -46,6 +46,7 @@ def test_object_stats_match_numpy():
             assert d[k] == 0 and a[k] == 0
 
 
+@pytest.mark.slow
 def test_probabilities_match_formula():
     cfg = RecognitionConfig(hfov=HFOV, fp_rate=0.4, fp_base=0.05)
     rng = np.random.default_rng(1)
@@ -62,6 +63,7 @@ def test_probabilities_match_formula():
     np.testing.assert_allclose(rec.p_false, [cfg.fp_base, cfg.fp_base, 1 - (1 - cfg.fp_base) * (1 - q3)], rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_sampling_frequencies_and_determinism():
     cfg = RecognitionConfig(hfov=HFOV, fp_rate=0.5, fp_base=0.0)
     label = np.full((H, W), 0, np.int32)

@@ -171,6 +171,7 @@ def test_room_regions_by_hand_and_office_room_graph():
     assert area == ["corridor", "lab", "office", "office", "hall"]
 
 
+@pytest.mark.slow
 def test_office_grid_regions_cover_all_areas_and_are_connected():
     w, _ = Office().make(0)
     reg = office_regions(w, kind="grid", cell_size=2.0, num_orientations=2)

@@ -142,6 +142,7 @@ def test_time_aware_crossover_follows_displacement_time():
 @PROP
 @given(st.lists(st.floats(-1.0, 1.0, width=32), min_size=N, max_size=N), st.floats(0.05, 0.6),
        st.booleans())
+@pytest.mark.slow
 def test_value_iteration_bellman_and_brute_force(lp, gamma, time_aware):
     """VI satisfies Eq. 6 with the max (Bellman residual ~ 0) and matches a depth-limited brute force
     within its truncation bound gamma_max^depth * max|LP| / (1 - gamma_max)."""
@@ -170,6 +171,7 @@ def test_value_iteration_bellman_and_brute_force(lp, gamma, time_aware):
     assert np.all(np.abs(bf[fin] - q[3, fin]) <= bound)
 
 
+@pytest.mark.slow
 def test_q_learning_matches_value_iteration_time_aware():
     lp = lp_near_far(2, 1, 4, a=0.2, b=1.0)
     cfg = P.PlannerConfig(gamma=0.8, time_aware=True, episodes=1000)
@@ -180,6 +182,7 @@ def test_q_learning_matches_value_iteration_time_aware():
     assert np.allclose(qq[fin], qv[fin], rtol=0.05)
 
 
+@pytest.mark.slow
 def test_q_learning_horizon_limits_the_lookahead():
     """With a horizon shorter than the trip, Q-learning never sees the far region's reward."""
     lp = lp_near_far(1, 0, 3, a=0.2, b=5.0)
@@ -189,6 +192,7 @@ def test_q_learning_horizon_limits_the_lookahead():
     assert int(np.argmax(q[1])) == LEFT
 
 
+@pytest.mark.slow
 def test_rliac_action_epsilon_and_batching():
     lp = lp_near_far(1, 0, 2)
     cfg = P.PlannerConfig(planner="vi", epsilon=0.0)
@@ -235,6 +239,7 @@ def _run_strategy(strategy, lp, start, steps, key):
     return np.array(regs), np.array(acts), np.array(targets)
 
 
+@pytest.mark.slow
 def test_rnd_goes_to_its_target_then_learns_once():
     regs, acts, targets = _run_strategy(P.RND, jnp.zeros(N, jnp.float32), 0, 40, jax.random.PRNGKey(3))
     for r in range(16):

@@ -63,6 +63,7 @@ def test_curves_by_hand():
     assert n["EB+SR SCscore"] == 2
 
 
+@pytest.mark.slow
 def test_thresholds_and_pooling_over_sources():
     sal = frame()[0]
     # edge threshold 0.2: only e1 (0.364) survives; SegBox threshold 1.01: none

@@ -100,6 +100,7 @@ forward_value = st.one_of(st.just(1.0), action_value)  # biased to driving forwa
 @PROP
 @given(seed=st.integers(0, 2**31 - 1), radius=st.floats(0.05, 0.25), speed=st.floats(0.1, 1.0), aim=st.booleans(),
        actions=st.lists(st.tuples(forward_value, action_value), min_size=T, max_size=T))
+@pytest.mark.slow
 def test_property_body_never_overlaps(seed, radius, speed, aim, actions):
     rng = np.random.default_rng(seed)
     occ, objs = random_world(rng)

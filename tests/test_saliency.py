@@ -137,6 +137,7 @@ def _iou(a, b):
 _regions = jax.jit(lambda s, t, o: bright_regions(s, t, o, max_regions=16))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1])
 def test_bright_regions_match_rules_and_mser(seed):
     img = blob_image(seed)
@@ -163,6 +164,7 @@ def test_bright_regions_match_rules_and_mser(seed):
         assert max(_iou(box, m) for m in mser) > 0.5, box
 
 
+@pytest.mark.slow
 def test_salient_regions_downsampled_batch_shrink():
     """vmap over 2 images of 96 x 128: saliency (downsampled x2) against the reference, regions equal
     to `bright_regions` on that map with the block-downsampled obstacle map, boxes shrunk and x2."""

@@ -100,6 +100,7 @@ def scene():
     return depth, ids, pts, jax.tree_util.tree_map(np.asarray, seg)
 
 
+@pytest.mark.slow
 def test_scene_is_as_designed(scene):
     depth, ids, _, _ = scene
     for k in range(len(SCENE)):
@@ -171,6 +172,7 @@ def test_sizes_and_config(scene):
         assert np.all(cls[m] == UNDETERMINED)
 
 
+@pytest.mark.slow
 def test_batch_vmap_matches_single(scene):
     d1 = jnp.asarray(scene[0], jnp.float32)
     d2, _, _ = render(CAM, [BOX40, ON_TABLE], wall_x=3.0)
@@ -272,6 +274,7 @@ def test_property_mirror(sc):
 # ---------------------------------------------------------------------------------------------
 # end to end on a rendered world (truth from the camera's label image)
 
+@pytest.mark.slow
 def test_rendered_world_end_to_end():
     cam_mod = pytest.importorskip("jaxrobot.sensors.camera")
     from jaxrobot.worlds.grid import add_objects, from_grid

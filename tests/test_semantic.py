@@ -234,6 +234,7 @@ def test_surface_votes_and_layer():
     assert np.all(layer[~wn] == 0.5)
 
 
+@pytest.mark.slow
 def test_object_on_table_reaches_on_plane_layer_only():
     """An object on a low table (an obstacle in the laser map): the colour layer may not change on the
     table, the object-on-plane layer lowers exactly the table cells inside the cone."""

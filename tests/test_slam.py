@@ -20,6 +20,7 @@ def _angdiff(a, b):
     return abs((a - b + np.pi) % (2 * np.pi) - np.pi)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["office", "apartment"])
 def test_match_recovers_perturbed_poses(name):
     world, starts = jr.worlds.make_generator(name).make(1)
@@ -39,6 +40,7 @@ def test_match_recovers_perturbed_poses(name):
     assert errs[:, 0].max() < 0.03 and np.rad2deg(errs[:, 1].max()) < 1.0, errs.max(0)
 
 
+@pytest.mark.slow
 def test_match_no_hits_returns_guess():
     g = occ.init((20, 20), 0.1)
     guess = jnp.array([1.0, 1.0, 0.3], jnp.float32)
@@ -52,6 +54,7 @@ def test_odometry_delta_compose_roundtrip():
     np.testing.assert_allclose(np.asarray(slam.compose(a, slam.odometry_delta(a, b))), np.asarray(b), atol=1e-6)
 
 
+@pytest.mark.slow
 def test_slam_bounds_drift_of_noisy_odometry():
     """A 240-step drive in the office (corridor, then into the hall) with noisy odometry: odometry
     alone drifts without bound; SLAM (no loop closure) drifts far less and stops drifting once the

@@ -61,6 +61,7 @@ def _rollout(env, n, key=0, params=None, policy=None):
     return out
 
 
+@pytest.mark.slow
 def test_observation_layout_and_incremental_exploration(tmaze_env):
     traj = _rollout(tmaze_env, 30)
     for s in traj:
@@ -87,6 +88,7 @@ def test_observation_layout_and_incremental_exploration(tmaze_env):
         assert abs(float(s.metrics["r_yolo"]) - _f_ref(np.asarray(s.pipeline_state.box))) < 1e-9
 
 
+@pytest.mark.slow
 def test_dynamic_weights_are_vmappable_and_kept_by_auto_reset(tmaze_env):
     w = jax.tree_util.tree_map(lambda *x: jnp.stack(x), rw.SlayoWeights.make(exp=0.0, yolo=0.0),
                                rw.SlayoWeights.make(exp=5.0, yolo=1.0))
@@ -101,6 +103,7 @@ def test_dynamic_weights_are_vmappable_and_kept_by_auto_reset(tmaze_env):
     np.testing.assert_allclose(np.asarray(s.pipeline_state.params.exp), 7.0)
 
 
+@pytest.mark.slow
 def test_slam_pose_beats_odometry_over_a_drive():
     env = jr.make("TMazeSearch", pose_source="slam", odom_noise_v=0.1, odom_noise_w=0.1, odom_noise_drift=0.1)
     traj = _rollout(env, 150, key=3)
@@ -127,6 +130,7 @@ def _facing_target_state(env, dist=1.0):
     return s.replace(pipeline_state=s.pipeline_state.replace(robot=robot)), k
 
 
+@pytest.mark.slow
 def test_detector_sees_the_target_and_render_path_agrees(tmaze_env):
     s, k = _facing_target_state(tmaze_env, 1.0)
     s1 = tmaze_env.step(s, jnp.zeros(2))
@@ -145,6 +149,7 @@ def test_detector_sees_the_target_and_render_path_agrees(tmaze_env):
     assert not np.any(np.asarray(tmaze_env.step(s_away, jnp.zeros(2)).obs[:4]))
 
 
+@pytest.mark.slow
 def test_detector_noise_model_miss_rate_and_jitter(tmaze_env):
     s, _ = _facing_target_state(tmaze_env, 1.0)
     env = jr.make("TMazeSearch", det_miss_rate=0.3, det_jitter=0.05)
@@ -161,6 +166,7 @@ def test_detector_noise_model_miss_rate_and_jitter(tmaze_env):
         jr.make("TMazeSearch", det_miss_rate=1.5)
 
 
+@pytest.mark.slow
 def test_image_observations_are_cnn_ready():
     env = jr.make("TMazeSearch", obs_images=("depth", "label"))
     s, k = _facing_target_state(env, 1.0)
@@ -182,6 +188,7 @@ def test_image_observations_are_cnn_ready():
         jr.make("TMazeSearch", obs_images=("thermal",))
 
 
+@pytest.mark.slow
 def test_linear_action_modes_map_commands_to_speeds():
     """forward: speed (a+1)/2 * max_speed (a = -1 stops, 0 is half speed); signed: a * max_speed;
     a non-finite component commands no motion."""

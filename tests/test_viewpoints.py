@@ -92,6 +92,7 @@ def ref_rings(att, res, dilate_m, max_regions):
     return edge
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("max_regions", [1, 8])
 def test_ring_cells_match_scipy(max_regions):
     rng = np.random.default_rng(5)
@@ -119,6 +120,7 @@ def hand_map():
     return occ, layer
 
 
+@pytest.mark.slow
 def test_pipeline_on_hand_built_map():
     occ, layer = hand_map()
     robot = np.array([4.5, 1.5])
@@ -150,6 +152,7 @@ def test_pipeline_on_hand_built_map():
     assert np.all(xy[ok, 0] < 5.0) and not np.any((xy[ok, 0] < 2.9) & (xy[ok, 1] < 2.9))
 
 
+@pytest.mark.slow
 def test_no_attention_no_viewpoints_and_vmap():
     occ, layer = hand_map()
     dist = jnp.zeros((H, W))

@@ -335,6 +335,7 @@ def tmaze():
     return env, frames, summary
 
 
+@pytest.mark.slow
 def test_episode_frames_count_and_summary(tmaze):
     env, frames, summary = tmaze
     assert set(summary) == {"steps", "return", "success", "collisions"}
