@@ -23,7 +23,7 @@ SLOW_TIMEOUT = 1500  # seconds per slow-tier test
 _COMMON = dict(deadline=None, database=None, print_blob=True,
                suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 settings.register_profile("fast", max_examples=10, derandomize=True, **_COMMON)
-settings.register_profile("thorough", max_examples=100, **_COMMON)
+settings.register_profile("thorough", max_examples=100, derandomize=True, **_COMMON)
 
 
 def _selects_slow(markexpr: str) -> bool:
