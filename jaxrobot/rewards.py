@@ -15,6 +15,7 @@ forms the weighted sum of a dict of terms. The terms themselves are logged separ
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import jax
 import jax.numpy as jnp
 from flax import struct
@@ -35,11 +36,13 @@ class SlayoWeights:
     total = exp · R_exp + yolo · R_yolo + hit · [touched] + step · (−1 per step).
     The paper's values: exp = yolo = 1 (each term on or off), hit = 10, step = 0.001.
     """
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> SlayoWeights: ...
 
-    exp: jax.Array = 1.0
-    yolo: jax.Array = 1.0
-    hit: jax.Array = 10.0
-    step: jax.Array = 0.001
+    exp: jax.Array | float = 1.0
+    yolo: jax.Array | float = 1.0
+    hit: jax.Array | float = 10.0
+    step: jax.Array | float = 0.001
 
     @staticmethod
     def make(exp=1.0, yolo=1.0, hit=10.0, step=0.001) -> "SlayoWeights":

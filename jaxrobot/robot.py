@@ -1,6 +1,7 @@
 """Differential-drive robot: kinematics, collision against a world's boxes and objects, odometry."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import jax
 import jax.numpy as jnp
 from flax import struct
@@ -16,6 +17,8 @@ __all__ = ["RobotParams", "RobotState", "wrap_angle", "init_robot", "clearance",
 @struct.dataclass
 class RobotParams:
     """Robot parameters (a pytree: every float field can be vmapped for sweeps)."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> RobotParams: ...
 
     radius: float = 0.15  # body radius, metres
     max_speed: float = 0.5  # linear speed at action 1, m/s
@@ -29,6 +32,8 @@ class RobotParams:
 
 @struct.dataclass
 class RobotState:
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> RobotState: ...
     pose: jax.Array  # (3,) float32 (x, y, theta) metres, radians; true pose
     velocity: jax.Array  # (2,) float32 (linear m/s, angular rad/s) actually achieved last step
     odom_pose: jax.Array  # (3,) float32 pose integrated from noisy odometry

@@ -141,6 +141,7 @@ class ProgressBar:
     def update(self, completed: int, info: str = "") -> None:
         """Show `completed` iterations and the text `info`."""
         if self._prog is not None:
+            assert self._task is not None  # set together with _prog
             self._prog.update(self._task, completed=completed, info=info)
 
 

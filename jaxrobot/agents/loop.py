@@ -61,7 +61,7 @@ class Chunk(NamedTuple):
     n: int
     metrics: dict
     wall_s: float
-    index: int
+    index: int  # type: ignore[assignment]  # a field named like tuple.index (public name, kept)
 
 
 def train_loop(run_chunk: Callable, state, iteration: int, total_iterations: int, chunk_iterations: int,

@@ -18,7 +18,7 @@ Three kinds, all working under jit and vmap over robots / environments:
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Tuple
+from typing import Any, TYPE_CHECKING, Tuple, cast
 
 import flax.linen as nn
 import jax
@@ -151,6 +151,8 @@ class RNDState:
     opt_state: optax Adam state of the predictor; err_mean, err_var, err_count: () float32 running
     mean / variance / sample count of the per-observation prediction error (for normalisation).
     """
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> RNDState: ...
 
     target: Any
     predictor: Any
@@ -190,8 +192,8 @@ def rnd_init(cfg: RNDConfig, key) -> RNDState:
 
 def _errors(cfg: RNDConfig, target, predictor, obs):
     net = _net(cfg)
-    f_t = jax.lax.stop_gradient(net.apply({"params": target}, obs))
-    f_p = net.apply({"params": predictor}, obs)
+    f_t = jax.lax.stop_gradient(cast(jax.Array, net.apply({"params": target}, obs)))
+    f_p = cast(jax.Array, net.apply({"params": predictor}, obs))
     return jnp.mean(jnp.square(f_p - f_t), axis=-1)
 
 

@@ -30,6 +30,7 @@ config static and vmap it over robots (each robot its own state and key).
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import dataclasses
 import math
 
@@ -124,6 +125,8 @@ class LearnerState:
     feat_mean, feat_m2 (D,) float32: running mean and sum of squared deviations of every sample ever
     written (the 'running' normalisation; std = sqrt(feat_m2 / seen)).
     """
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> LearnerState: ...
 
     params: dict
     opt_state: optax.OptState

@@ -18,6 +18,7 @@ samples per region): `meta_record` and `region_progress` work under jit and vmap
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import jax
 import jax.numpy as jnp
 from flax import struct
@@ -51,6 +52,8 @@ class MetaState:
     errors: (R, history) float32 ring buffer; sample n of region r sits at errors[r, n % history].
     count: (R,) int32 number of samples ever recorded per region.
     """
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> MetaState: ...
 
     errors: jax.Array
     count: jax.Array

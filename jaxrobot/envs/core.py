@@ -6,7 +6,7 @@ training wrappers take these envs as they are: they use only `reset`, `step`, `o
 from __future__ import annotations
 
 import abc
-from typing import Any, Dict, Mapping, Optional, Tuple, Union
+from typing import Any, Dict, Mapping, TYPE_CHECKING, Tuple, Union
 
 import jax
 from flax import struct
@@ -21,8 +21,10 @@ ObservationSize = Union[int, Mapping[str, Union[Tuple[int, ...], int]]]
 class State:
     """Env state: `pipeline_state` (the simulation's own pytree), `obs`, `reward` (), `done` () (1.0
     when the episode ended), `metrics` (float32 scalars) and `info` (auxiliary keys)."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> State: ...
 
-    pipeline_state: Optional[Any]
+    pipeline_state: Any  # the env's own pytree (None where it has none)
     obs: Observation
     reward: jax.Array
     done: jax.Array

@@ -16,6 +16,8 @@ Observations: the env's flat float32 vector (dict observations with images becom
 """
 from __future__ import annotations
 
+from typing import Optional
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -28,6 +30,7 @@ except ImportError as e:  # pragma: no cover - exercised only without the extra
 
 from ..viz import draw_robots, draw_world
 from . import specs
+from .core import State
 from .wrappers import AutoResetWrapper, EpisodeWrapper
 
 __all__ = ["VectorEnv", "GymEnv", "space_from_spec"]
@@ -80,7 +83,7 @@ class VectorEnv(gym.vector.VectorEnv):
         self.single_action_space = space_from_spec(env.action_spec)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
-        self._state = None
+        self._state: Optional[State] = None
 
     def reset(self, *, seed: int | None = None, options=None):
         """(obs (num_envs, ...), info {}) of fresh episodes."""
@@ -134,7 +137,7 @@ class GymEnv(gym.Env):
         self._reset1 = jax.jit(self._ep.reset)
         self._step1 = jax.jit(self._ep.step)
         self._key = jax.random.PRNGKey(seed)
-        self._s = None
+        self._s: Optional[State] = None
 
     def reset(self, *, seed: int | None = None, options=None):
         super().reset(seed=seed)

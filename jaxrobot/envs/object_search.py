@@ -43,6 +43,7 @@ t (seconds), success, collision, overflow.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, Optional
 import dataclasses
 import math
 
@@ -62,7 +63,7 @@ from ..perception.recognition import RecognitionConfig, classify
 from ..perception.surfaces import horizontal_surfaces
 from ..sensors.camera import Camera, Frame, render
 from ..sensors.lidar import lidar, uniform_angles
-from ..worlds.bank import NUM_STARTS, WorldBank, make_generator
+from ..worlds.bank import NUM_STARTS, Generator, WorldBank, make_generator
 from ..worlds.types import World, stack_worlds
 from . import specs
 from .base import JaxRobotEnv, State, raw_key
@@ -212,6 +213,8 @@ class ObjectSearchConfig:
 class ObjectSearchState:
     """pipeline_state of ObjectSearch (unbatched shapes; Hm x Wm = the map grid at map_resolution,
     B = lidar_beams, T = 3 targets, M = the world's object slots, h x w = camera pixels)."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> ObjectSearchState: ...
 
     world_id: jax.Array  # () int32 index into env.bank (env.world(state) gives the World)
     robot: rb.RobotState  # pose (3,) x, y metres / theta rad; velocity (2,); odom_pose (3,); collided ()
@@ -253,7 +256,7 @@ class ObjectSearch(JaxRobotEnv):
         if bank is None:
             opts = dict(c.world_options)
             opts.update(num_candidates=NUM_TARGETS, num_targets=NUM_TARGETS)
-            self.generator = make_generator(c.world, robot_radius=c.robot_radius, **opts)
+            self.generator: Optional[Generator] = make_generator(c.world, robot_radius=c.robot_radius, **opts)
             self.bank, obj_class, obj_like = self._recolour(self.generator.bank(c.bank_size, c.bank_seed))
         else:
             n, m = bank.worlds.obj_valid.shape

@@ -39,6 +39,7 @@ budget was used; PPO's evaluation counts it).
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import dataclasses
 import math
 
@@ -55,6 +56,10 @@ from ..tasks import rliac as T
 from ..tasks.rliac import RliacSimConfig
 from . import specs
 from .base import JaxRobotEnv, State, apply_overrides, raw_key
+
+if TYPE_CHECKING:
+    from ..curiosity.intrinsic import RNDState
+    from ..curiosity.progress import MetaState
 
 __all__ = ["SaliencyExploration", "SaliencyExplorationConfig", "SaliencyState", "SaliencyParams", "REWARDS",
            "view_footprints", "pool_view"]
@@ -110,20 +115,24 @@ class SaliencyExplorationConfig:
 @struct.dataclass
 class SaliencyParams:
     """Dynamic params of SaliencyExploration (float32 scalars, vmappable for sweeps)."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> SaliencyParams: ...
 
-    reward_scale: jax.Array = 1.0  # factor on the selected curiosity reward
-    novelty_beta: jax.Array = 1.0  # weight of the count-based novelty reward
+    reward_scale: jax.Array | float = 1.0  # factor on the selected curiosity reward
+    novelty_beta: jax.Array | float = 1.0  # weight of the count-based novelty reward
 
 
 @struct.dataclass
 class SaliencyState:
     """pipeline_state of SaliencyExploration (one robot)."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> SaliencyState: ...
 
     region: jax.Array  # () int32
     clock: jax.Array  # () float32 seconds
     learner: object  # LearnerState
-    meta: object  # MetaState
-    rnd: object  # RNDState
+    meta: MetaState
+    rnd: RNDState
     counts: jax.Array  # (Hn, Wn) int32 novelty visit counts
     key: jax.Array
     t: jax.Array  # () int32 steps
@@ -146,6 +155,8 @@ def view_footprints(poses, grid_shape, cell: float, rng: float, hfov: float) -> 
     Returns (..., M) int32 indices i * Wn + j, padded with Hn * Wn (M = the most cells any pose sees)."""
     poses = np.asarray(poses, np.float64)
     hn, wn = grid_shape
+    cy: np.ndarray
+    cx: np.ndarray
     cy, cx = np.meshgrid((np.arange(hn) + 0.5) * cell, (np.arange(wn) + 0.5) * cell, indexing="ij")
     cx, cy = cx.reshape(-1), cy.reshape(-1)
     flat = poses.reshape(-1, 3)

@@ -81,7 +81,7 @@ class BoundedArray(Array):
         return (self.shape == other.shape and self.dtype == other.dtype and self.name == other.name
                 and all(np.array_equal(a, b) for a, b in zip(self.bounds(), other.bounds())))
 
-    __hash__ = None  # arrays inside: not hashable
+    __hash__ = None  # type: ignore[assignment]  # arrays inside: not hashable
 
 
 @dataclasses.dataclass(frozen=True)

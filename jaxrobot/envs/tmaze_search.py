@@ -29,6 +29,7 @@ The episode ends (done = 1) when the body touches a target; `metrics["success"]`
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import dataclasses
 import math
 
@@ -157,6 +158,8 @@ class TMazeSearchConfig:
 @struct.dataclass
 class TMazeState:
     """pipeline_state of TMazeSearch: everything that changes within an episode."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> TMazeState: ...
 
     robot: rb.RobotState
     world_id: jax.Array  # () int32, index into the env's world bank
@@ -212,6 +215,7 @@ class TMazeSearch(JaxRobotEnv):
         vec = specs.BoundedArray((len(lo),), jnp.float32, lo, hi, name="observation")
         if not c.obs_images:
             return vec
+        assert self.image_shape is not None  # obs_images is set
         image = specs.BoundedArray(self.image_shape, jnp.float32, 0.0, 1.0, name="observation['image']")
         return specs.DictSpec({"vector": vec.replace(name="observation['vector']"), "image": image},
                               name="observation")

@@ -17,7 +17,7 @@ _RESET_SALT = 0x5EED
 def _reset(env: Env, rng, params):
     """`env.reset(rng)`, or `env.reset(rng, params)` for envs with dynamic parameters (a pytree kept
     in `pipeline_state.params`, e.g. reward weights that a sweep vmaps over)."""
-    return env.reset(rng) if params is None else env.reset(rng, params)
+    return env.reset(rng) if params is None else env.reset(rng, params)  # type: ignore[call-arg]  # envs with dynamic params take them
 
 
 class EpisodeWrapper(Wrapper):
@@ -90,7 +90,7 @@ class VmapWrapper(Wrapper):
             rng = jax.random.split(rng, self.batch_size)
         if params is None:
             return jax.vmap(self.env.reset)(rng)
-        return jax.vmap(lambda k: self.env.reset(k, params))(rng)
+        return jax.vmap(lambda k: self.env.reset(k, params))(rng)  # type: ignore[call-arg]  # envs with dynamic params
 
     def step(self, state: State, action) -> State:
         return jax.vmap(self.env.step)(state, action)
@@ -178,5 +178,5 @@ def wrap(env: Env, episode_length: int | None = None, batch_size: int | None = N
     The auto-reset computes up to `reset_slots` fresh resets per step (default: batch / 16; see
     `auto_reset_batch`), with the results of `VmapWrapper(AutoResetWrapper(...))`."""
     if episode_length is None:
-        episode_length = env.config.episode_length
+        episode_length = env.config.episode_length  # type: ignore[attr-defined]  # jaxrobot envs carry a config
     return VmapAutoResetWrapper(EpisodeWrapper(env, episode_length), batch_size=batch_size, reset_slots=reset_slots)

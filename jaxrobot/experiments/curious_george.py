@@ -205,6 +205,7 @@ def run_experiment(cfg: CuriousGeorgeConfig, log=print) -> tuple[dict, dict]:
         log(f"  {name}: found {r['objects_found_per_run']['mean']:.2f}, views/object "
             f"{r['views_per_object']['mean']:.2f}, spread {r['view_angle_spread_deg']['mean']:.1f} deg, "
             f"classifications {r['classifications_per_run']['mean']:.1f}  [{r['wall_s']:.0f} s]")
+    assert last_frames is not None  # set by the first batch (finals[0] above exists)
     ms = saliency_speed(last_frames[0], last_frames[1], acfg, cfg.saliency_reps)
     results["saliency_ms_per_frame"] = ms
     for name in behaviours:
@@ -247,8 +248,9 @@ def _figures(results: dict, extra: dict, out: str) -> None:
     xy = np.asarray(world.obj_xy)
     valid = np.asarray(world.obj_valid)
     col = np.asarray(world.obj_color) / 255.0
-    for k in np.flatnonzero(valid):
-        ax.scatter(*xy[k], s=110 if k < 3 else 40, color=col[k], edgecolor="k", marker="*" if k < 3 else "o", zorder=3)
+    for oi in np.flatnonzero(valid):
+        ax.scatter(xy[oi, 0], xy[oi, 1], s=110 if oi < 3 else 40, color=col[oi], edgecolor="k", marker="*" if oi < 3 else "o",
+                   zorder=3)
     for name, c in (("attention", "tab:orange"), ("frontier", "tab:blue")):
         p = extra["paths"][name][:, 0]
         ax.plot(p[:, 0], p[:, 1], color=c, lw=1.2, label=name)

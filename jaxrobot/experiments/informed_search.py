@@ -231,9 +231,9 @@ def _figures(results: dict, extra: dict, out: str) -> None:
     like = np.asarray(env.obj_like[0])
     valid = np.asarray(world.obj_valid)
     col = np.asarray(world.obj_color) / 255.0
-    for k in np.flatnonzero(valid):
-        ax.scatter(*xy[k], s=90 if cls[k] >= 0 else 40, color=col[k], edgecolor="k",
-                   marker="*" if cls[k] >= 0 else ("^" if like[k] >= 0 else "o"), zorder=3)
+    for oi in np.flatnonzero(valid):
+        ax.scatter(xy[oi, 0], xy[oi, 1], s=90 if cls[oi] >= 0 else 40, color=col[oi], edgecolor="k",
+                   marker="*" if cls[oi] >= 0 else ("^" if like[oi] >= 0 else "o"), zorder=3)
     for name in names:
         c = "tab:red" if name == "uninformed" else COLOURS[name]
         p = extra["paths"][name][:, 0]

@@ -34,6 +34,7 @@ area_share.png (Fig. 6), proposals.png (Fig. 3) and regions.png (the layout of r
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import dataclasses
 import math
 import os
@@ -158,12 +159,14 @@ class RliacConfig:
 @struct.dataclass
 class _Robot:
     """State of one robot (one run of one strategy)."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> _Robot: ...
 
     strategy: jax.Array  # () int32
     region: jax.Array  # () int32
     clock: jax.Array  # () float32 seconds
     key: jax.Array
-    strat: object  # StrategyState
+    strat: P.StrategyState
     learner: object  # LearnerState
     meta: object  # MetaState
     counts: jax.Array  # (num_bins, num_areas) int32 frames learnt per time bin and area
@@ -201,7 +204,7 @@ def build_eval(cfg: RliacConfig, world, regions):
     ok = obj >= cfg.eval_min_object_px
     rng = np.random.default_rng(cfg.world_seed)
     pools = [list(rng.permutation(np.flatnonzero(ok & (area == a)))) for a in range(len(regions.area_names))]
-    pick = []
+    pick: list[int] = []
     while len(pick) < cfg.eval_frames and any(pools):
         for p in pools:
             if p and len(pick) < cfg.eval_frames:
@@ -209,9 +212,9 @@ def build_eval(cfg: RliacConfig, world, regions):
     if len(pick) < cfg.eval_frames:
         raise ConfigError(f"rliac: only {len(pick)} candidate frames show >= {cfg.eval_min_object_px} object pixels; "
                           "lower eval_frames or eval_min_object_px")
-    pick = np.asarray(pick)
-    return {"rgb": rgb[pick], "seg": seg[pick], "label": lab[pick], "area": area[pick], "seg_boxes": sboxes[pick],
-            "seg_box_valid": svalid[pick]}
+    idx = np.asarray(pick)
+    return {"rgb": rgb[idx], "seg": seg[idx], "label": lab[idx], "area": area[idx], "seg_boxes": sboxes[idx],
+            "seg_box_valid": svalid[idx]}
 
 
 def make_simulation(cfg: RliacConfig, world, regions, bank, ev):

@@ -6,6 +6,7 @@ crosses up to its hit, and the hit cell, counts as seen (once per step however m
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import math
 
 import jax
@@ -19,6 +20,8 @@ from .occupancy import observed_cells, unique_first
 
 @struct.dataclass
 class CoverageState:
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> CoverageState: ...
     counts: jax.Array  # (H, W) int32: number of steps in which each cell was seen
     scratch: jax.Array  # (H*W,) int32 work buffer (contents irrelevant)
     resolution: float = struct.field(pytree_node=False, default=0.05)  # metres per cell

@@ -12,6 +12,7 @@ cover about the camera's field of view: `mapping_angles(n, fov)` gives such a la
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import math
 
 import jax
@@ -25,6 +26,8 @@ from .occupancy import dedup_method, observed_cells, observed_window, unique_fir
 @struct.dataclass
 class ExplorationState:
     """Exploration counts and their running sums (reset with `init` each episode)."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> ExplorationState: ...
 
     counts: jax.Array  # (H, W) uint8, 0 ... 255
     total: jax.Array  # () int32, sum of counts (exact)

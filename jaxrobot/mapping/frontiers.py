@@ -2,6 +2,7 @@
 grouped into 8-connected frontiers (the `max_frontiers` largest, padded) with size and centroid."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import jax
 import jax.numpy as jnp
 from flax import struct
@@ -11,6 +12,8 @@ from ..perception.components import component_boxes, component_reduce, label_com
 
 @struct.dataclass
 class Frontiers:
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> Frontiers: ...
     mask: jax.Array  # (H, W) bool frontier cells
     labels: jax.Array  # (H, W) int32: 0 = not a frontier, k + 1 = cell of frontier slot k
     size: jax.Array  # (K,) int32 cells per frontier, size descending

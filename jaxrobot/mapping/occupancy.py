@@ -30,6 +30,7 @@ so a crossed cell's free evidence takes over continuously. Log-odds are clamped 
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, cast
 import math
 
 import jax
@@ -52,6 +53,8 @@ _BLEND = 0.005  # log-odds: free evidence over which a crossed cell's occupied e
 @struct.dataclass
 class OccupancyGrid:
     """A log-odds occupancy grid (H, W) with static resolution and sensor-model constants."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> OccupancyGrid: ...
 
     log_odds: jax.Array  # (H, W) float32, 0 = unknown
     scratch: jax.Array  # (2, H*W) float32 work channels of `update`, all zero between calls
@@ -63,7 +66,7 @@ class OccupancyGrid:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.log_odds.shape[-2:]
+        return cast(tuple[int, int], self.log_odds.shape[-2:])
 
 
 def init(shape, resolution: float, *, l_free: float = -0.4, l_occ: float = 0.85, l_min: float = -4.0,

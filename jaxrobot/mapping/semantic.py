@@ -32,6 +32,7 @@ x in [j*res, (j+1)*res], y in [i*res, (i+1)*res] metres.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import math
 
 import jax
@@ -48,6 +49,8 @@ __all__ = ["SeamCamera", "SeamParams", "SeamMaps", "init_seam", "detection_cones
 @struct.dataclass
 class SeamCamera:
     """Camera and detector limits used to turn an image box into a cone (floats can be vmapped)."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> SeamCamera: ...
 
     hfov: float = 1.0  # horizontal field of view, radians
     vfov: float = 0.78  # vertical field of view, radians
@@ -77,6 +80,8 @@ def seam_camera_from(camera, **limits) -> SeamCamera:
 @struct.dataclass
 class SeamParams:
     """Update strengths and options of the SeAM layers."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> SeamParams: ...
 
     p_hit: float = 0.35  # probability a cone / surface vote moves a cell toward (< 0.5)
     p_free: float = 0.6  # probability a seen-nothing vote moves a cell toward (> 0.5)
@@ -90,6 +95,8 @@ class SeamParams:
 @struct.dataclass
 class SeamMaps:
     """The SeAM layers, each (H, W) float32 in [0, 1] (0.5 unknown, low = attention)."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> SeamMaps: ...
 
     colour: jax.Array
     surface: jax.Array
@@ -223,7 +230,7 @@ def detection_cones(occupancy, pose, boxes, box_valid, cam: SeamCamera, res: flo
     return cone & view, view
 
 
-def surface_votes(points, horizontal, valid, shape: tuple[int, int], res: float,
+def surface_votes(points, horizontal, valid, shape: tuple[int, ...], res: float,
                   min_height: float = 0.05):
     """Cells voted by one frame of per-pixel world points.
 

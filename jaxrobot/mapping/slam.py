@@ -10,6 +10,7 @@ cells per level. A fixed number of iterations per level keeps it static for jit 
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import jax
 import jax.numpy as jnp
 from flax import struct
@@ -118,6 +119,8 @@ def match_scan(grid: OccupancyGrid, ranges, angles, pose_guess, max_range, *, le
 @struct.dataclass
 class SlamState:
     """SLAM estimate: the map built at the estimated poses and the current pose estimate."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> SlamState: ...
 
     grid: OccupancyGrid
     pose: jax.Array  # (3,) float32 estimated pose (x, y, theta), metres / radians

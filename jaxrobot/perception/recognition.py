@@ -20,7 +20,7 @@ claim_t = v_t < Q_t, present_t = true_t | claim_t; a false positive is a claim w
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple, TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
@@ -32,6 +32,8 @@ __all__ = ["RecognitionConfig", "Recognition", "classify", "object_stats", "reco
 @struct.dataclass
 class RecognitionConfig:
     """Parameters of the stand-in (a pytree: every field may be traced / vmapped for sweeps)."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> RecognitionConfig: ...
 
     hfov: float = math.radians(60.0)  # camera horizontal field of view, radians
     p_max: float = 0.95  # best-case recognition probability

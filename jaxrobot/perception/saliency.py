@@ -127,7 +127,7 @@ def spectral_residual(x, sigma: float = 2.5, box: int = 3) -> jax.Array:
     pad = [(0, 0)] * (L.ndim - 2) + [(r, r), (r, r)]
     Lp = jnp.pad(L, pad, mode="wrap")
     h, w = L.shape[-2:]
-    m = 0.0
+    m: jax.Array | float = 0.0
     for i in range(box):
         for j in range(box):
             m = m + Lp[..., i:i + h, j:j + w]
@@ -212,6 +212,7 @@ def bright_regions(sal, threshold, obstacle=None, *, levels: int = 4, max_per_le
         if prev_lab is not None:
             seed = jnp.maximum(ids - 1, 0)  # the component's min-index pixel lies in its parent
             parent = prev_lab.reshape(-1)[seed]
+            assert prev_sizes is not None  # set together with prev_lab
             psize = prev_sizes[parent]
             keep = keep & (sizes.astype(jnp.float32) < nest_ratio * psize.astype(jnp.float32))
         n = lab.size

@@ -32,6 +32,7 @@ largest ones, with the class of each.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import math
 
 import jax
@@ -57,6 +58,8 @@ class SegConfig:
     does not recompile); the int fields are static. Defaults follow the paper (objects of 10-150 cm)
     and the authors' code (floor / plane tolerance 5 cm, clustering distance 10 cm, walls >= 1.5 m).
     """
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> SegConfig: ...
 
     floor_tol: float = 0.05  # |z| below this is floor
     connect_dist: float = 0.10  # neighbour 3D distance threshold, metres ...
@@ -106,6 +109,8 @@ class SegConfig:
 @struct.dataclass
 class Segmentation:
     """Result of `segment_depth` (leading batch dims as the input depth)."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> Segmentation: ...
 
     classes: jax.Array  # (H, W) int32 in {INVALID, NOT_SALIENT, SALIENT, UNDETERMINED}
     clusters: jax.Array  # (H, W) int32 cluster id (1 + row-major index of its first pixel), 0 = none

@@ -30,6 +30,7 @@ result is a `Regions` pytree padded to `max_regions` for use inside `jit` / `vma
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import math
 
 import jax
@@ -68,6 +69,8 @@ class Regions:
     them); cell_map (H, W) int32 base id of every floor cell of the world grid (-1: not reachable).
     Static: area_names, learn_time (s), num_regions (real count), num_orientations, cell_res (m).
     """
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> Regions: ...
 
     centroid: jax.Array
     theta: jax.Array
@@ -212,11 +215,11 @@ def _build(world, base_map: np.ndarray, reach: np.ndarray, *, num_orientations: 
         stay[b] = d.sum() / max(num_samples * (num_samples - 1), 1)
     # neighbouring bases: 4-adjacent reachable cells with different base ids
     pairs = set()
-    for a, b in ((base_map[:, :-1], base_map[:, 1:]), (base_map[:-1, :], base_map[1:, :])):
-        m = (a >= 0) & (b >= 0) & (a != b)
-        for p, q in zip(a[m].tolist(), b[m].tolist()):
+    for ba, bb in ((base_map[:, :-1], base_map[:, 1:]), (base_map[:-1, :], base_map[1:, :])):
+        m = (ba >= 0) & (bb >= 0) & (ba != bb)
+        for p, q in zip(ba[m].tolist(), bb[m].tolist()):
             pairs.add((min(p, q), max(p, q)))
-    nbrs = {b: [] for b in range(nb)}
+    nbrs: dict[int, list[int]] = {b: [] for b in range(nb)}
     for p, q in sorted(pairs):
         nbrs[p].append(q)
         nbrs[q].append(p)
@@ -244,12 +247,12 @@ def _build(world, base_map: np.ndarray, reach: np.ndarray, *, num_orientations: 
             return float(np.hypot(*(cent[a] - cent[b])))
     else:
         # goal: the reachable cell nearest to each centroid
-        goals = []
+        goal_list = []
         for b in range(nb):
             k = np.flatnonzero(ids == b)
             j = k[np.argmin(np.hypot(xs[k] - cent[b, 0], ys[k] - cent[b, 1]))]
-            goals.append((xs[j], ys[j]))
-        goals = np.asarray(goals, np.float32)
+            goal_list.append((xs[j], ys[j]))
+        goals = np.asarray(goal_list, np.float32)
         free = jnp.asarray(reach)
         fields = jax.jit(jax.vmap(lambda g: wavefront(free, point_mask((h, w), res, g), res)))(jnp.asarray(goals))
         plen = np.asarray(jax.jit(jax.vmap(lambda f: jax.vmap(lambda g: path_length(f, g, res))(jnp.asarray(goals))))(fields))
@@ -289,11 +292,11 @@ def _build(world, base_map: np.ndarray, reach: np.ndarray, *, num_orientations: 
             if q >= 0 and q != r and mt[r, s] < pt[r, q]:
                 pt[r, q], fm[r, q] = mt[r, s], s
         pt[r, r], fm[r, r] = 0.0, 0
-    for k in range(mr):
-        via = pt[:, k:k + 1] + pt[k:k + 1, :]
+    for kk in range(mr):
+        via = pt[:, kk:kk + 1] + pt[kk:kk + 1, :]
         better = via < pt - 1e-12
         pt = np.where(better, via, pt)
-        fm = np.where(better, fm[:, k:k + 1], fm)
+        fm = np.where(better, fm[:, kk:kk + 1], fm)
     # areas
     area = np.full(mr, -1, np.int64)
     if area_map is not None:

@@ -25,6 +25,7 @@ vi_iters times the value range). Strategies (all batched: vmap over robots, seed
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import dataclasses
 
 import jax
@@ -83,6 +84,8 @@ class StrategyState:
     """Per-robot state of the RND / IAC / RND+learn strategies: destination region () int32 and
     whether the next action is *learn* () bool (arrived at the destination, or for RND+learn in a
     newly visited region). RL-IAC keeps no state."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> StrategyState: ...
 
     target: jax.Array
     pending: jax.Array

@@ -13,6 +13,7 @@ metres; centres ((j + 0.5) res, (i + 0.5) res). All functions are jit / vmap fri
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import math
 
 import jax
@@ -30,6 +31,8 @@ __all__ = ["Viewpoints", "kmeans", "farthest_point_init", "ring_cells", "viewpoi
 @struct.dataclass
 class Viewpoints:
     """k viewpoints (static k; `valid` marks the real ones)."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> Viewpoints: ...
 
     xy: jax.Array  # (k, 2) float32 metres: member cell centre nearest the cluster centroid
     centroid: jax.Array  # (k, 2) float32 metres: k-means centroid of the cluster

@@ -159,12 +159,12 @@ def wavefront(free, goal, res: float, *, connectivity: int = 8, corner_cutting: 
     upd = free & ~goal
     inf = jnp.float32(jnp.inf)
     d0 = jnp.where(goal, 0.0, inf).astype(jnp.float32)
-    res = jnp.asarray(res, jnp.float32)
+    res_f = jnp.asarray(res, jnp.float32)
 
     def sweep(d):
         best = d
         for di, dj, cost, ok in moves:
-            c = _shift(d, di, dj, inf) + cost * res
+            c = _shift(d, di, dj, inf) + cost * res_f
             if ok is not None:
                 c = jnp.where(ok, c, inf)
             best = jnp.minimum(best, c)

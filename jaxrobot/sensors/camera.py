@@ -20,6 +20,7 @@ overflow is identical to the unculled render (the culling test is conservative).
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import dataclasses
 import math
 
@@ -121,6 +122,8 @@ class Frame:
     (0 floor, 1 solid cell / outside the grid, 2 + k object k, -1 nothing); rgb (..., H, W, 3) uint8;
     overflow (...) bool: view culling dropped a reachable primitive (never with max_primitives=None).
     """
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> Frame: ...
 
     depth: jax.Array
     label: jax.Array

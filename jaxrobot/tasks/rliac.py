@@ -13,6 +13,7 @@ Every function takes any config object with `RliacSimConfig`'s fields (the exper
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import dataclasses
 
 import jax
@@ -180,6 +181,8 @@ def progress_of(cfg, meta) -> jax.Array:
 @struct.dataclass
 class Act:
     """Outcome of one action of one robot (`make_act`)."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> Act: ...
 
     learner: object  # LearnerState after the action (updated only when a learn was taken)
     meta: object  # MetaState (the region error recorded only when a learn was taken)

@@ -26,7 +26,7 @@ def draw_world(world: World, scale: float = 60.0) -> np.ndarray:
     cols = np.asarray(world.colors).astype(np.float32)
     hts = np.asarray(world.heights)
     shade = 0.55 + 0.45 * np.clip(hts / 2.5, 0, 1)[..., None]
-    img = np.where(occ[..., None], cols * shade, np.asarray(FLOOR, np.float32)).astype(np.uint8)
+    img: np.ndarray = np.where(occ[..., None], cols * shade, np.asarray(FLOOR, np.float32)).astype(np.uint8)
     img = img[::-1]  # north up
     wx, wy = world.extent
     w_px, h_px = max(1, int(round(wx * scale))), max(1, int(round(wy * scale)))
@@ -107,7 +107,7 @@ def save_video(frames: list[np.ndarray], path: str | os.PathLike, fps: float = 1
         import cv2
 
         h, w = frames[0].shape[:2]
-        vw = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+        vw = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))  # type: ignore[attr-defined]  # missing from cv2 stubs
         if not vw.isOpened():
             raise OSError(f"opencv cannot write MP4 to {path}")
         for f in frames:

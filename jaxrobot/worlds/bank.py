@@ -8,7 +8,7 @@ and start pose inside `jit` / `vmap` (used by auto-reset). Calling a generator w
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable
+from typing import Any, Callable, TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
@@ -26,6 +26,8 @@ NUM_STARTS = 32  # candidate start poses stored per world
 @struct.dataclass
 class WorldBank:
     """N worlds of one shape with their start poses."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> WorldBank: ...
 
     worlds: World  # stacked, leading axis (N,)
     starts: jax.Array  # (N, S, 3) float32 candidate start poses (x, y, theta), metres / radians
@@ -146,7 +148,7 @@ def make_generator(name: str, **kwargs) -> Generator:
     if name not in GENERATORS:
         raise KeyError(f"unknown world generator {name!r}; known: {sorted(GENERATORS)}")
     cls = GENERATORS[name]
-    fields = {f.name for f in dataclasses.fields(cls)}
+    fields = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]  # registered generators are dataclasses
     bad = sorted(set(kwargs) - fields)
     if bad:
         raise KeyError(f"unknown option(s) {bad} for world generator {name!r}; known: {sorted(fields)}")

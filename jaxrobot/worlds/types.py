@@ -1,6 +1,7 @@
 """The `World` pytree: a static 2.5D occupancy grid, its merged boxes and padded objects."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, cast
 import jax
 import jax.numpy as jnp
 from flax import struct
@@ -19,6 +20,8 @@ class World:
     (metres); row index i grows with y. Everything outside the grid is solid and infinitely tall.
     Object k (in the order added) gets label 2 + k in camera label images.
     """
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> World: ...
 
     occupancy: jax.Array  # (H, W) bool, True = solid cell
     heights: jax.Array  # (H, W) float32, block height of each cell in metres (0 for free cells)
@@ -39,7 +42,7 @@ class World:
     @property
     def shape(self) -> tuple[int, int]:
         """(H, W) of the grid."""
-        return self.occupancy.shape[-2:]
+        return cast(tuple[int, int], self.occupancy.shape[-2:])
 
     @property
     def extent(self) -> tuple[float, float]:

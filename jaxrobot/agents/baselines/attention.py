@@ -25,6 +25,7 @@ moving). Every view votes into the histograms of the registered objects inside t
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import dataclasses
 import functools
 import math
@@ -113,6 +114,8 @@ class PotentialObjects:
     xy (P, 2) float32 metres (mean of the registered points); count (P,) int32 registrations;
     views (P,) int32 views taken of it; hist (P, B) float32 view-angle histogram (`permanence`);
     tries (P,) int32 plans spent approaching it; valid (P,) bool."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> PotentialObjects: ...
 
     xy: jax.Array
     count: jax.Array
@@ -234,6 +237,8 @@ class AttentionMemory:
     wavefront on the planning grid); gaze () absolute radians; objects: `PotentialObjects`; target ()
     int32 object being approached (-1 none); vp (2,) float32 its viewpoint, metres; mode () int32
     (0 explore, 1 approach, 2 unseen cell, 3 idle); views () int32 views triggered."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> AttentionMemory: ...
 
     nav: fr.FrontierMemory
     gaze: jax.Array

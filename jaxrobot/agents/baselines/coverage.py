@@ -16,6 +16,7 @@ among the directions within the pan limit), keeping the current gaze while its g
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import dataclasses
 import functools
 import math
@@ -169,6 +170,8 @@ class CoverageConfig:
 class CoverageMemory:
     """nav: the frontier memory (goal cell, last view); gaze () float32 absolute gaze direction in
     radians currently pursued."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> CoverageMemory: ...
 
     nav: fr.FrontierMemory
     gaze: jax.Array

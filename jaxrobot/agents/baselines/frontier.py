@@ -26,6 +26,7 @@ have only that field.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, Optional
 import dataclasses
 import functools
 
@@ -62,6 +63,8 @@ class Percept:
     (1, 1) dummies for behaviours that do not look at images). busy () int32: steps of a running
     view left (None = 0). res: metres per map cell (static).
     """
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> Percept: ...
 
     pose: jax.Array
     prob: jax.Array
@@ -70,7 +73,7 @@ class Percept:
     t: jax.Array
     depth: jax.Array
     rgb: jax.Array
-    busy: jax.Array = None  # () int32 steps of a running view (classification) left; 0 = free
+    busy: Optional[jax.Array] = None  # () int32 steps of a running view (classification) left; 0 = free
     res: float = struct.field(pytree_node=False, default=0.1)
 
 
@@ -288,6 +291,8 @@ class FrontierMemory:
     field (h, w) float32 metres to the goal on the planning grid (`wavefront`; inf everywhere when
     there is no goal); last_view () float32 seconds of the last view trigger; steps () int32 policy
     calls so far."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> FrontierMemory: ...
 
     goal: jax.Array
     field: jax.Array

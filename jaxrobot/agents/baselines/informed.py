@@ -24,6 +24,7 @@ Camera pan is driven back to 0 (the robot turns instead).
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import dataclasses
 
 import jax
@@ -81,6 +82,8 @@ class InformedConfig:
 @struct.dataclass
 class InformedMemory:
     """Memory of the informed search (Hm x Wm: the env's map grid; ks / kw: k_strong / k_weak)."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> InformedMemory: ...
 
     mode: jax.Array  # () int32, one of EXPLORE ... DONE
     session: jax.Array  # () bool, processing viewpoint suggestions (weak ones allowed)
@@ -153,7 +156,7 @@ def make_informed(env, cfg: InformedConfig = InformedConfig()) -> Behaviour:
         fr_goal = frontier_mask(occ) & reach & free & ~reached
         vis_goal = (ps.seam.colour == 0.5) & reach & free & ~reached
         n_fr, n_vis = jnp.sum(fr_goal).astype(jnp.int32), jnp.sum(vis_goal).astype(jnp.int32)
-        kw = dict(dilate_m=cfg.vp_dilate, min_clearance=cfg.vp_clearance, occ_threshold=cfg.occ_threshold,
+        kw: dict[str, Any] = dict(dilate_m=cfg.vp_dilate, min_clearance=cfg.vp_clearance, occ_threshold=cfg.occ_threshold,
                   max_regions=cfg.vp_max_regions, iters=cfg.vp_iters)
         strong = viewpoints(ps.seam.on_plane, occ, dist_r, res, cfg.k_strong, **kw)
         weak = viewpoints(ps.seam.colour, occ, dist_r, res, cfg.k_weak, **kw)

@@ -14,6 +14,7 @@ classify).
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
 import dataclasses
 
 import jax
@@ -48,6 +49,8 @@ class ReactiveConfig:
 
 @struct.dataclass
 class ReactiveMemory:
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> ReactiveMemory: ...
     mode: jax.Array  # () int32 WANDER / TURN / CLASSIFY
     timer: jax.Array  # () float32 seconds spent wandering since the last classification
     target: jax.Array  # () float32 world heading (radians) of the nearest obstacle when TURN began

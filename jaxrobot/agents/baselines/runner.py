@@ -130,8 +130,9 @@ def _beh_fns(behaviour: Behaviour, record: Callable):
             return action, mem, key
 
         plan = None
-        if behaviour.plan is not None:
-            plan = jax.jit(lambda st, mem, keys: jax.vmap(behaviour.plan)(st, mem, split(keys)[1]))
+        plan_fn = behaviour.plan  # a local, so that the `is not None` narrowing holds inside the lambda
+        if plan_fn is not None:
+            plan = jax.jit(lambda st, mem, keys: jax.vmap(plan_fn)(st, mem, split(keys)[1]))
         _CACHE[ck] = (jax.jit(jax.vmap(behaviour.init)), plan, jax.jit(act), jax.jit(record))
     return _CACHE[ck]
 

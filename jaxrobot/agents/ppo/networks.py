@@ -22,7 +22,7 @@ clipped to [-clip, clip]. It is part of the policy parameters.
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Sequence, TYPE_CHECKING
 
 import flax.linen as nn
 import jax
@@ -151,6 +151,8 @@ def log_prob(action, mean, log_std, distribution: str = "tanh"):
 @struct.dataclass
 class NormalizerState:
     """Running moments of the vector observation: mean (D,), var (D,) (population), count ()."""
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> NormalizerState: ...
 
     mean: jax.Array
     var: jax.Array

@@ -43,7 +43,7 @@ the state and metrics are global `jax.Array`s (read replicated metrics on any pr
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Sequence
+from typing import Any, Sequence, TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
@@ -144,6 +144,8 @@ class TrainState:
     Brax State, leading axis num_envs); episode_return / episode_length (num_envs,) of the running
     episodes; key (2,) uint32; iteration () int32 (iterations done); hparams (dynamic settings).
     """
+    if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
+        def replace(self, **changes: Any) -> TrainState: ...
 
     params: Any
     opt_state: Any
