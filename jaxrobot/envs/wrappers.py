@@ -17,7 +17,8 @@ _RESET_SALT = 0x5EED
 def _reset(env: Env, rng, params):
     """`env.reset(rng)`, or `env.reset(rng, params)` for envs with dynamic parameters (a pytree kept
     in `pipeline_state.params`, e.g. reward weights that a sweep vmaps over)."""
-    return env.reset(rng) if params is None else env.reset(rng, params)  # type: ignore[call-arg]  # envs with dynamic params take them
+    # Env.reset declares rng only; envs with dynamic params also take params
+    return env.reset(rng) if params is None else env.reset(rng, params)  # type: ignore[call-arg]
 
 
 class EpisodeWrapper(Wrapper):

@@ -249,8 +249,8 @@ def _figures(results: dict, extra: dict, out: str) -> None:
     valid = np.asarray(world.obj_valid)
     col = np.asarray(world.obj_color) / 255.0
     for oi in np.flatnonzero(valid):
-        ax.scatter(xy[oi, 0], xy[oi, 1], s=110 if oi < 3 else 40, color=col[oi], edgecolor="k", marker="*" if oi < 3 else "o",
-                   zorder=3)
+        ax.scatter(xy[oi, 0], xy[oi, 1], s=110 if oi < 3 else 40, color=col[oi], edgecolor="k",
+                   marker="*" if oi < 3 else "o", zorder=3)
     for name, c in (("attention", "tab:orange"), ("frontier", "tab:blue")):
         p = extra["paths"][name][:, 0]
         ax.plot(p[:, 0], p[:, 1], color=c, lw=1.2, label=name)

@@ -107,7 +107,8 @@ def save_video(frames: list[np.ndarray], path: str | os.PathLike, fps: float = 1
         import cv2
 
         h, w = frames[0].shape[:2]
-        vw = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))  # type: ignore[attr-defined]  # missing from cv2 stubs
+        fourcc = cv2.VideoWriter_fourcc(*"mp4v")  # type: ignore[attr-defined]  # missing from cv2's stubs
+        vw = cv2.VideoWriter(path, fourcc, fps, (w, h))
         if not vw.isOpened():
             raise OSError(f"opencv cannot write MP4 to {path}")
         for f in frames:

@@ -148,7 +148,8 @@ def make_generator(name: str, **kwargs) -> Generator:
     if name not in GENERATORS:
         raise KeyError(f"unknown world generator {name!r}; known: {sorted(GENERATORS)}")
     cls = GENERATORS[name]
-    fields = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]  # registered generators are dataclasses
+    # GENERATORS holds the registered generator classes, all dataclasses
+    fields = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     bad = sorted(set(kwargs) - fields)
     if bad:
         raise KeyError(f"unknown option(s) {bad} for world generator {name!r}; known: {sorted(fields)}")

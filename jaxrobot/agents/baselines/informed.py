@@ -156,8 +156,8 @@ def make_informed(env, cfg: InformedConfig = InformedConfig()) -> Behaviour:
         fr_goal = frontier_mask(occ) & reach & free & ~reached
         vis_goal = (ps.seam.colour == 0.5) & reach & free & ~reached
         n_fr, n_vis = jnp.sum(fr_goal).astype(jnp.int32), jnp.sum(vis_goal).astype(jnp.int32)
-        kw: dict[str, Any] = dict(dilate_m=cfg.vp_dilate, min_clearance=cfg.vp_clearance, occ_threshold=cfg.occ_threshold,
-                  max_regions=cfg.vp_max_regions, iters=cfg.vp_iters)
+        kw: dict[str, Any] = dict(dilate_m=cfg.vp_dilate, min_clearance=cfg.vp_clearance,
+                                  occ_threshold=cfg.occ_threshold, max_regions=cfg.vp_max_regions, iters=cfg.vp_iters)
         strong = viewpoints(ps.seam.on_plane, occ, dist_r, res, cfg.k_strong, **kw)
         weak = viewpoints(ps.seam.colour, occ, dist_r, res, cfg.k_weak, **kw)
         # abandon an approach that takes too long or whose goal became unreachable
