@@ -12,6 +12,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.slow
 def test_mypy_passes():
     if importlib.util.find_spec("mypy") is None:
         pytest.skip("mypy is not importable (it is in the `test` extra: pip install -e '.[test]')")
