@@ -14,33 +14,18 @@ naming its folder, and nothing on disk is changed (no checkpoint is removed or r
 """
 from __future__ import annotations
 
-import math
 import os
 from typing import Any
 
 import jax
-import numpy as np
+
+from .logging import jsonable
 
 __all__ = ["Checkpointer", "CheckpointError", "save", "restore", "latest"]
 
 
 class CheckpointError(RuntimeError):
     """A checkpoint cannot be read or does not match the state it should restore."""
-
-
-def _plain(x):
-    """JSON-safe meta values: numpy scalars to Python, non-finite floats to None."""
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        return None if not math.isfinite(float(x)) else float(x)
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x
 
 
 class Checkpointer:
@@ -70,7 +55,7 @@ class Checkpointer:
         import orbax.checkpoint as ocp
 
         self._mngr.save(int(step), args=ocp.args.Composite(state=ocp.args.StandardSave(state),
-                                                           meta=ocp.args.JsonSave(_plain(dict(meta or {})))),
+                                                           meta=ocp.args.JsonSave(jsonable(dict(meta or {})))),
                         force=True)
 
     def restore(self, template, step: int | None = None) -> tuple[Any, dict] | None:

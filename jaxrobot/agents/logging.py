@@ -23,9 +23,10 @@ __all__ = ["jsonable", "metric_rows", "MetricsLog", "TensorBoardLog", "ProgressB
 
 
 def jsonable(x):
-    """`x` with numpy scalars as Python numbers, tuples as lists and non-finite floats as None."""
+    """`x` with numpy scalars as Python numbers, tuples as lists, keys as strings and non-finite floats
+    as None."""
     if isinstance(x, dict):
-        return {k: jsonable(v) for k, v in x.items()}
+        return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
         return [jsonable(v) for v in x]
     if isinstance(x, (np.floating, float)):
