@@ -239,9 +239,10 @@ class Trainer:
         uint32 and the dynamic env params (None: the env's defaults); vmap it for a batch."""
         return self.episode_env.reset(key, env_params)
 
-    def _step_batch(self, state, action):
-        """Batched step with AutoResetWrapper's semantics (`auto_reset_batch`, few resets computed);
-        also returns the final obs of the step (before any reset)."""
+    def step_batch(self, state, action):
+        """Batched step of `episode_env` for states (B, ...) and actions (B, A) in [-1, 1], with
+        AutoResetWrapper's semantics (`auto_reset_batch`, few resets computed); returns (next state,
+        final obs of the step before any reset). Traceable."""
         s = jax.vmap(self.episode_env.step)(state, action)
         slots = self.cfg.reset_slots or default_reset_slots(self.cfg.num_envs)
         return auto_reset_batch(self.episode_env, s, slots), s.obs
@@ -316,7 +317,10 @@ class Trainer:
         return nets.squash(u, self.cfg.distribution)
 
     # ------------------------------------------------------------------ one iteration
-    def _rollout(self, ts: TrainState, key):
+    def rollout(self, ts: TrainState, key):
+        """`rollout_length` batched env steps under the current stochastic policy (traceable).
+        Returns (env_state, episode_return (B,), episode_length (B,), trajectory dict of (T, B, ...)
+        leaves, last value (B,))."""
         cfg = self.cfg
         norm, params = ts.normalizer, ts.params
         step_keys = jax.random.split(key, cfg.rollout_length)
@@ -328,7 +332,7 @@ class Trainer:
             u = mean + jnp.exp(log_std) * jax.random.normal(k, mean.shape)
             logp = nets.gaussian_log_prob(u, mean, log_std)
             value = self.critic.apply(params["critic"], nobs)
-            nxt, final_obs = self._step_batch(env_state, nets.squash(u, cfg.distribution))
+            nxt, final_obs = self.step_batch(env_state, nets.squash(u, cfg.distribution))
             nxt = self.shard_env(nxt)
             truncated = nxt.info["truncated"].astype(jnp.float32)
             done = nxt.done.astype(jnp.float32)
@@ -382,7 +386,7 @@ class Trainer:
         cfg = self.cfg
         hp = ts.hparams
         key, k_roll, k_sgd = jax.random.split(ts.key, 3)
-        env_state, ep_ret, ep_len, traj, last_value = self._rollout(ts, k_roll)
+        env_state, ep_ret, ep_len, traj, last_value = self.rollout(ts, k_roll)
 
         nv = next_values(traj["value"], last_value, traj["truncated"], traj["final_value"])
         terminated = traj["done"] * (1.0 - traj["truncated"])
