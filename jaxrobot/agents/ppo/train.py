@@ -59,6 +59,7 @@ from .losses import gae, next_values, ppo_loss_terms
 
 __all__ = ["PPOConfig", "TrainState", "Trainer", "make_train", "HPARAM_NAMES"]
 
+LR_SCALES = {"none": 0.0, "sqrt": 0.5, "linear": 1.0}
 HPARAM_NAMES = ("learning_rate", "ent_coef", "clip_eps", "vf_coef", "gamma", "gae_lambda", "max_grad_norm")
 
 
@@ -97,9 +98,29 @@ class PPOConfig:
     adam_eps: float = 1e-5
     shuffle_blocks: int = 0  # 0: one block per device (see module docstring)
     reset_slots: int = 0  # fresh resets computed per step (0: num_envs / 16; see envs.wrappers.auto_reset_batch)
+    minibatch_size: int = 0  # samples per minibatch; > 0 sets num_minibatches = steps_per_iteration / it
+    lr_scale: str = "none"  # "none" | "sqrt" | "linear": learning rate times (minibatch / lr_ref_minibatch)^(0, 1/2, 1)
+    lr_ref_minibatch: int = 4096  # the minibatch size at which learning_rate is used as given
+    reward_scale: float = 1.0  # rewards are multiplied by it before GAE (episode returns stay unscaled)
+    value_norm: bool = False  # critic predicts value targets normalised by their running mean / std
 
     def __post_init__(self):
         object.__setattr__(self, "hidden_sizes", tuple(int(h) for h in self.hidden_sizes))
+        for name in ("minibatch_size", "lr_ref_minibatch"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (0 if name == "minibatch_size" else 1):
+                raise ValueError(f"PPOConfig: {name} must be an integer >= {0 if name == 'minibatch_size' else 1}, "
+                                 f"got {v!r}")
+        if self.minibatch_size > 0:
+            samples = int(self.num_envs) * int(self.rollout_length)
+            if samples % self.minibatch_size:
+                raise ValueError(f"PPOConfig: minibatch_size={self.minibatch_size} must divide num_envs * "
+                                 f"rollout_length = {self.num_envs} * {self.rollout_length} = {samples}")
+            object.__setattr__(self, "num_minibatches", samples // self.minibatch_size)
+        if self.lr_scale not in LR_SCALES:
+            raise ValueError(f"PPOConfig: lr_scale must be one of {sorted(LR_SCALES)}, got {self.lr_scale!r}")
+        if not self.reward_scale > 0:
+            raise ValueError(f"PPOConfig: reward_scale must be > 0, got {self.reward_scale}")
         for name in ("num_envs", "rollout_length", "num_minibatches", "update_epochs", "num_iterations",
                      "episode_length"):
             v = getattr(self, name)
@@ -135,6 +156,17 @@ class PPOConfig:
         """Env steps per iteration (num_envs * rollout_length)."""
         return self.num_envs * self.rollout_length
 
+    @property
+    def samples_per_minibatch(self) -> int:
+        """Samples in one SGD minibatch (steps_per_iteration / num_minibatches)."""
+        return self.steps_per_iteration // self.num_minibatches
+
+    @property
+    def lr_factor(self) -> float:
+        """The factor `lr_scale` applies to the learning rate: (samples_per_minibatch /
+        lr_ref_minibatch) ** (0 for "none", 1/2 for "sqrt", 1 for "linear")."""
+        return float((self.samples_per_minibatch / self.lr_ref_minibatch) ** LR_SCALES[self.lr_scale])
+
 
 @struct.dataclass
 class TrainState:
@@ -142,7 +174,8 @@ class TrainState:
 
     params {"actor", "critic"}; opt_state (optax); normalizer (NormalizerState); env_state (batched
     Brax State, leading axis num_envs); episode_return / episode_length (num_envs,) of the running
-    episodes; key (2,) uint32; iteration () int32 (iterations done); hparams (dynamic settings).
+    episodes; key (2,) uint32; iteration () int32 (iterations done); hparams (dynamic settings);
+    value_normalizer (running moments of the value targets with `value_norm`, else None).
     """
     if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
         def replace(self, **changes: Any) -> TrainState: ...
@@ -156,6 +189,7 @@ class TrainState:
     key: jax.Array
     iteration: jax.Array
     hparams: Any
+    value_normalizer: Any = None  # NormalizerState of the value targets (size 1) with `value_norm`, else None
 
     @property
     def policy_params(self):
@@ -230,6 +264,7 @@ class Trainer:
             return ts
         return ts.replace(params=self._replicate(ts.params), opt_state=self._replicate(ts.opt_state),
                           normalizer=self._replicate(ts.normalizer), env_state=self.shard_env(ts.env_state),
+                          value_normalizer=self._replicate(ts.value_normalizer),
                           episode_return=self.shard_env(ts.episode_return),
                           episode_length=self.shard_env(ts.episode_length))
 
@@ -297,7 +332,8 @@ class Trainer:
         zeros = jnp.zeros((cfg.num_envs,), jnp.float32)
         ts = TrainState(params=params, opt_state=self._opt.init(params), normalizer=norm, env_state=env_state,
                         episode_return=zeros, episode_length=zeros, key=key,
-                        iteration=jnp.zeros((), jnp.int32), hparams=hp)
+                        iteration=jnp.zeros((), jnp.int32), hparams=hp,
+                        value_normalizer=nets.normalizer_init(1) if cfg.value_norm else None)
         return self._constrain_state(ts)
 
     # ------------------------------------------------------------------ policy
@@ -316,13 +352,22 @@ class Trainer:
         u = mean + jnp.exp(log_std) * jax.random.normal(raw_key(key), mean.shape)
         return nets.squash(u, self.cfg.distribution)
 
+    def value(self, critic_params, nobs, value_normalizer=None):
+        """V(obs) (...,) in return units for normalised observations `nobs`: the critic's output,
+        mapped back through the value-target moments (v * sqrt(var + 1e-8) + mean) with
+        `value_norm` (`value_normalizer` a size-1 NormalizerState), else the output itself."""
+        v = self.critic.apply(critic_params, nobs)
+        if value_normalizer is None:
+            return v
+        return v * jnp.sqrt(value_normalizer.var[0] + 1e-8) + value_normalizer.mean[0]
+
     # ------------------------------------------------------------------ one iteration
     def rollout(self, ts: TrainState, key):
         """`rollout_length` batched env steps under the current stochastic policy (traceable).
         Returns (env_state, episode_return (B,), episode_length (B,), trajectory dict of (T, B, ...)
         leaves, last value (B,))."""
         cfg = self.cfg
-        norm, params = ts.normalizer, ts.params
+        norm, params, vnorm = ts.normalizer, ts.params, ts.value_normalizer
         step_keys = jax.random.split(key, cfg.rollout_length)
 
         def one(carry, k):
@@ -331,14 +376,14 @@ class Trainer:
             (mean, log_std), nobs = self._dist(params["actor"], norm, obs)
             u = mean + jnp.exp(log_std) * jax.random.normal(k, mean.shape)
             logp = nets.gaussian_log_prob(u, mean, log_std)
-            value = self.critic.apply(params["critic"], nobs)
+            value = self.value(params["critic"], nobs, vnorm)
             nxt, final_obs = self.step_batch(env_state, nets.squash(u, cfg.distribution))
             nxt = self.shard_env(nxt)
             truncated = nxt.info["truncated"].astype(jnp.float32)
             done = nxt.done.astype(jnp.float32)
             if cfg.bootstrap_on_truncation:
-                final_value = self.critic.apply(
-                    params["critic"], nets.normalize(norm, final_obs, cfg.obs_clip, cfg.normalize_obs))
+                final_value = self.value(
+                    params["critic"], nets.normalize(norm, final_obs, cfg.obs_clip, cfg.normalize_obs), vnorm)
             else:
                 final_value = jnp.zeros_like(value)
             reward = nxt.reward.astype(jnp.float32)
@@ -351,8 +396,8 @@ class Trainer:
 
         (env_state, ep_ret, ep_len), traj = jax.lax.scan(
             one, (ts.env_state, ts.episode_return, ts.episode_length), step_keys)
-        last_value = self.critic.apply(params["critic"], nets.normalize(norm, env_state.obs, cfg.obs_clip,
-                                                                        cfg.normalize_obs))
+        last_value = self.value(params["critic"], nets.normalize(norm, env_state.obs, cfg.obs_clip,
+                                                                 cfg.normalize_obs), vnorm)
         return env_state, ep_ret, ep_len, traj, last_value
 
     def _minibatches(self, key, tree):
@@ -390,9 +435,16 @@ class Trainer:
 
         nv = next_values(traj["value"], last_value, traj["truncated"], traj["final_value"])
         terminated = traj["done"] * (1.0 - traj["truncated"])
-        adv, target = gae(traj["reward"], traj["value"], nv, terminated, traj["done"], hp["gamma"],
-                          hp["gae_lambda"])
-        data = {"obs": traj["obs"], "u": traj["u"], "logp": traj["logp"], "value": traj["value"], "adv": adv,
+        adv, target = gae(traj["reward"] * cfg.reward_scale, traj["value"], nv, terminated, traj["done"],
+                          hp["gamma"], hp["gae_lambda"])
+        vnorm = ts.value_normalizer
+        old_value = traj["value"]
+        if vnorm is not None:  # the critic learns targets in the updated moments' units
+            vnorm = nets.normalizer_update(vnorm, target[..., None])
+            scale = jnp.sqrt(vnorm.var[0] + 1e-8)
+            target = (target - vnorm.mean[0]) / scale
+            old_value = (old_value - vnorm.mean[0]) / scale
+        data = {"obs": traj["obs"], "u": traj["u"], "logp": traj["logp"], "value": old_value, "adv": adv,
                 "target": target}
 
         n_updates = cfg.update_epochs * cfg.num_minibatches
@@ -407,7 +459,7 @@ class Trainer:
                              jnp.minimum(1.0, hp["max_grad_norm"] / jnp.maximum(gnorm, 1e-12)), 1.0)
             grads = jax.tree_util.tree_map(lambda g: g * clip, grads)
             updates, opt_state = self._opt.update(grads, opt_state, params)
-            lr = hp["learning_rate"]
+            lr = hp["learning_rate"] * cfg.lr_factor
             if cfg.lr_schedule == "linear":
                 lr = lr * jnp.maximum(1.0 - count.astype(jnp.float32) / total_updates, 0.0)
             params = jax.tree_util.tree_map(lambda p, u: p - lr * u, params, updates)
@@ -445,6 +497,7 @@ class Trainer:
         for k, v in traj["metrics"].items():
             metrics[f"env/{k}"] = jnp.mean(v)
         out = ts.replace(params=params, opt_state=opt_state, normalizer=norm, env_state=env_state,
+                         value_normalizer=vnorm,
                          episode_return=ep_ret, episode_length=ep_len, key=key, iteration=ts.iteration + 1)
         return self._constrain_state(out), metrics
 
