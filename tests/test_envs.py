@@ -235,3 +235,21 @@ def test_sparse_auto_reset_equals_dense(slots, tmaze_env):
     assert max(dones) >= 2 and sum(dones) >= 16  # resets happened, several per step
     with pytest.raises(ValueError, match="slots"):
         W.auto_reset_batch(ep, sd, 0)
+
+
+@pytest.mark.slow
+def test_pixels_variant_leaves_the_box_out_of_the_vector():
+    """obs_box=False: the observation vector is the full one without its first 4 entries (the
+    detector box), the image is unchanged, and the specs describe it."""
+    kw = dict(bank_size=2, map_beams=2, camera_width=16, camera_height=12, obs_images=("depth",))
+    full = jr.make("TMazeSearch", **kw)
+    pix = jr.make("TMazeSearch", obs_box=False, **kw)
+    key = jax.random.PRNGKey(4)
+
+    def roll(env):
+        return jax.jit(lambda k: env.step(env.reset(k), jnp.array([0.5, 0.2])).obs)(key)
+    a, b = roll(full), roll(pix)
+    assert b["vector"].shape == (18,) and pix.observation_size == 18
+    np.testing.assert_array_equal(np.asarray(b["vector"]), np.asarray(a["vector"])[4:])
+    np.testing.assert_array_equal(np.asarray(b["image"]), np.asarray(a["image"]))
+    jr.envs.specs.validate(pix.observation_spec, b)

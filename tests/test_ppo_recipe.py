@@ -1,5 +1,6 @@
 """PPO large-batch options against hand-computed references: minibatch_size, lr_scale, reward_scale
-and value_norm (on the tiny point-goal env, float32 runs compared leaf by leaf)."""
+and value_norm (on the tiny point-goal env, float32 runs compared leaf by leaf); the CNN's patch
+convolution against a float64 loop."""
 import os
 import sys
 
@@ -40,7 +41,9 @@ def test_minibatch_size_sets_the_minibatch_count_and_lr_factor_by_hand():
     assert PPOConfig(num_envs=64, rollout_length=8, num_minibatches=2, lr_scale="linear",
                      lr_ref_minibatch=64).lr_factor == pytest.approx(4.0)
     assert PPOConfig(num_envs=64, rollout_length=8, num_minibatches=2).lr_factor == 1.0
-    with pytest.raises(ValueError, match="minibatch_size=100 must divide"):
+    # fewer samples than one minibatch: one minibatch of all of them
+    assert PPOConfig(num_envs=8, rollout_length=8, minibatch_size=128).num_minibatches == 1
+    with pytest.raises(ValueError, match="minibatch_size=100 does not split"):  # 512 // 100 = 5 parts
         PPOConfig(num_envs=64, rollout_length=8, minibatch_size=100)
     with pytest.raises(ValueError, match="lr_scale"):
         PPOConfig(lr_scale="cubic")
@@ -98,9 +101,48 @@ def test_value_norm_tracks_the_moments_of_the_value_targets():
                                out * np.sqrt(float(vn.var[0]) + 1e-8) + float(vn.mean[0]), rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_value_norm_off_keeps_the_train_state_layout():
     tr = make_train(PPOConfig(**BASE), ENV)
     s = tr.init(jax.random.PRNGKey(0))
     assert s.value_normalizer is None
     on = make_train(PPOConfig(**BASE, value_norm=True), ENV).init(jax.random.PRNGKey(0))
     assert len(jax.tree_util.tree_leaves(on)) == len(jax.tree_util.tree_leaves(s)) + 3
+
+
+def _conv_ref(x, k, b, stride):
+    """float64 loops: NHWC 'SAME' convolution (TensorFlow's padding rule) of x (N, H, W, C) with
+    kernel k (kh, kw, C, O), bias b (O,)."""
+    n, h, w, _ = x.shape
+    kh, kw, _, o = k.shape
+    oh, ow = -(-h // stride), -(-w // stride)
+    ph = max((oh - 1) * stride + kh - h, 0) // 2
+    pw = max((ow - 1) * stride + kw - w, 0) // 2
+    out = np.zeros((n, oh, ow, o))
+    for i in range(oh):
+        for j in range(ow):
+            for a in range(kh):
+                for c in range(kw):
+                    y, xx = i * stride + a - ph, j * stride + c - pw
+                    if 0 <= y < h and 0 <= xx < w:
+                        out[:, i, j] += x[:, y, xx] @ k[a, c]
+    return out + b
+
+
+def test_patch_conv_equals_the_convolution_and_the_cnn_impls_agree():
+    from jaxrobot.agents.ppo.networks import CNNEncoder, PatchConv, conv_impl
+    x = np.asarray(jax.random.uniform(jax.random.PRNGKey(1), (3, 7, 10, 2)), np.float64)
+    m = PatchConv(5, (3, 3), (2, 2), kernel_init=jax.nn.initializers.normal(1.0))
+    p = m.init(jax.random.PRNGKey(0), jnp.asarray(x, jnp.float32))
+    p = jax.tree_util.tree_map(lambda v: v + 0.1, p)  # a non-zero bias too
+    k, b = np.asarray(p["params"]["kernel"], np.float64), np.asarray(p["params"]["bias"], np.float64)
+    np.testing.assert_allclose(np.asarray(m.apply(p, jnp.asarray(x, jnp.float32))), _conv_ref(x, k, b, 2),
+                               rtol=1e-5, atol=1e-5)
+    img = jax.random.uniform(jax.random.PRNGKey(2), (2, 4, 12, 16, 1))  # extra leading axes
+    a, c = CNNEncoder(impl="xla"), CNNEncoder(impl="patches")
+    pa = a.init(jax.random.PRNGKey(0), img)
+    assert jax.tree_util.tree_structure(pa) == jax.tree_util.tree_structure(c.init(jax.random.PRNGKey(0), img))
+    np.testing.assert_allclose(np.asarray(a.apply(pa, img)), np.asarray(c.apply(pa, img)), rtol=1e-5, atol=1e-5)
+    assert conv_impl("auto") == ("patches" if jax.default_backend() == "cpu" else "xla")
+    with pytest.raises(ValueError, match="conv impl"):
+        conv_impl("fft")

@@ -2,7 +2,7 @@
 reaches a target success rate on fresh episodes, for several batch sizes and seeds.
 
     python3 train/time_to_success.py --batch 256 1024 4096 16384 65536 --seeds 0 1 2 \
-        [--config configs/slayo_gpu.yaml] [--set env.pose_source=slam ...] [--recipe scaled] \
+        [--config configs/slayo_gpu.yaml] [--set env.pose_source=slam ...] [--recipe scaled --minibatch 32768] \
         [--target 0.95] [--eval-episodes 4096] [--chunk 2] [--max-wall 120] [--out DIR]
 
 Every batch size uses the same env (the config's `env` section). Per (B, seed): build the trainer,
@@ -12,10 +12,11 @@ until the success rate reaches `--target` or the timed wall exceeds `--max-wall`
 one chunk runs).
 
 Recipes (`--recipe`): `config` uses the config's `ppo` section as written, with only `num_envs`
-changed; `scaled` keeps about `--minibatch` samples per minibatch (num_minibatches =
-num_envs * rollout_length / minibatch, at least the config's) and scales the learning rate by
-sqrt(minibatch / (config's samples per minibatch)), capped at `--lr-max`, so large batches take
-more gradient steps per iteration instead of fewer, bigger ones.
+changed (a config with `minibatch_size` keeps its SGD batch fixed); `scaled` sets
+`minibatch_size=--minibatch` (so large batches take more gradient steps per iteration instead of
+fewer, bigger ones) and `lr_scale: sqrt` against the config's own samples per minibatch (the
+learning rate grows with the square root of the minibatch; PPOConfig's fields, so the resulting
+config can be written to a YAML file as is).
 
 Prints one line per run and a table (median over seeds) of wall seconds, compile seconds and env
 steps to the target; writes everything to DIR/time_to_success.json.
@@ -25,7 +26,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import os
 import statistics
 import time
@@ -37,7 +37,7 @@ from jaxrobot.agents import config as C
 from jaxrobot.agents.ppo import evaluate, make_train
 
 
-def recipe(ppo, batch: int, name: str, minibatch: int, lr_max: float):
+def recipe(ppo, batch: int, name: str, minibatch: int):
     """The PPOConfig for `batch` envs under recipe `name` ("config" or "scaled", module docstring)."""
     if batch < 1:
         raise ValueError(f"batch must be >= 1, got {batch}")
@@ -45,14 +45,8 @@ def recipe(ppo, batch: int, name: str, minibatch: int, lr_max: float):
         return dataclasses.replace(ppo, num_envs=batch)
     if name != "scaled":
         raise ValueError(f"unknown recipe {name!r}; known: config, scaled")
-    samples = batch * ppo.rollout_length
-    base_mb = ppo.num_envs * ppo.rollout_length / ppo.num_minibatches
-    n_mb = max(ppo.num_minibatches, samples // max(minibatch, 1))
-    while samples % n_mb:
-        n_mb -= 1
-    mb = samples / n_mb
-    lr = min(lr_max, ppo.learning_rate * math.sqrt(mb / base_mb))
-    return dataclasses.replace(ppo, num_envs=batch, num_minibatches=int(n_mb), learning_rate=float(lr))
+    return dataclasses.replace(ppo, num_envs=batch, minibatch_size=minibatch, lr_scale="sqrt",
+                               lr_ref_minibatch=ppo.samples_per_minibatch)
 
 
 def time_to_success(spec, batch: int, seed: int, args, log=print) -> dict:
@@ -60,7 +54,7 @@ def time_to_success(spec, batch: int, seed: int, args, log=print) -> dict:
     compile included), "compile_s" (the training program's compile), "env_steps", "evals": [...]}."""
     env = spec.make_env()
     ppo = recipe(dataclasses.replace(spec.ppo, episode_length=int(env.config.episode_length)), batch,
-                 args.recipe, args.minibatch, args.lr_max)
+                 args.recipe, args.minibatch)
     trainer = make_train(ppo, env)
     t0 = time.perf_counter()
     state = trainer.init(jax.random.PRNGKey(seed))
@@ -103,7 +97,6 @@ def main(argv=None):
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--recipe", default="scaled", choices=["config", "scaled"])
     ap.add_argument("--minibatch", type=int, default=32768, help="samples per minibatch (scaled recipe)")
-    ap.add_argument("--lr-max", type=float, default=1e-3)
     ap.add_argument("--target", type=float, default=0.95)
     ap.add_argument("--eval-episodes", type=int, default=4096)
     ap.add_argument("--chunk", type=int, default=2, help="iterations between evaluations")

@@ -54,6 +54,7 @@ from flax import struct
 from jax import lax
 
 from .. import robot as rb
+from .._geometry import world_to_cell
 from ..mapping import coverage as cv
 from ..mapping import occupancy as mp
 from ..mapping import semantic as sm
@@ -420,8 +421,7 @@ class ObjectSearch(JaxRobotEnv):
         cs, sn = jnp.cos(pose[2]), jnp.sin(pose[2])
         x = pose[0] + fwd * cs - left * sn
         y = pose[1] + fwd * sn + left * cs
-        j = jnp.floor(x / c.map_resolution).astype(jnp.int32)
-        i = jnp.floor(y / c.map_resolution).astype(jnp.int32)
+        i, j = world_to_cell(jnp.stack([x, y], -1), c.map_resolution)
         inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
         return jnp.where(inside, grid[jnp.clip(i, 0, h - 1), jnp.clip(j, 0, w - 1)], 0.5)
 

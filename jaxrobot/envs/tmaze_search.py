@@ -11,7 +11,9 @@ Observation (22,) float32, in this order (the paper's state):
   change of heading in the last step (radians)                                                  1
 With `obs_images` set (any of "depth", "rgb", "label" (target mask), "saliency"; e.g. ("depth",)),
 the observation is a dict {"vector": (22,), "image":
-(height, width, C)} with the camera's channels stacked (CNN-ready, float32 in [0, 1]).
+(height, width, C)} with the camera's channels stacked (CNN-ready, float32 in [0, 1]). With
+`obs_box=False` the vector leaves out the detector box ((18,): pose, lidar, speed, turn), so a policy
+sees the target only through the image (the reward still uses the detector's box for R_yolo).
 Action (2,): (linear, angular) in [-1, 1]. angular * max_turn is the turn rate (rad/s). With
 `linear_action="forward"` (the default) the linear command maps affinely onto forward speeds,
 (linear + 1) / 2 * max_speed in [0, max_speed] m/s: a differential-drive search robot whose camera and
@@ -105,6 +107,7 @@ class TMazeSearchConfig:
     det_false_positive_rate: float = 0.0  # probability a visible look-alike distractor is reported
     det_similar_colour: float = 60.0  # RGB distance under which a distractor looks like the target
     obs_images: tuple = ()  # camera channels in the observation: any of "depth", "rgb", "label"
+    obs_box: bool = True  # the detector box in the observation vector (False: the policy sees no box)
     contact_tolerance: float = 0.02  # metres: body-to-target gap that counts as touching
     w_exp: float = 1.0  # default weights of the reward terms (the dynamic params override them)
     w_yolo: float = 1.0
@@ -197,7 +200,7 @@ class TMazeSearch(JaxRobotEnv):
     # ------------------------------------------------------------------ interface
     @property
     def observation_spec(self) -> specs.Spec:
-        """(22,) float32 vector (see the module docstring), or with `obs_images` a dict {"vector": (22,),
+        """(22,) float32 vector ((18,) with obs_box False; see the module docstring), or with `obs_images` a dict {"vector": (22,),
         "image": (height, width, C) float32 in [0, 1]}. Bounds: box and scaled ranges in [0, 1];
         theta in [-pi, pi]; x, y within the world for pose_source "true", unbounded otherwise (the
         estimate may drift); speed in [-max_speed, max_speed] m/s and heading change in [-max_turn dt,
@@ -210,8 +213,9 @@ class TMazeSearch(JaxRobotEnv):
         else:
             xy_lo, xy_hi = [-math.inf, -math.inf], [math.inf, math.inf]
         v, w = c.max_speed * (1 + 1e-4), c.max_turn * c.dt * (1 + 1e-4)  # + float32 rounding of the sums
-        lo = [0.0] * 4 + xy_lo + [-math.pi] + [0.0] * n + [-v, -w]
-        hi = [1.0] * 4 + xy_hi + [math.pi] + [1.0] * n + [v, w]
+        nb = 4 if c.obs_box else 0
+        lo = [0.0] * nb + xy_lo + [-math.pi] + [0.0] * n + [-v, -w]
+        hi = [1.0] * nb + xy_hi + [math.pi] + [1.0] * n + [v, w]
         vec = specs.BoundedArray((len(lo),), jnp.float32, lo, hi, name="observation")
         if not c.obs_images:
             return vec
@@ -344,8 +348,9 @@ class TMazeSearch(JaxRobotEnv):
 
     def _obs(self, ps: TMazeState, world, frame):
         r = ps.robot
-        vec = jnp.concatenate([ps.box, self._pose_obs(ps), ps.ranges / self.config.lidar_max_range,
-                               jnp.stack([r.velocity[0], r.velocity[1] * self.config.dt])]).astype(jnp.float32)
+        parts = [ps.box] if self.config.obs_box else []
+        vec = jnp.concatenate(parts + [self._pose_obs(ps), ps.ranges / self.config.lidar_max_range,
+                                       jnp.stack([r.velocity[0], r.velocity[1] * self.config.dt])]).astype(jnp.float32)
         if not self.config.obs_images:
             return vec
         return {"vector": vec, "image": self._image(world, frame)}

@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-__all__ = ["MLP", "CNNEncoder", "Actor", "Critic", "NormalizerState", "normalizer_init", "normalizer_update",
+__all__ = ["MLP", "CNNEncoder", "PatchConv", "conv_impl", "Actor", "Critic", "NormalizerState", "normalizer_init", "normalizer_update",
            "normalize", "gaussian_log_prob", "gaussian_entropy", "squash", "log_prob", "ACTIVATIONS",
            "DISTRIBUTIONS"]
 
@@ -59,15 +59,61 @@ class MLP(nn.Module):
         return nn.Dense(self.out, kernel_init=_orth(self.out_scale), bias_init=nn.initializers.zeros)(x)
 
 
+class PatchConv(nn.Module):
+    """A 2D convolution (NHWC, "SAME" padding) with nn.Conv's parameters (kernel (kh, kw, C_in,
+    C_out), bias (C_out,)) computed as image patches times the kernel matrix. It equals nn.Conv up to
+    float rounding; on XLA:CPU its gradient inside `lax.scan` (PPO's minibatch loop) runs ~15x
+    faster than the convolution's."""
+
+    features: int
+    kernel_size: tuple = (3, 3)
+    strides: tuple = (2, 2)
+    kernel_init: Callable = nn.initializers.lecun_normal()
+
+    @nn.compact
+    def __call__(self, x):
+        kh, kw = self.kernel_size
+        cin = x.shape[-1]
+        kernel = self.param("kernel", self.kernel_init, (kh, kw, cin, self.features))
+        bias = self.param("bias", nn.initializers.zeros, (self.features,))
+        lead = x.shape[:-3]
+        x2 = x.reshape((-1,) + x.shape[-3:])
+        # patches' feature axis is ordered (C_in, kh, kw)
+        p = jax.lax.conv_general_dilated_patches(x2, (kh, kw), self.strides, "SAME",
+                                                 dimension_numbers=("NHWC", "HWIO", "NHWC"))
+        k = jnp.transpose(kernel, (2, 0, 1, 3)).reshape(cin * kh * kw, self.features)
+        y = p @ k + bias
+        return y.reshape(lead + y.shape[-3:])
+
+
+def conv_impl(impl: str = "auto") -> str:
+    """The convolution used by `CNNEncoder`: "patches" (`PatchConv`) or "xla" (nn.Conv); "auto" is
+    "patches" on the CPU backend, "xla" on GPU / TPU."""
+    if impl not in ("auto", "patches", "xla"):
+        raise ValueError(f"conv impl must be 'auto', 'patches' or 'xla', got {impl!r}")
+    if impl == "auto":
+        return "patches" if jax.default_backend() == "cpu" else "xla"
+    return impl
+
+
 class CNNEncoder(nn.Module):
     """Image (..., H, W, C) float -> features (..., 64): 3 convs (16/32/32 channels, 3x3, stride 2,
-    ReLU), flatten, dense 64 + ReLU."""
+    ReLU), flatten, dense 64 + ReLU. `impl` picks the convolution (`conv_impl`); both have the same
+    parameters and outputs."""
+
+    impl: str = "auto"
 
     @nn.compact
     def __call__(self, img):
         x = img.astype(jnp.float32)
-        for c in (16, 32, 32):
-            x = nn.relu(nn.Conv(c, (3, 3), strides=(2, 2), padding="SAME", kernel_init=_orth(math.sqrt(2.0)))(x))
+        patches = conv_impl(self.impl) == "patches"
+        for k, c in enumerate((16, 32, 32)):
+            init = _orth(math.sqrt(2.0))
+            if patches:
+                conv = PatchConv(c, (3, 3), (2, 2), kernel_init=init, name=f"Conv_{k}")
+            else:
+                conv = nn.Conv(c, (3, 3), strides=(2, 2), padding="SAME", kernel_init=init, name=f"Conv_{k}")
+            x = nn.relu(conv(x))
         x = x.reshape(x.shape[:-3] + (-1,))
         return nn.relu(nn.Dense(64, kernel_init=_orth(math.sqrt(2.0)))(x))
 

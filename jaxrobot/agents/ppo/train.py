@@ -98,7 +98,7 @@ class PPOConfig:
     adam_eps: float = 1e-5
     shuffle_blocks: int = 0  # 0: one block per device (see module docstring)
     reset_slots: int = 0  # fresh resets computed per step (0: num_envs / 16; see envs.wrappers.auto_reset_batch)
-    minibatch_size: int = 0  # samples per minibatch; > 0 sets num_minibatches = steps_per_iteration / it
+    minibatch_size: int = 0  # > 0: num_minibatches = max(1, steps_per_iteration // minibatch_size) (fixed SGD batch)
     lr_scale: str = "none"  # "none" | "sqrt" | "linear": learning rate times (minibatch / lr_ref_minibatch)^(0, 1/2, 1)
     lr_ref_minibatch: int = 4096  # the minibatch size at which learning_rate is used as given
     reward_scale: float = 1.0  # rewards are multiplied by it before GAE (episode returns stay unscaled)
@@ -111,12 +111,14 @@ class PPOConfig:
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (0 if name == "minibatch_size" else 1):
                 raise ValueError(f"PPOConfig: {name} must be an integer >= {0 if name == 'minibatch_size' else 1}, "
                                  f"got {v!r}")
-        if self.minibatch_size > 0:
+        if self.minibatch_size > 0:  # as many minibatches of minibatch_size as fit (at least one)
             samples = int(self.num_envs) * int(self.rollout_length)
-            if samples % self.minibatch_size:
-                raise ValueError(f"PPOConfig: minibatch_size={self.minibatch_size} must divide num_envs * "
-                                 f"rollout_length = {self.num_envs} * {self.rollout_length} = {samples}")
-            object.__setattr__(self, "num_minibatches", samples // self.minibatch_size)
+            n_mb = max(1, samples // self.minibatch_size)
+            if samples % n_mb:
+                raise ValueError(f"PPOConfig: minibatch_size={self.minibatch_size} does not split num_envs * "
+                                 f"rollout_length = {self.num_envs} * {self.rollout_length} = {samples} samples "
+                                 f"into {n_mb} equal minibatches")
+            object.__setattr__(self, "num_minibatches", n_mb)
         if self.lr_scale not in LR_SCALES:
             raise ValueError(f"PPOConfig: lr_scale must be one of {sorted(LR_SCALES)}, got {self.lr_scale!r}")
         if not self.reward_scale > 0:
