@@ -215,7 +215,7 @@ def test_missing_and_directory_configs(tmp_path):
 
 
 # ------------------------------------------------------------------- the recorded config
-@pytest.mark.parametrize("name", ["slayo_tmaze", "slayo_paper", "slayo_gpu", "slayo_ablation", "object_search",
+@pytest.mark.parametrize("name", ["slayo_tmaze", "slayo_paper", "slayo_gpu", "slayo_ablation", "slayo_pixels", "object_search",
                                   "object_search_gpu", "saliency_exploration", "saliency_exploration_gpu"])
 def test_recorded_train_config_round_trips(name, tmp_path):
     spec = C.load(None, ["env.step_penalty=2e-3"] if name.startswith("slayo") else [], default=name)

@@ -208,7 +208,8 @@ def test_sweep_trains_settings_x_seeds_in_one_program(tmp_path):
         C.load(None, TINY + ["sweep.settings={a: {gamma: 1.5}}"])
 
 
-@pytest.mark.parametrize("name", ["slayo_tmaze", "slayo_gpu", "slayo_paper", "slayo_ablation"])
+@pytest.mark.parametrize("name", ["slayo_tmaze", "slayo_gpu", "slayo_paper", "slayo_ablation", "slayo_pixels",
+                                  "slayo_pixels_gpu"])
 def test_shipped_configs_validate_and_match_the_packaged_copies(name):
     from pathlib import Path
 
