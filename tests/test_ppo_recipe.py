@@ -76,6 +76,7 @@ def test_reward_scale_equals_rewards_scaled_in_the_env():
     np.testing.assert_allclose(float(ma["mean_reward"][0]) * 4.0, float(mb["mean_reward"][0]), rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_value_norm_tracks_the_moments_of_the_value_targets():
     cfg = PPOConfig(**BASE, value_norm=True)
     tr = make_train(cfg, ENV)
