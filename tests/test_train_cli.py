@@ -219,3 +219,24 @@ def test_shipped_configs_validate_and_match_the_packaged_copies(name):
     assert (root / "configs" / f"{name}.yaml").read_text() == C.packaged_config(name)
     if name == "slayo_ablation":
         assert spec.sweep["seeds"] >= 8 and set(spec.sweep["settings"]) == {"r_exp", "r_yolo", "r_yolo+r_exp"}
+
+
+def test_compile_estimate_and_compile_cache(tmp_path):
+    import jax
+
+    from jaxrobot.agents.loop import RunError, compile_estimate, enable_compile_cache
+    # first chunk 10 it. in 25 s, later ones a median 2 s / 10 it.: 23 s of compiling; a short last chunk is ignored
+    assert compile_estimate([(10, 25.0), (10, 2.0), (10, 2.2), (10, 2.0), (3, 9.0)]) == pytest.approx(25.0 - 2.0)
+    assert compile_estimate([(10, 25.0)]) is None and compile_estimate([]) is None
+    assert compile_estimate([(10, 1.0), (10, 2.0)]) == 0.0  # never negative
+    old = jax.config.jax_compilation_cache_dir
+    try:
+        assert enable_compile_cache("") is None
+        d = enable_compile_cache(str(tmp_path / "xla"))
+        assert d == str(tmp_path / "xla") and (tmp_path / "xla").is_dir()
+        assert jax.config.jax_compilation_cache_dir == d
+        (tmp_path / "file").write_text("x")
+        with pytest.raises(RunError, match="run.compile_cache"):
+            enable_compile_cache(str(tmp_path / "file" / "sub"))
+    finally:
+        jax.config.update("jax_compilation_cache_dir", old)

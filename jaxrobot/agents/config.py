@@ -47,6 +47,7 @@ class RunConfig:
     tensorboard: bool = True  # DIR/tb/
     progress: bool = True  # progress bar on stderr
     stop_after_chunks: int = 0  # > 0: stop (as if killed) after this many chunks; for tests of --resume
+    compile_cache: str = ""  # directory of JAX's persistent compilation cache ("" off): repeated runs skip compiling
 
     def __post_init__(self):
         for k in ("chunk_iterations", "eval_episodes", "video_steps", "max_checkpoints"):

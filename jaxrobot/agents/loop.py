@@ -111,3 +111,33 @@ def load_run(out: str) -> TrainSpec:
         raise RunError(str(e)) from e
     cfg.get("ppo", {}).pop("episode_length", None)  # written by older runs; it is the env's limit
     return validate(cfg)
+
+
+def enable_compile_cache(path: str) -> str | None:
+    """Turn on JAX's persistent compilation cache in directory `path` (`~` expanded; created if
+    missing), so that a repeated run with the same programs loads them instead of compiling;
+    "" leaves it off. Returns the directory used, or None."""
+    if not path:
+        return None
+    d = os.path.abspath(os.path.expanduser(str(path)))
+    try:
+        os.makedirs(d, exist_ok=True)
+    except OSError as e:
+        raise RunError(f"run.compile_cache: cannot create {d!r}: {e}") from None
+    jax.config.update("jax_compilation_cache_dir", d)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    return d
+
+
+def compile_estimate(chunks: Sequence[tuple[int, float]]) -> float | None:
+    """Seconds of compilation in a chunked run, estimated from its chunks' (iterations, seconds):
+    the first chunk's time minus its iterations at the median per-iteration time of the later
+    chunks of the same length (which reuse the compiled program); None without such a chunk."""
+    if not chunks:
+        return None
+    n0, d0 = chunks[0]
+    rest = [d / n for n, d in chunks[1:] if n == n0 and n > 0]
+    if not rest:
+        return None
+    return max(d0 - n0 * float(np.median(rest)), 0.0)
+

@@ -7,8 +7,11 @@ bar, `metrics.jsonl`, TensorBoard logs, orbax checkpoints, `--resume`, evaluatio
     DIR/metrics.jsonl    one JSON object per PPO iteration (env steps, wall seconds, losses, env metrics)
     DIR/tb/              TensorBoard event files (tensorboardX)
     DIR/checkpoints/     orbax checkpoints of the whole TrainState, numbered by iteration
-    DIR/eval.json        success_rate, mean_return, mean_episode_length, episode_length, env_steps,
-                         wall_s, env_steps_per_s (+ every env metric), on fresh episodes
+    DIR/eval.json        success_rate, mean_return, mean_episode_length, episode_length, env_steps
+                         (+ every env metric), on fresh episodes; wall_s (with the evaluation),
+                         train_wall_s (to the end of training), init_s (env build and batched reset),
+                         compile_s (the training program's compile, estimated from the chunk times;
+                         null with a single chunk), env_steps_per_s (env_steps / train_wall_s)
     DIR/curves.png       return, success and episode length against env steps
     DIR/policy.gif       one fresh episode of the deterministic trained policy
 
@@ -34,7 +37,7 @@ from .. import config as _cfg
 from .. import viz
 from .config import ConfigError, TrainSpec, load
 from .logging import MetricsLog, ProgressBar, TensorBoardLog, jsonable, metric_rows, progress_callback
-from .loop import (Chunk, RunError, checkpointer, load_run, prepare_dir, restore_checkpoint, save_checkpoint,
+from .loop import (Chunk, RunError, compile_estimate, enable_compile_cache, checkpointer, load_run, prepare_dir, restore_checkpoint, save_checkpoint,
                    train_loop)
 from .ppo import evaluate, make_train
 from .sweep import sweep_run
@@ -96,8 +99,9 @@ def train_run(spec: TrainSpec, out: str, resume: bool = False, log=print, progre
     if resume and os.path.exists(os.path.join(out, "config.yaml")):
         spec = load_run(out)
     t_start = time.perf_counter()
-    env, ppo, trainer = build(spec)
     run = spec.run
+    enable_compile_cache(run["compile_cache"])
+    env, ppo, trainer = build(spec)
     _cfg.dump_yaml(jsonable(spec.raw), os.path.join(out, "config.yaml"))
     ck = checkpointer(out, run["max_checkpoints"])
     state = trainer.init(jax.random.PRNGKey(run["seed"]))
@@ -120,7 +124,12 @@ def train_run(spec: TrainSpec, out: str, resume: bool = False, log=print, progre
     t_loop = time.perf_counter()
     steps_at_loop = it * ppo.steps_per_iteration
 
+    chunk_times: list[tuple[int, float]] = []  # (iterations, seconds) of this call's chunks
+    last_wall = [prior_wall + time.perf_counter() - t_start]
+
     def on_chunk(c) -> None:
+        chunk_times.append((c.n, c.wall_s - last_wall[0]))
+        last_wall[0] = c.wall_s
         new = metric_rows(c.metrics, c.wall_s, c.iteration - c.n + 1)
         rows.extend(new)
         mlog.append(new)
@@ -144,18 +153,23 @@ def train_run(spec: TrainSpec, out: str, resume: bool = False, log=print, progre
             tb.close()
         return {"stopped_at_iteration": it}
     train_wall = prior_wall + time.perf_counter() - t_start
-    result = _evaluate(trainer, state, env, ppo, run, out, train_wall, t_start, prior_wall, rows, log)
+    timing = {"init_s": t_loop - t_start, "compile_s": compile_estimate(chunk_times)}
+    result = _evaluate(trainer, state, env, ppo, run, out, train_wall, t_start, prior_wall, rows, log, timing)
     if tb is not None:
         tb.close()
     return result
 
 
-def _evaluate(trainer, state, env, ppo, run, out, train_wall, t_start, prior_wall, rows, log) -> dict:
+def _fmt_s(x) -> str:
+    return "n/a" if x is None else f"{x:.1f} s"
+
+
+def _evaluate(trainer, state, env, ppo, run, out, train_wall, t_start, prior_wall, rows, log, timing=None) -> dict:
     ev = evaluate(trainer, state, jax.random.PRNGKey(run["eval_seed"]), num_episodes=run["eval_episodes"])
     env_steps = int(state.iteration) * ppo.steps_per_iteration
     wall = prior_wall + time.perf_counter() - t_start
     result = {**ev, "env_steps": env_steps, "wall_s": wall, "train_wall_s": train_wall,
-              "env_steps_per_s": env_steps / max(train_wall, 1e-9)}
+              "env_steps_per_s": env_steps / max(train_wall, 1e-9), **(timing or {})}
     with open(os.path.join(out, "eval.json"), "w") as f:
         json.dump(jsonable(result), f, indent=2)
     if run["plots"] and rows:
@@ -166,7 +180,8 @@ def _evaluate(trainer, state, env, ppo, run, out, train_wall, t_start, prior_wal
         result["video"] = {"file": "policy.gif", **summ}
     log(f"eval on {run['eval_episodes']} fresh episodes: success_rate {result['success_rate']:.3f}, "
         f"mean_return {result['mean_return']:.3f}, mean_episode_length {result['mean_episode_length']:.1f}; "
-        f"{env_steps} env steps in {wall:.1f} s ({result['env_steps_per_s']:,.0f} env steps/s)")
+        f"{env_steps} env steps in {train_wall:.1f} s of training ({result['env_steps_per_s']:,.0f} env steps/s; "
+        f"compile {_fmt_s(result.get('compile_s'))}), {wall:.1f} s with the evaluation")
     return result
 
 
