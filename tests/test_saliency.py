@@ -105,6 +105,69 @@ def test_opponent_channels_and_uniform_image():
     assert np.ptp(np.asarray(_sal(jnp.full((H, W, 3), 90, jnp.uint8)))) < 1e-5
 
 
+def test_raw_scale_is_parseval_mean_of_exp_2r():
+    """Before the blur, the raw map's pixel mean is the frequency mean of exp(2 R) (numpy float64)."""
+    from jaxrobot.perception.saliency import spectral_residual
+    rng = np.random.default_rng(3)
+    x = cv2.GaussianBlur(rng.random((48, 64)), (5, 5), 1.0)
+    F = np.fft.fft2(x)
+    a = np.maximum(np.abs(F), 1e-6 * np.abs(F).max() + 1e-30)
+    R = np.log(a) - ndimage.uniform_filter(np.log(a), 3, mode="wrap")
+    raw = np.asarray(spectral_residual(jnp.asarray(x, jnp.float32), sigma=0.0))
+    np.testing.assert_allclose(raw.mean(), np.mean(np.exp(2 * R)), rtol=1e-4)
+    np.testing.assert_allclose(raw, np.abs(np.fft.ifft2(np.exp(R) * F / a)) ** 2 * x.size, rtol=2e-3, atol=1e-4)
+
+
+def _texture(seed=0, blob=False):
+    """High-contrast grey random texture (every pixel 20 or 220): structure everywhere, nothing stands
+    out; optionally one saturated red disc of radius 5 px at (row 20, col 20)."""
+    rng = np.random.default_rng(seed)
+    img = ((rng.random((H, W)) < 0.5).astype(np.uint8) * 200 + 20)[..., None].repeat(3, -1).copy()
+    if blob:
+        cv2.circle(img, (20, 20), 5, (220, 30, 30), -1)
+    return img
+
+
+def test_paper_threshold_order_gives_zero_regions():
+    """The paper's zero-region case (Meger et al. III-B, advantage 3): with the threshold k x mean
+    intensity on the raw map, an image with nothing salient has no region, while the threshold on the
+    max-normalised map (Walther's normalisation) always passes some region; a salient disc gives
+    regions at the disc."""
+    f = jax.jit(lambda x, n: salient_regions(x, None, k=20.0, normalise=n), static_argnums=1)
+    img = _texture()
+    mi = float(mean_intensity(img))
+    assert abs(mi - np.mean(img / 255.0)) < 1e-6
+    sal, reg = f(jnp.asarray(img), False)
+    thr = 20.0 * mi  # hand-computed threshold ~9.6; the texture's raw map peaks near 3
+    assert float(sal.max()) < thr
+    assert not np.any(np.asarray(reg.valid))
+    s_ref = ref_saliency(img)  # the same map's shape, normalised (numpy reference)
+    np.testing.assert_allclose(np.asarray(sal) / float(sal.max()), s_ref, atol=2e-4, rtol=2e-3)
+    _, reg_w = jax.jit(lambda x: salient_regions(x, None, k=0.5, normalise=True))(jnp.asarray(img))
+    assert np.any(np.asarray(reg_w.valid))  # Walther-like: some region on a scene with nothing in it
+    # the same texture with a red disc: regions, one of them on the disc
+    sal_b, reg_b = f(jnp.asarray(_texture(blob=True)), False)
+    v = np.asarray(reg_b.valid)
+    assert v.any() and np.all(np.asarray(reg_b.min_saliency)[v] >= 20.0 * float(mean_intensity(_texture(blob=True))))
+    c = [((b[0] + b[2]) / 2, (b[1] + b[3]) / 2) for b in np.asarray(reg_b.boxes)[v]]
+    assert any(abs(r - 20) < 5 and abs(cc - 20) < 5 for r, cc in c)
+
+
+def test_threshold_is_k_times_mean_intensity():
+    """Halving k lowers the threshold to half: the level-0 region of a salient disc grows, and a k
+    above max(raw map) / mean intensity leaves no region (hand-computed from the raw map)."""
+    img = _texture(blob=True)
+    sal = np.asarray(saliency(jnp.asarray(img), normalise=False))
+    mi = float(mean_intensity(img))
+    k_max = sal.max() / mi
+    f = jax.jit(lambda x, k: salient_regions(x, None, k=k, min_size=1)[1])
+    for k, want in ((0.99 * k_max, True), (1.01 * k_max, False)):
+        reg = f(jnp.asarray(img), k)
+        assert bool(np.any(np.asarray(reg.valid))) is want, k
+    with pytest.raises(ValueError, match="k"):
+        salient_regions(jnp.asarray(img), None, k=-1.0)
+
+
 # ---------------------------------------------------------------- bright regions
 def ref_regions(sal, thr, obstacle, levels=4, nest_ratio=0.8, min_overlap=0.2, min_size=4):
     """The rules of `bright_regions` with scipy.ndimage.label: a set of (level, box, size)."""
@@ -175,9 +238,9 @@ def test_salient_regions_downsampled_batch_shrink():
     sal, reg = f(jnp.asarray(imgs), jnp.asarray(obs))
     assert sal.shape == (2, 48, 64)
     for i in range(2):
-        np.testing.assert_allclose(np.asarray(sal[i]), ref_saliency(imgs[i]), atol=2e-4, rtol=2e-3)
+        np.testing.assert_allclose(np.asarray(sal[i] / sal[i].max()), ref_saliency(imgs[i]), atol=2e-4, rtol=2e-3)
         ob = obs[i].reshape(48, 2, 64, 2).mean((1, 3)) >= 0.5
-        reg1 = _regions(sal[i], 0.5 * float(mean_intensity(imgs[i])), jnp.asarray(ob))
+        reg1 = _regions(sal[i], 20.0 * float(mean_intensity(imgs[i])), jnp.asarray(ob))
         v = np.asarray(reg.valid[i])
         assert v.sum() >= 2 and np.array_equal(v, np.asarray(reg1.valid))
         b1 = np.asarray(reg1.boxes)[v]

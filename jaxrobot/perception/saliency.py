@@ -5,7 +5,9 @@ saliency on opponent-colour channels, bright salient regions, and the obstacle m
   yellow-blue; the channels of Walther & Koch's toolbox, which the paper follows), summed.
 - `bright_regions`: a jit-able stand-in for the paper's bright MSERs: the saliency map is thresholded
   at `levels` static levels from the paper's threshold (proportional to the image's mean intensity,
-  so each region's smallest saliency is above it) up to the map's maximum; components at each level
+  so each region's smallest saliency is above it) up to the map's maximum; when the map's maximum
+  is below the threshold there is no region at all (the paper's "zero or many salient regions");
+  components at each level
   are nested in those of the level below. The paper's rules: a region must be more than 20 % smaller
   than the next larger nested region (`nest_ratio`) and overlap the obstacle map by >= 20 %
   (`min_overlap`). Optionally each box is shrunk about its centre (`box_shrink`).
@@ -113,7 +115,10 @@ def spectral_residual(x, sigma: float = 2.5, box: int = 3) -> jax.Array:
     x: (..., h, w) float. With F = FFT2(x), L = log|F|, R = L - box_filter(L) (a `box` x `box` mean,
     periodic borders since the spectrum is periodic), the map is Gaussian_sigma(|IFFT2(exp(R) F/|F|)|^2)
     (sigma in map pixels, symmetric borders, truncated at 4 sigma). |F| is floored at 1e-6 max|F| so
-    that empty bins carry no phase. Returns (..., h, w) float32 (not normalised).
+    that empty bins carry no phase. The map is scaled by the pixel count h w (numpy's ifft2 divides by
+    it), so that before the blur its mean over the pixels is the mean of exp(2 R) over the
+    frequencies (Parseval): about 1 for a flat residual spectrum, whatever the map size.
+    Returns (..., h, w) float32 (not normalised).
     """
     x = jnp.asarray(x, jnp.float32)
     if box < 1 or box % 2 == 0:
@@ -133,7 +138,7 @@ def spectral_residual(x, sigma: float = 2.5, box: int = 3) -> jax.Array:
             m = m + Lp[..., i:i + h, j:j + w]
     R = L - m / (box * box)
     spec = jnp.exp(R) * (F / a)
-    s = jnp.abs(jnp.fft.ifft2(spec)) ** 2
+    s = jnp.abs(jnp.fft.ifft2(spec)) ** 2 * (h * w)
     return _gaussian_blur(s.astype(jnp.float32), sigma)
 
 
@@ -143,7 +148,8 @@ def saliency(rgb, width: int = 64, sigma: float = 2.5, normalise: bool = True) -
     rgb: (H, W, 3) uint8 or float in [0, 1]. The opponent channels (`opponent_channels`) are
     downsampled to about `width` columns (`downsample`), each channel's `spectral_residual` (blur
     `sigma` in map pixels) is computed and the three maps are summed. normalise: divide by the map's
-    maximum (so the map is in [0, 1]; an all-zero map stays 0).
+    maximum (so the map is in [0, 1]; an all-zero map stays 0); without it the map keeps the
+    spectral residual's scale (see `spectral_residual`), the scale the paper's threshold applies to.
     Returns (h, w) float32 with (h, w) = downsample's output shape. vmap over a batch of images.
     """
     ch = downsample(opponent_channels(rgb), width)
@@ -293,17 +299,24 @@ def obstacle_map(depth, cam=None, *, min_elevation: float = 0.10, open_size: int
     return m
 
 
-def salient_regions(rgb, obstacle=None, *, k: float = 0.5, width: int = 64, sigma: float = 2.5,
-                    **region_kw) -> tuple[jax.Array, BrightRegions]:
+def salient_regions(rgb, obstacle=None, *, k: float = 20.0, width: int = 64, sigma: float = 2.5,
+                    normalise: bool = False, **region_kw) -> tuple[jax.Array, BrightRegions]:
     """Saliency map and bright regions of an image, boxes in image pixels.
 
     rgb: (H, W, 3) uint8 or float in [0, 1]; obstacle: (H, W) bool (e.g. `obstacle_map`) or None.
-    The threshold is k * mean_intensity(rgb) on the max-normalised map; the obstacle map is
-    downsampled with the saliency map (a map pixel is an obstacle when >= half its block is).
-    region_kw go to `bright_regions`. Returns (saliency (h, w) float32, BrightRegions with boxes
-    (R, 4) [r0, c0, r1, c1] in image pixels, i.e. map boxes times the downsampling factor).
+    The threshold is k * mean_intensity(rgb), applied as the paper orders it: to the raw summed
+    saliency map (`saliency(..., normalise=False)`, the spectral residual's scale), so an image whose
+    saliency nowhere reaches the threshold has no region at all. normalise=True applies the same
+    threshold to the max-normalised map instead (the map's maximum is 1, so unless k * mean
+    intensity > 1 some region always passes: it can order regions but never say "nothing here").
+    The obstacle map is downsampled with the saliency map (a map pixel is an obstacle when >= half
+    its block is). region_kw go to `bright_regions`. Returns (saliency (h, w) float32, raw or
+    normalised as asked, BrightRegions with boxes (R, 4) [r0, c0, r1, c1] in image pixels, i.e. map
+    boxes times the downsampling factor).
     """
-    s = saliency(rgb, width=width, sigma=sigma)
+    if isinstance(k, (int, float)) and not k >= 0:
+        raise ValueError(f"salient_regions: k (threshold per unit mean intensity) must be >= 0, got {k}")
+    s = saliency(rgb, width=width, sigma=sigma, normalise=normalise)
     ob = None
     if obstacle is not None:
         obstacle = jnp.asarray(obstacle)

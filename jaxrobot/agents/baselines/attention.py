@@ -56,7 +56,7 @@ class AttentionConfig:
 
     coverage: navigation + coverage gaze options. Camera (must match the env's): hfov radians,
     cam_z metres, cam_pitch radians. Saliency: sal_width (map columns), sal_k (threshold = k x mean
-    intensity), sal_levels, min_region (pixels), min_elevation (metres, the obstacle map).
+    intensity on the raw saliency map, `salient_regions`), sal_levels, min_region (pixels), min_elevation (metres, the obstacle map).
     Registry: max_objects slots, assoc_radius metres, max_range metres (farther points are not
     registered), bins of the view histograms, kappa (vote concentration).
     Views: views_wanted per potential object, min_detections, max_tries (plans spent approaching one
@@ -70,7 +70,7 @@ class AttentionConfig:
     cam_z: float = 1.0
     cam_pitch: float = -0.35
     sal_width: int = 64
-    sal_k: float = 0.5
+    sal_k: float = 20.0
     sal_levels: int = 4
     min_region: int = 3
     min_elevation: float = 0.10
