@@ -40,8 +40,8 @@ def test_potential_object_registered_at_the_objects_cell():
     frame = render(world, pose, CAM)
     sal, regions, obst = A.attend(frame.rgb, frame.depth, CFG)
     assert bool(jnp.any(regions.valid))
-    pts, ok = A._region_points(regions, sal, frame.depth, pose, jnp.float32(0.0), CFG)
-    reg = A.register_potential_objects(A.empty_objects(6, 8), pts, ok, CFG.assoc_radius)
+    pts, ok, _ = A._region_points(regions, sal, frame.depth, pose, jnp.float32(0.0), CFG)
+    reg = A.register_potential_objects(A.empty_objects(6, 8), pts[:, :2], ok, CFG.assoc_radius)
     xy = np.asarray(reg.xy)[np.asarray(reg.valid)]
     d = np.hypot(xy[:, 0] - OBJ[0], xy[:, 1] - OBJ[1])
     assert d.min() < 0.15, xy
@@ -61,8 +61,8 @@ def test_no_object_no_registration_near_it():
     pose = jnp.array([0.8, 2.0, 0.0])
     frame = render(world, pose, CAM)
     sal, regions, _ = A.attend(frame.rgb, frame.depth, CFG)
-    pts, ok = A._region_points(regions, sal, frame.depth, pose, jnp.float32(0.0), CFG)
-    reg = A.register_potential_objects(A.empty_objects(6, 8), pts, ok, CFG.assoc_radius)
+    pts, ok, _ = A._region_points(regions, sal, frame.depth, pose, jnp.float32(0.0), CFG)
+    reg = A.register_potential_objects(A.empty_objects(6, 8), pts[:, :2], ok, CFG.assoc_radius)
     xy = np.asarray(reg.xy)[np.asarray(reg.valid)]
     if len(xy):
         assert np.hypot(xy[:, 0] - OBJ[0], xy[:, 1] - OBJ[1]).min() > 0.05

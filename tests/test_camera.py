@@ -345,6 +345,42 @@ def test_runtime_yaw_matches_static_yaw_and_heading():
     np.testing.assert_allclose(np.asarray(dyn.depth), np.asarray(turned.depth), atol=2e-4)
 
 
+_ZOOM_FN = jax.jit(lambda w, p, y, pt, hf, cam: render(w, p, cam, yaw=y, pitch=pt, hfov=hf), static_argnames=("cam",))
+
+
+@pytest.mark.slow
+def test_runtime_pitch_and_zoom_match_reference_and_culling():
+    """A foveal camera: yaw, pitch and hfov traced per robot equal a `Camera` of those values (the
+    float64 reference), and the culled render of the same aim equals the unculled one."""
+    rng, occ, hts, cols, objs = scene(7, n_obj=6)
+    world = make_world(occ, hts, cols, objs)
+    poses = free_poses(rng, occ, objs, NP)
+    cam = CAMS[0]
+    yaws = np.array([0.0, 0.9, -1.2, 0.3], np.float32)
+    pitches = np.array([-0.6, 0.2, -0.1, -1.2], np.float32)
+    hfovs = np.array([0.2, 0.5, 1.0, 1.6], np.float32)
+    fr = _ZOOM_FN(world, poses, yaws, pitches, hfovs, cam)
+    for i in range(NP):
+        want = dataclasses.replace(cam, yaw=float(yaws[i]), pitch=float(pitches[i]), hfov=float(hfovs[i]))
+        check_against_ref(row(fr, i), occ, hts, objs, want, poses[i])
+    culled = dataclasses.replace(cam, max_primitives=MAXB, max_objects=MAXO)
+    fc = _ZOOM_FN(world, poses, yaws, pitches, hfovs, culled)
+    assert not np.any(np.asarray(fc.overflow))
+    np.testing.assert_array_equal(np.asarray(fc.label), np.asarray(fr.label))
+    np.testing.assert_allclose(np.asarray(fc.depth), np.asarray(fr.depth), atol=1e-6)
+    # narrower hfov = zoom: an object's pixel count grows as (tan(h0 / 2) / tan(h1 / 2))^2 for a centred view
+    x, y = 1.0, 1.0
+    w2 = make_world(np.zeros((H, W), bool), objects={"xy": np.array([[x + 1.0, y]]), "radius": np.array([0.05]),
+                                                    "height": np.array([1.2]), "color": np.array([[200, 0, 0]])})
+    p0 = np.tile(np.array([[x, y, 0.0]], np.float32), (NP, 1))
+    fz = _ZOOM_FN(w2, p0, np.zeros(NP, np.float32), np.full(NP, -0.1, np.float32),
+                  np.array([1.2, 0.6, 0.3, 0.15], np.float32), cam)
+    cols_hit = [(np.asarray(fz.label[i]) == 2).any(0).sum() for i in range(NP)]
+    for i in range(1, NP):  # the object's width in columns: 2 r f / d with f = (W / 2) / tan(hfov / 2)
+        f_i = (CW / 2) / math.tan(float([1.2, 0.6, 0.3, 0.15][i]) / 2)
+        assert abs(cols_hit[i] - min(CW, 2 * 0.05 * f_i / 1.0)) <= 2, (i, cols_hit)
+
+
 def test_rgb_colours_and_shading():
     occ = np.zeros((H, W), bool)
     occ[15:25, 25:30] = True

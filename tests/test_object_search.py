@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from jaxrobot.envs.object_search import NUM_TARGETS, ObjectSearch, ObjectSearchConfig, _chroma
+from jaxrobot.sensors.camera import Camera, render
 from jaxrobot.worlds.grid import add_objects, from_grid, pad_world
 
 RED, YELLOW = (220, 30, 30), (230, 200, 20)
@@ -171,3 +172,81 @@ def test_config_errors():
         ObjectSearchConfig(target_colours=((1, 2, 3),))
     with pytest.raises(ValueError, match="apartment"):
         ObjectSearchConfig(world="t_maze")
+
+
+# ------------------------------------------------------------------ fusion, one target at a time, fovea
+def _classify_twice(env, pose):
+    reset, step = jax.jit(lambda k, wid: env.reset(k, world_id=wid)), jax.jit(env.step)
+    a = env.config.action_size
+    s = step(_set_pose(reset(jax.random.PRNGKey(1), 0), pose), jnp.zeros(a))
+    out = []
+    for _ in range(2):
+        s = step(s.replace(pipeline_state=s.pipeline_state.replace(busy=jnp.int32(0))),
+                 jnp.zeros(a).at[3].set(1.0))
+        out.append(s)
+    return out
+
+
+@pytest.mark.slow
+def test_fusion_needs_two_agreeing_reports_and_sequential_targets():
+    """Fusion (p_d 0.5, p_f 0.1, confidence 0.95): one report adds log 5 = 1.609 < logit 0.95 = 2.944,
+    two add 3.219 >= 2.944: the target is declared at the second classification (hand-computed). In
+    "sequential" mode, identifying target 0 moves on to target 1 and clears the colour and
+    object-on-plane layers; only the current class's detections are kept."""
+    cfg = dataclasses.replace(CFG, fusion=True, search_mode="sequential")
+    env = ObjectSearch.from_world(cfg, room_world(), [[1.5, 1.5, 0.0]], obj_class=[0, -1, -1, -1],
+                                  obj_like=[-1, 0, -1, -1])
+    s1, s2 = _classify_twice(env, [1.5, 1.5, 0.0])
+    p1, p2 = s1.pipeline_state, s2.pipeline_state
+    assert not bool(p1.identified[0]) and float(s1.reward) == 0.0
+    assert float(p1.evidence[0, 0]) == pytest.approx(math.log(5.0), abs=1e-5)
+    assert bool(p2.identified[0]) and float(s2.reward) == pytest.approx(cfg.w_correct)
+    assert float(p2.evidence[0, 0]) == pytest.approx(2 * math.log(5.0), abs=1e-5)
+    assert int(p1.current) == 0 and int(p2.current) == 1
+    assert not np.any(np.asarray(p1.box_valid[1:]))  # classes 1, 2 are not searched yet
+    assert np.asarray(p1.seam.colour).min() < 0.5  # target 0's cone
+    # the new target's layers start afresh (then this step's frame votes: no class-1 detection, no cone)
+    assert np.asarray(p2.seam.colour).min() >= 0.5 and np.asarray(p2.seam.on_plane).min() >= 0.5
+    assert int(p2.false_positives) == 0
+    # the look-alike in view (fp_rate 1, shared mode): reported twice -> one fused false positive
+    env2 = ObjectSearch.from_world(dataclasses.replace(CFG, fusion=True), room_world(), [[1.5, 1.5, 0.0]],
+                                   obj_class=[0, -1, -1, -1], obj_like=[-1, 0, -1, -1])
+    f1, f2 = _classify_twice(env2, [1.3, 1.7, math.atan2(0.8, -0.8)])
+    assert int(f1.pipeline_state.false_positives) == 0 and int(f2.pipeline_state.false_positives) == 1
+    assert bool(f2.pipeline_state.declared[0, 1]) and float(f2.reward) == pytest.approx(-CFG.w_fp)
+
+
+@pytest.mark.slow
+def test_foveal_camera_classifies_the_aimed_zoomed_frame():
+    """With a foveal camera the action is (7,) and a classification uses the foveal frame rendered at
+    the commanded yaw, pitch and zoom: equal to an independent `render` with a Camera of those values;
+    zooming in on the target gives it more pixels than the peripheral frame."""
+    cfg = dataclasses.replace(CFG, fovea_hfovs=(0.6, 0.3, 0.15), fovea_width=32, fovea_height=24)
+    env = ObjectSearch.from_world(cfg, room_world(), [[1.5, 1.5, 0.0]], obj_class=[0, -1, -1, -1])
+    assert env.action_size == 7 and env.action_spec.shape == (7,)
+    reset, step = jax.jit(lambda k, wid: env.reset(k, world_id=wid)), jax.jit(env.step)
+    pose = [1.5, 1.5, 0.0]
+    s = step(_set_pose(reset(jax.random.PRNGKey(1), 0), pose), jnp.zeros(7))
+    # aim at the target (3.65, 1.5, top at 0.8 m) from (1.5, 1.5) at camera height 1.0: yaw 0, pitch atan(-0.3 / 2.15)
+    pitch = math.atan2(0.7 - 1.0, 2.15)
+    a = jnp.array([0.0, 0.0, 0.0, 1.0, 0.0, pitch / cfg.fovea_max_tilt, 1.0])  # zoom 1.0 -> 0.15 rad
+    s2 = step(s, a)
+    want = render(env.bank.world(0), jnp.asarray(pose, jnp.float32),
+                  Camera(width=32, height=24, hfov=0.15, z=cfg.camera_z, pitch=pitch, max_depth=cfg.camera_max_depth))
+    got = np.asarray(s2.pipeline_state.view_label)
+    assert got.shape == (24, 32)
+    assert (got != np.asarray(want.label)).mean() <= 0.01
+    n_fovea, n_peri = (got == 2).sum(), (np.asarray(s.pipeline_state.label) == 2).sum()
+    assert n_fovea > 10 * max(n_peri, 1) and bool(s2.pipeline_state.identified[0])
+    with pytest.raises(ValueError, match="fovea_hfovs"):
+        ObjectSearchConfig(fovea_hfovs=(4.0,))
+
+
+def test_generated_bank_has_characteristic_views():
+    env = ObjectSearch(dataclasses.replace(ObjectSearchConfig(), bank_size=2, rec_views=2))
+    v = np.asarray(env.obj_views)
+    assert v.shape[2] == 2 and np.asarray(env.obj_views_valid).all()
+    np.testing.assert_allclose(np.mod(v[..., 1] - v[..., 0], 2 * math.pi), math.pi, atol=1e-5)  # two opposite sides
+    assert ObjectSearch.from_world(CFG, room_world(), [[1.5, 1.5, 0.0]], obj_class=[0, -1, -1, -1]).obj_views.shape[2] == 0
+    with pytest.raises(ValueError, match="search_mode"):
+        ObjectSearchConfig(search_mode="both")

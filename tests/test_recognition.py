@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from _hyp import examples
 
-from jaxrobot.perception.recognition import (RecognitionConfig, classify, object_stats,
-                                             recognition_probability)
+from jaxrobot.perception.recognition import (RecognitionConfig, characteristic_views, class_probabilities, classify,
+                                             object_stats, recognition_probability, view_factor)
 
 H, W = 24, 32
 HFOV = math.radians(60.0)
@@ -121,3 +121,34 @@ def test_errors():
     with pytest.raises(ValueError, match="label and depth"):
         classify(np.zeros((4, 4), np.int32), np.zeros((4, 5)), np.array([2]), np.zeros((1, 1), bool),
                  np.zeros((1, 1), bool), cfg, jax.random.PRNGKey(0))
+
+
+def test_view_factor_hand_values_and_classify_with_views():
+    """v = max_k exp(kappa (cos(theta - c_k) - 1)): 1 at a characteristic view, exp(-kappa) at 90 deg
+    from both sides of a two-view object, exp(-2 kappa) opposite a one-view object, 1 without views."""
+    k = 2.0
+    theta = np.array([0.0, math.pi / 2, math.pi, 1.0], np.float32)
+    dirs = np.array([[0.0, math.pi], [0.0, math.pi], [0.0, 0.0], [0.0, 0.0]], np.float32)
+    valid = np.array([[1, 1], [1, 1], [1, 0], [0, 0]], bool)
+    v = np.asarray(view_factor(theta, dirs, valid, k))
+    np.testing.assert_allclose(v, [1.0, math.exp(-k), math.exp(-2 * k), 1.0], rtol=1e-5)
+    # in classify: an object seen from its characteristic view vs from 90 degrees off
+    label = np.full((H, W), -1, np.int32)
+    label[8:16, 12:20] = 2
+    depth = np.full((H, W), 1.5, np.float32)
+    cfg = RecognitionConfig(hfov=HFOV, view_kappa=k)
+    ids, tm, sm = np.array([2], np.int32), np.array([[True]]), np.array([[False]])
+    obj = np.array([[0.0, 0.0]], np.float32)
+    front = classify(label, depth, ids, tm, sm, cfg, jax.random.PRNGKey(0),
+                     views=(np.array([1.5, 0.0]), obj, np.array([[0.0]]), np.array([[True]])))
+    side = classify(label, depth, ids, tm, sm, cfg, jax.random.PRNGKey(0),
+                    views=(np.array([0.0, 1.5]), obj, np.array([[0.0]]), np.array([[True]])))
+    none = classify(label, depth, ids, tm, sm, cfg, jax.random.PRNGKey(0))
+    assert float(front.p_object[0]) == pytest.approx(float(none.p_object[0]), rel=1e-6)
+    assert float(side.p_object[0]) == pytest.approx(float(none.p_object[0]) * math.exp(-k), rel=1e-5)
+    n, d, a = object_stats(label, depth, ids, HFOV)
+    pt, qt, _, _ = class_probabilities(n, d, a, jnp.ones(1), tm, sm, cfg)
+    assert float(pt[0]) == pytest.approx(float(none.p_target[0]), rel=1e-6)
+    c = characteristic_views(np.random.default_rng(0), 5, 3)
+    assert c.shape == (5, 3) and np.all((c >= 0) & (c < 2 * math.pi))
+    np.testing.assert_allclose(np.mod(c[:, 1] - c[:, 0], 2 * math.pi), 2 * math.pi / 3, atol=1e-5)

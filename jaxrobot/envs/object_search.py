@@ -21,7 +21,13 @@ first step (so that `reset` does not compile the camera pipeline a second time).
 
 Action (4,) in [-1, 1]: linear speed (x max_speed m/s), turn rate (x max_turn rad/s), camera pan
 rate (x max_pan_rate rad/s; pan clipped to [-max_pan, max_pan]), classify trigger (> 0: classify
-the current frame now). A classification takes `classify_time` seconds of simulated time with the
+the current frame now). With a foveal camera (`fovea_hfovs` non-empty: the peripheral-foveal pair
+of Curious George, a second, narrow camera of `fovea_width` x `fovea_height` pixels whose zoom is
+one of the `fovea_hfovs` settings) the action is (7,): the four above, then the fovea's yaw
+relative to the robot heading (x fovea_max_yaw rad), its pitch (x fovea_max_tilt rad, negative
+looks down) and its zoom (z in [-1, 1] picks setting round((z + 1) / 2 (Z - 1)), widest first as
+given); a classification then uses the foveal frame rendered at the commanded aim (through
+`sensors.camera.render` with run-time yaw, pitch and hfov), not the peripheral one. A classification takes `classify_time` seconds of simulated time with the
 robot still: the step that triggers it and the following round(classify_time / dt) - 1 steps ignore
 the motion commands (`busy` counts them down). Its result (`perception.recognition.classify`) is
 stored: `identified[t]` becomes True the first time target t is correctly recognised; each report
@@ -35,6 +41,26 @@ ranges / lidar_max_range (every lidar_beams // obs_lidar-th beam); per colour mo
 detector box [x0, y0, x1, y1] in [0, 1] (zeros: none) and identified[t]; a crop x crop robot-centred
 map sample (spacing `crop_spacing` metres, rows along the heading) of occupancy probability and of
 the object-on-plane layer; busy fraction; elapsed time / (episode_length dt).
+
+Targets (`search_mode`): "shared" (all three at once: the colour detector's boxes of every model
+go into one SeAM colour layer and the classifier reports every class) or "sequential" (Ziegler et
+al. search one object at a time: only the current target's detections are registered, only its
+class is reported; when it is identified the next one becomes current and the colour and
+object-on-plane layers start afresh; `current` = T when all are found).
+
+Recognition results (`fusion`): without fusion each classification counts on its own (a correct
+report identifies the target, each false report is a false positive). With fusion (Ziegler et al.
+Sec. 2.1: "successive classification results are combined over time") every (class t, object m)
+hypothesis keeps a log-odds: a report of t attributed to m (the recognised instance, or the
+look-alike most likely to be confused) adds log(fuse_p_detect / fuse_p_false), and m in view
+(>= rec_min_pixels pixels) without that report adds log((1 - fuse_p_detect) / (1 - fuse_p_false));
+the robot declares t at m once the log-odds reaches logit(fuse_confidence): a correct
+identification when m is an instance of t, a false positive otherwise (each hypothesis once).
+Reports backed by no object (the base rate fp_base) have no place to accumulate and are dropped.
+
+Characteristic views: with `rec_views` > 0, every object of a generated bank has that many
+characteristic viewing directions (`perception.recognition.characteristic_views`, drawn on the
+host) and the recognition probability carries the view factor with `rec_view_kappa`.
 
 Reward: w_correct per newly identified target - w_fp per false positive - step_penalty.
 done = 1 when all targets are identified. Metrics: correct, false_positives, viewpoints,
@@ -59,7 +85,7 @@ from ..mapping import occupancy as mp
 from ..mapping import semantic as sm
 from ..perception.colour import back_project, colour_model
 from ..perception.components import component_boxes, component_reduce, label_components
-from ..perception.recognition import RecognitionConfig, classify
+from ..perception.recognition import RecognitionConfig, characteristic_views, classify
 from ..perception.surfaces import horizontal_surfaces
 from ..sensors.camera import Camera, Frame, render
 from ..sensors.lidar import lidar, uniform_angles
@@ -163,6 +189,18 @@ class ObjectSearchConfig:
     rec_angle_power: float = 2.0
     rec_fp_rate: float = 0.3
     rec_fp_base: float = 0.01
+    rec_views: int = 2  # characteristic views per object of a generated bank (0: view-independent)
+    rec_view_kappa: float = 2.0  # concentration of the characteristic-view factor
+    search_mode: str = "shared"  # "shared" (all targets at once) or "sequential" (one at a time)
+    fusion: bool = False  # fuse successive classification results (see the module docstring)
+    fuse_p_detect: float = 0.5  # sensor model of the fusion: P(report | object is the class)
+    fuse_p_false: float = 0.1  # P(report | object is not the class)
+    fuse_confidence: float = 0.95  # posterior at which a hypothesis is declared
+    fovea_hfovs: tuple = ()  # zoom settings of the foveal camera, radians (empty: no foveal camera)
+    fovea_width: int = 32
+    fovea_height: int = 24
+    fovea_max_yaw: float = 1.5708  # radians either side of the heading
+    fovea_max_tilt: float = 0.8  # radians up / down
     obs_lidar: int = 16
     crop: int = 7
     crop_spacing: float = 0.4  # metres
@@ -199,9 +237,32 @@ class ObjectSearchConfig:
             raise ValueError("ObjectSearch: camera_hfov must be < pi and camera_pitch in [-pi/2, pi/2]")
         if self.max_speed * self.dt / self.substeps > self.robot_radius:
             raise ValueError("ObjectSearch: max_speed * dt / substeps must not exceed robot_radius; raise substeps")
+        if self.search_mode not in ("shared", "sequential"):
+            raise ValueError(f"ObjectSearch: search_mode must be 'shared' or 'sequential', got {self.search_mode!r}")
+        if int(self.rec_views) < 0 or self.rec_view_kappa < 0:
+            raise ValueError("ObjectSearch: rec_views and rec_view_kappa must be >= 0")
+        if not 0 < self.fuse_p_false < self.fuse_p_detect < 1 or not 0.5 < self.fuse_confidence < 1:
+            raise ValueError("ObjectSearch: need 0 < fuse_p_false < fuse_p_detect < 1 and 0.5 < fuse_confidence < 1, got "
+                             f"{self.fuse_p_false}, {self.fuse_p_detect}, {self.fuse_confidence}")
+        if any(not 0 < float(h) < math.pi for h in self.fovea_hfovs):
+            raise ValueError(f"ObjectSearch: fovea_hfovs must be zoom settings in (0, pi) radians, got {self.fovea_hfovs}")
+        if self.fovea_width < 1 or self.fovea_height < 1 or not self.fovea_max_yaw >= 0 \
+                or not 0 <= self.fovea_max_tilt <= math.pi / 2:
+            raise ValueError("ObjectSearch: fovea_width / fovea_height must be >= 1, fovea_max_yaw >= 0 and "
+                             "fovea_max_tilt in [0, pi/2]")
         if self.world != "apartment":
             raise ValueError(f"ObjectSearch: world must be 'apartment' (its first 3 objects are the candidates), "
                              f"got {self.world!r}")
+
+    @property
+    def fovea(self) -> bool:
+        """Whether the env has a foveal camera (non-empty `fovea_hfovs`)."""
+        return len(self.fovea_hfovs) > 0
+
+    @property
+    def action_size(self) -> int:
+        """4, or 7 with a foveal camera (see the module docstring)."""
+        return 7 if self.fovea else 4
 
     @property
     def classify_steps(self) -> int:
@@ -238,19 +299,25 @@ class ObjectSearchState:
     viewpoints: jax.Array  # () int32 classifications at a new view (see the module docstring)
     classifications: jax.Array  # () int32 all classifications
     last_view: jax.Array  # (3,) float32 (x, y, gaze) of the last classification (far away at reset)
-    last_present: jax.Array  # (T,) bool result of the last classification
+    last_present: jax.Array  # (T,) bool result of the last classification (active classes only)
     params: RecognitionConfig  # dynamic recognition parameters (vmappable)
+    current: jax.Array  # () int32 target searched ("sequential"; T when all found; 0 in "shared")
+    evidence: jax.Array  # (T, M) float32 fused log-odds of "object m is class t" (fusion)
+    declared: jax.Array  # (T, M) bool hypotheses declared (fusion)
+    view_label: jax.Array  # (hv, wv) int32 label image of the frame the last classification used
 
 
 class ObjectSearch(JaxRobotEnv):
     """Informed-search task: find three known objects in an apartment (see the module docstring)."""
 
     def __init__(self, config: ObjectSearchConfig = ObjectSearchConfig(), bank: WorldBank | None = None,
-                 obj_class=None, obj_like=None):
+                 obj_class=None, obj_like=None, obj_views=None):
         """Build the env. By default the world bank comes from the `apartment` generator (recoloured, see
         the module docstring). A hand-built `bank` (WorldBank of N worlds with M object slots) may be
-        given instead, with obj_class (N, M) int target class of each object (-1: none) and obj_like
-        (N, M) int class a distractor resembles (-1: none); its colours are used as they are."""
+        given instead, with obj_class (N, M) int target class of each object (-1: none), obj_like
+        (N, M) int class a distractor resembles (-1: none) and obj_views (N, M, K) characteristic
+        viewing directions in radians (NaN: none; default none: view-independent recognition); its
+        colours are used as they are."""
         super().__init__(config)
         c = config
         if bank is None:
@@ -258,6 +325,9 @@ class ObjectSearch(JaxRobotEnv):
             opts.update(num_candidates=NUM_TARGETS, num_targets=NUM_TARGETS)
             self.generator: Optional[Generator] = make_generator(c.world, robot_radius=c.robot_radius, **opts)
             self.bank, obj_class, obj_like = self._recolour(self.generator.bank(c.bank_size, c.bank_seed))
+            n, m = obj_class.shape
+            vrng = np.random.default_rng(c.bank_seed + 104729)
+            obj_views = characteristic_views(vrng, n * m, int(c.rec_views)).reshape(n, m, int(c.rec_views))
         else:
             n, m = bank.worlds.obj_valid.shape
             obj_class = np.asarray(obj_class if obj_class is not None else np.full((n, m), -1), np.int32)
@@ -269,6 +339,12 @@ class ObjectSearch(JaxRobotEnv):
             self.bank = bank
         self.obj_class = jnp.asarray(obj_class)  # (N, M) int32 target class of each object, -1 none
         self.obj_like = jnp.asarray(obj_like)  # (N, M) int32 class a look-alike distractor resembles, -1 none
+        n, m = self.obj_class.shape
+        ov = np.full((n, m, 0), np.nan, np.float32) if obj_views is None else np.asarray(obj_views, np.float32)
+        if ov.ndim != 3 or ov.shape[:2] != (n, m):
+            raise ValueError(f"ObjectSearch: obj_views must be ({n}, {m}, K) radians, got {ov.shape}")
+        self.obj_views = jnp.asarray(np.nan_to_num(ov))  # (N, M, K) characteristic viewing directions, radians
+        self.obj_views_valid = jnp.asarray(np.isfinite(ov))  # (N, M, K) bool
         wx, wy = self.bank.worlds.extent
         self.extent = (float(wx), float(wy))
         r = c.map_resolution
@@ -285,13 +361,21 @@ class ObjectSearch(JaxRobotEnv):
                                            dt=c.dt, substeps=c.substeps)
         self.models = jnp.stack([colour_model(jnp.asarray(col, jnp.float32), c.colour_spread)
                                  for col in c.target_colours])
+        # the foveal camera: its Camera holds the widest zoom; yaw, pitch and hfov come at run time
+        self.fovea_hfovs = jnp.asarray(c.fovea_hfovs if c.fovea else (c.camera_hfov,), jnp.float32)
+        self.fovea_camera = Camera(width=c.fovea_width, height=c.fovea_height, hfov=float(max(c.fovea_hfovs)),
+                                   z=c.camera_z, pitch=0.0, max_depth=c.camera_max_depth,
+                                   max_primitives=c.camera_max_boxes or None,
+                                   max_objects=c.camera_max_objects or None) if c.fovea else None
 
     @classmethod
-    def from_world(cls, config: ObjectSearchConfig, world: World, starts, obj_class, obj_like=None) -> "ObjectSearch":
+    def from_world(cls, config: ObjectSearchConfig, world: World, starts, obj_class, obj_like=None,
+                   obj_views=None) -> "ObjectSearch":
         """An env on one hand-built `World` (host): starts (S, 3) start poses (x, y, theta) metres /
         radians (resampled to the bank's 32), obj_class (M,) target class of each object slot (-1:
-        none), obj_like (M,) class a look-alike distractor resembles (-1: none; default none). The
-        world's own colours are used; `obj_target` is set from obj_class."""
+        none), obj_like (M,) class a look-alike distractor resembles (-1: none; default none),
+        obj_views (M, K) characteristic viewing directions in radians (NaN: none; default: none,
+        view-independent). The world's own colours are used; `obj_target` is set from obj_class."""
         starts = np.asarray(starts, np.float32).reshape(-1, 3)
         if len(starts) == 0:
             raise ValueError("ObjectSearch.from_world: need at least one start pose")
@@ -306,7 +390,8 @@ class ObjectSearch(JaxRobotEnv):
         bank = WorldBank(worlds=stack_worlds([world]), starts=jnp.asarray(starts[idx][None]),
                          heading_jitter=jnp.float32(0.0), position_jitter=jnp.float32(0.0),
                          robot_radius=config.robot_radius)
-        return cls(config, bank=bank, obj_class=obj_class[None], obj_like=obj_like[None])
+        ov = None if obj_views is None else np.asarray(obj_views, np.float32).reshape(m, -1)[None]
+        return cls(config, bank=bank, obj_class=obj_class[None], obj_like=obj_like[None], obj_views=ov)
 
     # ------------------------------------------------------------------ world bank
     def _recolour(self, bank: WorldBank):
@@ -356,8 +441,9 @@ class ObjectSearch(JaxRobotEnv):
 
     @property
     def action_spec(self) -> specs.BoundedArray:
-        """(4,) float32 in [-1, 1]: linear speed, turn rate, camera pan rate, classify trigger."""
-        return specs.BoundedArray((4,), jnp.float32, -1.0, 1.0, name="action")
+        """(4,) float32 in [-1, 1]: linear speed, turn rate, camera pan rate, classify trigger; (7,) with a
+        foveal camera: then fovea yaw, pitch and zoom (see the module docstring)."""
+        return specs.BoundedArray((self.config.action_size,), jnp.float32, -1.0, 1.0, name="action")
 
     def default_params(self) -> RecognitionConfig:
         """The config's recognition parameters as a `RecognitionConfig` pytree."""
@@ -369,7 +455,8 @@ class ObjectSearch(JaxRobotEnv):
         c = config
         return RecognitionConfig(hfov=c.camera_hfov, p_max=c.rec_p_max, n_scale=c.rec_n_scale,
                                  min_pixels=c.rec_min_pixels, d_half=c.rec_d_half, d_width=c.rec_d_width,
-                                 angle_power=c.rec_angle_power, fp_rate=c.rec_fp_rate, fp_base=c.rec_fp_base)
+                                 angle_power=c.rec_angle_power, fp_rate=c.rec_fp_rate, fp_base=c.rec_fp_base,
+                                 view_kappa=c.rec_view_kappa)
 
     def viewer_beams(self, ps: ObjectSearchState) -> tuple[jax.Array, jax.Array]:
         """The mapping lidar: (angles (lidar_beams,) radians, last ranges (lidar_beams,) metres)."""
@@ -392,14 +479,23 @@ class ObjectSearch(JaxRobotEnv):
         return mp.occupancy_probability(ps.occupancy)
 
     # ------------------------------------------------------------------ sensing
-    def _sense(self, world: World, pose, pan, occ_grid, coverage, seam):
-        """Lidar + occupancy, camera + detector + surfaces + SeAM, coverage at `pose` with camera `pan`."""
+    def _active(self, current):
+        """(T,) bool classes being searched: all ("shared") or the current one ("sequential")."""
+        if self.config.search_mode == "shared":
+            return jnp.ones((NUM_TARGETS,), bool)
+        return jnp.arange(NUM_TARGETS) == current
+
+    def _sense(self, world: World, pose, pan, occ_grid, coverage, seam, active):
+        """Lidar + occupancy, camera + detector (models `active` (T,) only) + surfaces + SeAM, coverage
+        at `pose` with camera `pan`."""
         c = self.config
         ranges = lidar(world, pose, self.lidar_angles, c.lidar_max_range)
         occ_grid = mp.update(occ_grid, pose, ranges, self.lidar_angles, c.lidar_max_range, mode="hard")
         frame = render(world, pose, self.camera, yaw=pan)
         boxes, bvalid = detect_models(frame.rgb, self.models, threshold=c.det_threshold, max_detections=c.det_max,
                                       min_size=c.det_min_size)
+        bvalid = bvalid & active[:, None]
+        boxes = jnp.where(bvalid[..., None], boxes, 0.0)
         srf = horizontal_surfaces(frame.depth, self.camera, pose, yaw=pan)
         scam = self.seam_camera.replace(yaw=pan)
         seam = sm.seam_update(seam, mp.occupancy_probability(occ_grid), pose, boxes.reshape(-1, 4),
@@ -483,15 +579,59 @@ class ObjectSearch(JaxRobotEnv):
             seam=seam, depth=frame.depth, rgb=frame.rgb, label=frame.label, boxes=boxes, box_valid=bvalid,
             models=self.models, identified=jnp.zeros((NUM_TARGETS,), bool), false_positives=jnp.zeros((), jnp.int32),
             viewpoints=jnp.zeros((), jnp.int32), classifications=jnp.zeros((), jnp.int32),
-            last_view=jnp.full((3,), 1e6, jnp.float32), last_present=jnp.zeros((NUM_TARGETS,), bool), params=params)
+            last_view=jnp.full((3,), 1e6, jnp.float32), last_present=jnp.zeros((NUM_TARGETS,), bool), params=params,
+            current=jnp.zeros((), jnp.int32), evidence=jnp.zeros((NUM_TARGETS, world.num_objects), jnp.float32),
+            declared=jnp.zeros((NUM_TARGETS, world.num_objects), bool),
+            view_label=jnp.full((c.fovea_height, c.fovea_width) if c.fovea else hw, -1, jnp.int32))
         zero = jnp.zeros((), jnp.float32)
         return State(pipeline_state=ps, obs=self._obs(ps), reward=zero, done=zero,
                      metrics=self._metrics(ps, zero, zero, zero), info={"t": ps.step})
 
+    def _view(self, world: World, ps: ObjectSearchState, a):
+        """The frame a classification uses: (label, depth, recognition params, gaze radians). The
+        peripheral frame, or with a foveal camera the foveal frame at the aim of action `a` (7,)."""
+        c = self.config
+        pose = ps.robot.pose
+        if not c.fovea:
+            return ps.label, ps.depth, ps.params, pose[2] + ps.pan
+        nz = len(c.fovea_hfovs)
+        yaw = a[4] * c.fovea_max_yaw
+        pitch = a[5] * c.fovea_max_tilt
+        zi = jnp.clip(jnp.round((a[6] + 1.0) / 2.0 * (nz - 1)), 0, nz - 1).astype(jnp.int32)
+        hfov = self.fovea_hfovs[zi]
+        fr = render(world, pose, self.fovea_camera, yaw=yaw, pitch=pitch, hfov=hfov)
+        return fr.label, fr.depth, ps.params.replace(hfov=hfov), pose[2] + yaw
+
+    def _outcome(self, ps: ObjectSearchState, rec, trigger, active, tmask, smask, params):
+        """(identified (T,), new false positives () int32, evidence (T, M), declared (T, M)) after a
+        classification `rec` (see the module docstring: without / with fusion)."""
+        c = self.config
+        if not c.fusion:
+            ok = trigger & active & rec.correct
+            n_fp = jnp.where(trigger, jnp.sum(rec.false_classes & active), 0).astype(jnp.int32)
+            return ps.identified | ok, n_fp, ps.evidence, ps.declared
+        m = tmask.shape[1]
+        l_hit = math.log(c.fuse_p_detect / c.fuse_p_false)
+        l_miss = math.log((1.0 - c.fuse_p_detect) / (1.0 - c.fuse_p_false))
+        thr = math.log(c.fuse_confidence / (1.0 - c.fuse_confidence))
+        true_m = jnp.argmax(jnp.where(tmask, rec.p_object[None, :], -1.0), axis=1)
+        false_m = jnp.argmax(jnp.where(smask, rec.q_object[None, :], -1.0), axis=1)
+        has_false = jnp.any(smask & (rec.q_object[None, :] > 0), axis=1)
+        rep_m = jnp.where(rec.correct, true_m, false_m)
+        rep_ok = trigger & active & (rec.correct | (rec.false_classes & has_false))
+        hit = (jnp.arange(m)[None, :] == rep_m[:, None]) & rep_ok[:, None]  # (T, M)
+        inview = rec.pixels >= params.min_pixels
+        miss = trigger & active[:, None] & inview[None, :] & ~hit
+        evidence = ps.evidence + jnp.where(hit, l_hit, 0.0) + jnp.where(miss, l_miss, 0.0)
+        new = (evidence >= thr) & ~ps.declared
+        identified = ps.identified | jnp.any(new & tmask, axis=1)
+        n_fp = jnp.sum(new & ~tmask).astype(jnp.int32)
+        return identified, n_fp, evidence.astype(jnp.float32), ps.declared | new
+
     def step(self, state: State, action) -> State:
         c = self.config
         ps: ObjectSearchState = state.pipeline_state
-        a = rb.sanitize_action(jnp.reshape(jnp.asarray(action, jnp.float32), (4,)))
+        a = rb.sanitize_action(jnp.reshape(jnp.asarray(action, jnp.float32), (c.action_size,)))
         key, k_cls = jax.random.split(ps.key)
         world = self.bank.world(ps.world_id)
         free = ps.busy == 0
@@ -499,11 +639,20 @@ class ObjectSearch(JaxRobotEnv):
         still = ~free | trigger
         # classification of the current frame (taken at the current pose: the robot has not moved)
         ids, tmask, smask = self.masks(ps)
-        rec = classify(ps.label, ps.depth, ids, tmask, smask, ps.params, k_cls)
-        new_ok = trigger & rec.correct & ~ps.identified
-        identified = ps.identified | (trigger & rec.correct)
-        n_fp = jnp.where(trigger, jnp.sum(rec.false_classes), 0).astype(jnp.int32)
-        gaze = ps.robot.pose[2] + ps.pan
+        active = self._active(ps.current)
+        vlabel, vdepth, params, gaze = self._view(world, ps, a)
+        views = (ps.robot.pose[:2], world.obj_xy, self.obj_views[ps.world_id], self.obj_views_valid[ps.world_id])
+        rec = classify(vlabel, vdepth, ids, tmask, smask, params, k_cls, views=views)
+        identified, n_fp, evidence, declared = self._outcome(ps, rec, trigger, active, tmask, smask, params)
+        new_ok = identified & ~ps.identified
+        current = ps.current
+        if c.search_mode == "sequential":
+            current = jnp.where(jnp.all(identified), NUM_TARGETS, jnp.argmax(~identified)).astype(jnp.int32)
+        switched = current != ps.current
+        seam = ps.seam
+        half = jnp.full_like(seam.colour, 0.5)
+        seam = seam.replace(colour=jnp.where(switched, half, seam.colour),
+                            on_plane=jnp.where(switched, half, seam.on_plane))
         moved = jnp.hypot(ps.robot.pose[0] - ps.last_view[0], ps.robot.pose[1] - ps.last_view[1])
         turned = jnp.abs(rb.wrap_angle(gaze - ps.last_view[2]))
         new_vp = trigger & ((moved > c.vp_min_move) | (turned > c.vp_min_turn))
@@ -514,7 +663,7 @@ class ObjectSearch(JaxRobotEnv):
         robot = rb.step_robot(world, ps.robot, drive, self.robot_params)
         pan = jnp.where(still, ps.pan, jnp.clip(ps.pan + a[2] * c.max_pan_rate * c.dt, -c.max_pan, c.max_pan))
         ranges, occ, cov, seam, frame, boxes, bvalid = self._sense(world, robot.pose, pan, ps.occupancy,
-                                                                   ps.coverage, ps.seam)
+                                                                   ps.coverage, seam, self._active(current))
         step = ps.step + 1
         ps = ps.replace(robot=robot, pan=pan.astype(jnp.float32), key=key, step=step,
                         t=(step.astype(jnp.float32) * c.dt), busy=busy, ranges=ranges, occupancy=occ, coverage=cov,
@@ -522,7 +671,9 @@ class ObjectSearch(JaxRobotEnv):
                         box_valid=bvalid, identified=identified, false_positives=ps.false_positives + n_fp,
                         viewpoints=ps.viewpoints + new_vp.astype(jnp.int32),
                         classifications=ps.classifications + trigger.astype(jnp.int32), last_view=last_view,
-                        last_present=jnp.where(trigger, rec.present, ps.last_present))
+                        last_present=jnp.where(trigger, rec.present & active, ps.last_present),
+                        current=current, evidence=evidence, declared=declared,
+                        view_label=jnp.where(trigger, vlabel, ps.view_label))
         reward = (c.w_correct * jnp.sum(new_ok) - c.w_fp * n_fp - c.step_penalty).astype(jnp.float32)
         success = jnp.all(identified).astype(jnp.float32)
         metrics = {**state.metrics, **self._metrics(ps, success, robot.collided.astype(jnp.float32),

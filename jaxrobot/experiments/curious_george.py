@@ -10,11 +10,17 @@ foveal image of the paper: `classify_time` seconds standing still, then the reco
              registered in the map, looked at from new directions chosen by view-angle histograms;
              frontier exploration and coverage-planned gaze in between);
   frontier:  `agents.baselines.frontier` (Yamauchi frontier exploration, camera straight ahead, a
-             view every `frontier_view_period` seconds: the same view mechanism without attention).
+             view every `frontier_view_period` seconds: the same view mechanism without attention);
+  attention_no_permanence: attention without object permanence (views_wanted = 1: each potential
+             object is viewed once, no view-angle histogram chooses further views, no looking back);
+  attention_fovea: attention on the env with a foveal camera (`fovea_hfovs` zoom settings,
+             `fovea_width` x `fovea_height` pixels): views are foveal images aimed and zoomed at the
+             viewed object (`agents.baselines.fovea`).
+`variants` lists the ones run (attention and frontier always first when listed).
 Per run and behaviour:
   objects_found_per_run   distinct targets the recognition stand-in identified (0..3);
-  views_per_object        views whose frame shows >= `min_view_pixels` pixels of a target, averaged
-                          over the three targets;
+  views_per_object        views whose classified frame (peripheral, or foveal) shows >=
+                          `min_view_pixels` pixels of a target, averaged over the three targets;
   view_angle_spread_deg   per target with >= 1 such view, the shortest arc (degrees) holding all its
                           viewing directions (object -> camera bearings; 0 for one view), averaged
                           over those targets; runs where no target was viewed are left out
@@ -34,6 +40,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 import time
 
 import jax
@@ -42,6 +49,7 @@ import numpy as np
 
 from ..agents.baselines import attention as A
 from ..agents.baselines import coverage as C
+from ..agents.baselines import fovea as FV
 from ..agents.baselines import frontier as F
 from ..agents.baselines.attention import attend
 from ..agents.baselines.permanence import angle_spread
@@ -50,16 +58,18 @@ from ._common import ConfigError, experiment_main, mean_ci, search_env
 from ._common import parse_config  # noqa: F401  (re-exported: `curious_george.parse_config`)
 
 COMPARISON = ("Ours, not the paper's (it reports no such table): Curious George's attention behaviour vs a "
-              "frontier-only baseline (Yamauchi exploration, camera ahead, a view every frontier_view_period s) on "
-              "the same apartments, start poses and time budget.")
+              "frontier-only baseline (Yamauchi exploration, camera ahead, a view every frontier_view_period s), "
+              "without object permanence and with the foveal camera, on the same apartments, start poses and time "
+              "budget.")
+VARIANTS = ("attention", "frontier", "attention_no_permanence", "attention_fovea")
 
 
 @dataclasses.dataclass(frozen=True)
 class CuriousGeorgeConfig:
     """Experiment options. env_set: ObjectSearch config overrides as "key=value" strings."""
 
-    runs: int = 8  # apartments, one episode of each behaviour in each
-    batch: int = 8  # robots per rollout call
+    runs: int = 16  # apartments, one episode of each behaviour in each
+    batch: int = 16  # robots per rollout call
     time_budget: float = 75.0  # simulated seconds per run
     bank_seed: int = 2000
     seed: int = 0
@@ -73,6 +83,10 @@ class CuriousGeorgeConfig:
     min_view_pixels: int = 4  # target pixels for a view to count as a view of that target
     saliency_reps: int = 5  # timing repetitions of the saliency step
     figures: bool = True
+    variants: tuple[str, ...] = VARIANTS  # any of VARIANTS (see the module docstring)
+    fovea_hfovs: tuple[float, ...] = (0.6, 0.35, 0.2)  # attention_fovea: zoom settings, radians
+    fovea_width: int = 32  # attention_fovea: foveal image, pixels
+    fovea_height: int = 24
 
     def validate(self):
         if self.runs < 1 or self.batch < 1 or self.plan_every < 1 or self.plan_factor < 1:
@@ -86,17 +100,26 @@ class CuriousGeorgeConfig:
         for item in self.env_set:
             if "=" not in item:
                 raise ConfigError(f"CuriousGeorgeConfig.env_set entries must be key=value, got {item!r}")
+        bad = [v for v in self.variants if v not in VARIANTS]
+        if bad or not self.variants or len(set(self.variants)) != len(self.variants):
+            raise ConfigError(f"CuriousGeorgeConfig.variants: need distinct names of {list(VARIANTS)}, got "
+                              f"{list(self.variants)}")
+        if "attention_fovea" in self.variants and (not self.fovea_hfovs or
+                                                   any(not 0 < h < math.pi for h in self.fovea_hfovs)):
+            raise ConfigError(f"CuriousGeorgeConfig.fovea_hfovs: zoom settings in (0, pi) radians needed, got "
+                              f"{self.fovea_hfovs}")
 
 
 @functools.lru_cache(maxsize=None)
 def _make_record(num_slots: int):
     """The per-step record for worlds with `num_slots` object slots: pose (3,), classifications (),
-    pixels of each object slot in the frame after the step (M,) int32 (leading batch axes kept:
-    the runner calls it on the batched state)."""
+    pixels of each object slot in the frame the last classification used (M,) int32 (the env's
+    view_label: peripheral or foveal; leading batch axes kept: the runner calls it on the batched
+    state)."""
     def record(state, memory, action):
         ps = state.pipeline_state
         ids = 2 + jnp.arange(num_slots, dtype=jnp.int32)
-        px = jnp.sum((ps.label[..., None] == ids).astype(jnp.int32), axis=(-3, -2))
+        px = jnp.sum((ps.view_label[..., None] == ids).astype(jnp.int32), axis=(-3, -2))
         return {"pose": ps.robot.pose, "classifications": ps.classifications, "obj_px": px}
 
     return record
@@ -106,8 +129,8 @@ def view_metrics(cls, pose, obj_px, obj_xy, min_pixels: int, num_targets: int = 
     """Per-run view statistics from rollout records (host, numpy).
 
     cls: (T,) classifications counter after each step; pose: (T, 3); obj_px: (T, M) object pixels of
-    the frame after each step (a view's frame: the robot stands still while classifying, so the frame
-    after the triggering step is the classified one); obj_xy: (M, 2) metres (targets first).
+    the last classified frame after each step (at the step a view is triggered: that view's frame;
+    the robot stands still while classifying); obj_xy: (M, 2) metres (targets first).
     Returns (views per target (num_targets,) int, spread per target (num_targets,) degrees, nan
     where the target was never viewed)."""
     cls = np.asarray(cls)
@@ -163,32 +186,45 @@ def saliency_speed(frames_rgb, frames_depth, acfg, reps: int = 5) -> float:
 
 
 def run_experiment(cfg: CuriousGeorgeConfig, log=print) -> tuple[dict, dict]:
-    """Run both behaviours; returns (results dict, extras for the figures)."""
+    """Run every variant of `cfg.variants`; returns (results dict, extras for the figures)."""
     env, ecfg, steps, budget = search_env("curious-george", cfg, log)
+    fenv = None
+    if "attention_fovea" in cfg.variants:
+        fset = (f"fovea_hfovs={list(cfg.fovea_hfovs)}", f"fovea_width={cfg.fovea_width}",
+                f"fovea_height={cfg.fovea_height}")
+        fenv, _, _, _ = search_env("curious-george (foveal camera)",
+                                   dataclasses.replace(cfg, env_set=tuple(cfg.env_set) + fset), log)
     record = _make_record(int(env.bank.worlds.obj_xy.shape[1]))
     nav = F.FrontierConfig(factor=cfg.plan_factor, view_period=cfg.frontier_view_period)
-    acfg = A.config_for(env, coverage=C.CoverageConfig(nav=dataclasses.replace(nav, view_period=0.0)),
-                        views_wanted=cfg.views_wanted, max_objects=cfg.max_objects)
-    behaviours = {"attention": A.behaviour(acfg, cfg.plan_every),
-                  "frontier": F.behaviour(nav, cfg.plan_every)}
+    covc = C.CoverageConfig(nav=dataclasses.replace(nav, view_period=0.0))
+    acfg = A.config_for(env, coverage=covc, views_wanted=cfg.views_wanted, max_objects=cfg.max_objects)
+    make = {"attention": lambda: (env, A.behaviour(acfg, cfg.plan_every)),
+            "frontier": lambda: (env, F.behaviour(nav, cfg.plan_every)),
+            "attention_no_permanence": lambda: (env, A.behaviour(dataclasses.replace(acfg, views_wanted=1),
+                                                                 cfg.plan_every, name="attention_no_permanence")),
+            "attention_fovea": lambda: (fenv, A.behaviour(
+                A.config_for(fenv, coverage=covc, views_wanted=cfg.views_wanted, max_objects=cfg.max_objects),
+                cfg.plan_every, name="attention_fovea"))}
     keys_all = jax.random.split(jax.random.PRNGKey(cfg.seed), cfg.runs)
     obj_xy = np.asarray(env.bank.worlds.obj_xy)
     results = {"runs": cfg.runs, "time_budget_s": budget, "steps": steps, "comparison": COMPARISON,
-               "config": dataclasses.asdict(cfg)}
+               "config": dataclasses.asdict(cfg), "variants": list(cfg.variants)}
     extra = {"env": env, "paths": {}, "views": {}, "objects": None}
     last_frames = None
-    for name, beh in behaviours.items():
+    for name in cfg.variants:
+        e, beh = make[name]()
+        beh = FV.follow_peripheral(beh, e) if not name.startswith("attention") else beh
         t1 = time.time()
         finals, recs, pots = [], [], []
         for lo in range(0, cfg.runs, cfg.batch):
             ids = np.arange(lo, min(lo + cfg.batch, cfg.runs))
             n = len(ids)
             pad = np.concatenate([ids, np.full(cfg.batch - n, ids[-1])])  # one batch shape: one compile
-            st, mem, rec = rollout(env, beh, keys_all[pad], steps, record=record, mode=cfg.rollout_mode,
+            st, mem, rec = rollout(e, beh, keys_all[pad], steps, record=record, mode=cfg.rollout_mode,
                                    reset_kwargs={"world_id": jnp.asarray(pad, jnp.int32)})
             finals.append({k: np.asarray(v)[:n] for k, v in st.metrics.items()})
             recs.append({k: np.asarray(v)[:, :n] for k, v in rec.items()})
-            if name == "attention":
+            if name.startswith("attention"):
                 pots.append(np.asarray(mem.objects.valid.sum(-1))[:n])
                 if extra["objects"] is None:
                     extra["objects"] = (np.asarray(mem.objects.xy[0]), np.asarray(mem.objects.valid[0]))
@@ -208,7 +244,7 @@ def run_experiment(cfg: CuriousGeorgeConfig, log=print) -> tuple[dict, dict]:
     assert last_frames is not None  # set by the first batch (finals[0] above exists)
     ms = saliency_speed(last_frames[0], last_frames[1], acfg, cfg.saliency_reps)
     results["saliency_ms_per_frame"] = ms
-    for name in behaviours:
+    for name in cfg.variants:
         results[name]["saliency_ms_per_frame"] = ms
     log(f"  saliency step: {ms:.2f} ms per frame (batch {cfg.batch}, host {jax.default_backend()})")
     return results, extra
@@ -222,16 +258,17 @@ def _figures(results: dict, extra: dict, out: str) -> None:
 
     keys = [("objects_found_per_run", "targets found / run"), ("views_per_object", "views / target"),
             ("view_angle_spread_deg", "view-angle spread (deg)"), ("classifications_per_run", "views taken / run")]
-    names = ("attention", "frontier")
-    fig, axes = plt.subplots(1, 4, figsize=(13, 3.2))
+    names = results.get("variants", ["attention", "frontier"])
+    colours = {"attention": "tab:orange", "frontier": "tab:gray", "attention_no_permanence": "tab:brown",
+               "attention_fovea": "tab:red"}
+    fig, axes = plt.subplots(1, 4, figsize=(14, 3.4))
     for ax, (k, title) in zip(axes, keys):
         for x, name in enumerate(names):
             m = results[name][k]
             lo, hi = m["ci95"]
             if np.isfinite(m["mean"]):
-                ax.bar(x, m["mean"], color=("tab:orange", "tab:gray")[x],
-                       yerr=[[m["mean"] - lo], [hi - m["mean"]]], capsize=4)
-        ax.set_xticks([0, 1], list(names))
+                ax.bar(x, m["mean"], color=colours[name], yerr=[[m["mean"] - lo], [hi - m["mean"]]], capsize=4)
+        ax.set_xticks(range(len(names)), [n.replace("attention_", "att.\n") for n in names], fontsize=8)
         ax.set_title(title, fontsize=10)
     fig.suptitle(f"{results['runs']} apartments, {results['time_budget_s']:.0f} s each (95 % bootstrap intervals)",
                  fontsize=10)
@@ -252,6 +289,8 @@ def _figures(results: dict, extra: dict, out: str) -> None:
         ax.scatter(xy[oi, 0], xy[oi, 1], s=110 if oi < 3 else 40, color=col[oi], edgecolor="k",
                    marker="*" if oi < 3 else "o", zorder=3)
     for name, c in (("attention", "tab:orange"), ("frontier", "tab:blue")):
+        if name not in extra["paths"]:
+            continue
         p = extra["paths"][name][:, 0]
         ax.plot(p[:, 0], p[:, 1], color=c, lw=1.2, label=name)
         cls = extra["views"][name][:, 0]

@@ -9,7 +9,7 @@ at a new view), viewpoints per simulated second and correct identifications per 
 without a viewpoint are left out of that mean; the pooled ratio is reported too).
 
 DIR/results.json: {"runs", "time_budget_s", "config", "wall_s", "paper", "informed": {...},
-"uninformed": {...}}; each behaviour has correct_per_run, false_positives_per_run,
+"uninformed": {...}, "sweep" (with `sweep`)}; each behaviour has correct_per_run, false_positives_per_run,
 viewpoints_per_run, viewpoints_per_s, correct_per_viewpoint, classifications_per_run, coverage
 (each {"mean", "ci95"}), correct_per_viewpoint_pooled and the per-run lists. Figures:
 DIR/metrics.png (the four metrics with 95 % intervals and the paper's values), DIR/example_run.png
@@ -25,6 +25,22 @@ Learned vs hand-designed: `policies` lists the behaviours to run, any of
                  `experiments._ppo`), acting with the Gaussian mean (deterministic);
   ppo_sampled    the same checkpoint, actions sampled from the Gaussian (as in training);
   ppo_untrained  the same networks at that run's initialisation (iteration 0), deterministic.
+Targets and fusion: `search_mode` ("sequential": one target at a time, as the paper; "shared":
+all three in one set of SeAM layers) and `fusion` (successive classification results fused over
+time, as the paper) set the env's (`envs.object_search`); the defaults are the paper's.
+
+Sensitivity of the recognition stand-in (`sweep`, needs search_mode shared and fusion off, where
+the robots' paths do not depend on the recognition outcomes): every step records the classified
+frame's object statistics (pixels, depth, off-axis angle) and the pose, and for every point of the
+grid sweep_p_max x sweep_n_scale x sweep_d_half x sweep_fp_rate (other parameters the env's) the
+expected outcome of each run is recomputed exactly from them, all grid points at once by `vmap`
+(`recognition_sweep`): E[correct] = sum_t 1 - prod_i (1 - P_t,i), E[false positives] =
+sum_i sum_t Q_t,i (1 - P_t,i) over the run's classifications i (episodes run the whole budget, not
+stopped at success). results.json's "sweep" has the grid, per point both behaviours' mean expected
+correct / run and C/VP with the paired informed - uninformed differences and their 95 % bootstrap
+intervals over the runs, and the fraction of grid points where informed > uninformed holds (the
+interval of the difference above 0).
+
 A non-empty `ppo_run` adds "ppo" to `policies` if it is not there, and makes the env the run's
 (its env section: sensors, recogniser, reward, episode_length; the bank stays the experiment's
 `runs` apartments from `bank_seed`, unseen in training when the run used another bank_seed), so every
@@ -47,6 +63,7 @@ from ..agents.baselines import frontier as F
 from ..agents.baselines.informed import InformedConfig, make_informed
 from ..agents.baselines.reactive import ReactiveConfig, make_reactive
 from ..agents.baselines.runner import rollout
+from ..perception.recognition import class_probabilities, object_stats, view_factor
 from ._common import ConfigError, experiment_main, mean_ci, search_env
 from ._ppo import check_obs, load_ppo, ppo_behaviour
 
@@ -64,8 +81,8 @@ PAPER = {"informed": {"correct_per_run": 1.40, "false_positives_per_run": 1.36, 
 class InformedSearchConfig:
     """Experiment options. env_set: ObjectSearch config overrides as "key=value" strings."""
 
-    runs: int = 10  # apartments, one episode of each behaviour in each
-    batch: int = 10  # robots per rollout call
+    runs: int = 30  # apartments, one episode of each behaviour in each
+    batch: int = 30  # robots per rollout call
     time_budget: float = 90.0  # simulated seconds per run
     bank_seed: int = 1000
     seed: int = 0
@@ -78,6 +95,13 @@ class InformedSearchConfig:
     ppo_run: str = ""  # run directory of `jaxrobot train` on ObjectSearch ("" = none); adds "ppo"
     frontier_view_period: float = 4.0  # frontier: seconds between classifications
     frontier_plan_every: int = 4  # frontier: steps between plans
+    search_mode: str = "sequential"  # the env's search_mode: "sequential" (paper) or "shared"
+    fusion: bool = True  # the env's fusion of successive classification results (paper)
+    sweep: bool = False  # recognition-parameter sensitivity (needs search_mode shared, fusion false)
+    sweep_p_max: tuple[float, ...] = (0.5, 0.7, 0.95)
+    sweep_n_scale: tuple[float, ...] = (5.0, 10.0, 20.0, 40.0, 80.0)
+    sweep_d_half: tuple[float, ...] = (1.0, 1.5, 2.5, 4.0)
+    sweep_fp_rate: tuple[float, ...] = (0.0, 0.1, 0.3, 0.6)
 
     def names(self) -> tuple[str, ...]:
         """The policies run, in order: `policies`, plus "ppo" when `ppo_run` is set and it is missing."""
@@ -107,12 +131,117 @@ class InformedSearchConfig:
                               "(a `jaxrobot train` run on ObjectSearch)")
         if self.ppo_run and not os.path.isdir(self.ppo_run):
             raise ConfigError(f"InformedSearchConfig.ppo_run: no such directory: {self.ppo_run}")
+        if self.search_mode not in ("sequential", "shared"):
+            raise ConfigError(f"InformedSearchConfig.search_mode must be 'sequential' or 'shared', got {self.search_mode!r}")
+        if self.sweep and (self.search_mode != "shared" or self.fusion):
+            raise ConfigError("InformedSearchConfig.sweep needs search_mode=shared and fusion=false (there the paths do "
+                              "not depend on the recognition outcomes, so the replay is exact)")
+        if self.sweep and not {"informed", "uninformed"} <= set(self.policies):
+            raise ConfigError("InformedSearchConfig.sweep needs both 'informed' and 'uninformed' in policies")
+        if self.sweep and not all(len(g) for g in (self.sweep_p_max, self.sweep_n_scale, self.sweep_d_half,
+                                                   self.sweep_fp_rate)):
+            raise ConfigError("InformedSearchConfig: every sweep_* grid needs at least one value")
         if not self.frontier_view_period > 0 or self.frontier_plan_every < 1:
             raise ConfigError("InformedSearchConfig: frontier_view_period must be > 0 s and frontier_plan_every >= 1")
 
 
 def _record(state, memory, action):
     return {"pose": state.pipeline_state.robot.pose}
+
+
+def _sweep_record(env):
+    """Per-step record for the sweep: pose (3,), classifications () and viewpoints () counters, and
+    the object statistics (n, d, a: (M,) each) of the frame after the step (the next classification's)."""
+    hfov = env.config.camera_hfov
+
+    def record(state, memory, action):
+        ps = state.pipeline_state
+
+        def stats(p):
+            ids, _, _ = env.masks(p)
+            return object_stats(p.label, p.depth, ids, hfov)
+
+        n, d, a = jax.vmap(stats)(ps)
+        return {"pose": ps.robot.pose, "classifications": state.metrics["classifications"],
+                "viewpoints": state.metrics["viewpoints"], "n": n, "d": d, "a": a}
+
+    return record
+
+
+def recognition_sweep(env, rec: dict, world_ids, grid: dict) -> dict:
+    """Expected outcomes of recorded runs for every point of a recognition-parameter grid.
+
+    env: the ObjectSearch env (masks, object positions and characteristic views of its bank); rec:
+    records of `_sweep_record` stacked (steps, runs, ...); world_ids: (runs,) int; grid: {field:
+    (G,) values} of `RecognitionConfig` fields, all (G,) (one grid point per index; others the
+    env's). The classification triggered at step s uses the frame and pose recorded at step s - 1
+    (the reset frame, empty, at s = 0). Returns {"correct": (G, runs), "false_positives": (G, runs)}
+    float64 expectations (see the module docstring)."""
+    cls = np.asarray(rec["classifications"])  # (S, R)
+    trig = np.diff(np.concatenate([np.zeros((1,) + cls.shape[1:]), cls]), axis=0) > 0
+    shift = lambda x: np.concatenate([np.zeros_like(x[:1]), x[:-1]])  # noqa: E731
+    n, d, a = (jnp.asarray(shift(np.asarray(rec[k])), jnp.float32) for k in ("n", "d", "a"))  # (S, R, M)
+    pose = jnp.asarray(shift(np.asarray(rec["pose"])), jnp.float32)
+    wid = np.asarray(world_ids)
+    obj_xy = jnp.asarray(env.bank.worlds.obj_xy[wid])  # (R, M, 2)
+    vd, vv = env.obj_views[wid], env.obj_views_valid[wid]
+    tm = jnp.stack([env.obj_class[wid] == t for t in range(3)], 1)  # (R, T, M)
+    sm = jnp.stack([env.obj_like[wid] == t for t in range(3)], 1)
+    trig = jnp.asarray(trig)
+    base = env.default_params()
+
+    def one_point(vals):
+        cfg = base.replace(**vals)
+
+        def one_run(n_r, d_r, a_r, pose_r, trig_r, xy, vdr, vvr, tmr, smr):
+            def frame(n_s, d_s, a_s, p_s):
+                dxy = p_s[None, :2] - xy
+                v = view_factor(jnp.arctan2(dxy[:, 1], dxy[:, 0]), vdr, vvr, cfg.view_kappa)
+                pt, qt, _, _ = class_probabilities(n_s, d_s, a_s, v, tmr, smr, cfg)
+                return pt, qt
+
+            pt, qt = jax.vmap(frame)(n_r, d_r, a_r, pose_r)  # (S, T)
+            pt = jnp.where(trig_r[:, None], pt, 0.0)
+            qt = jnp.where(trig_r[:, None], qt, 0.0)
+            correct = jnp.sum(1.0 - jnp.prod(1.0 - pt, axis=0))
+            fp = jnp.sum(qt * (1.0 - pt))
+            return correct, fp
+
+        return jax.vmap(one_run, in_axes=(1, 1, 1, 1, 1, 0, 0, 0, 0, 0))(n, d, a, pose, trig, obj_xy, vd, vv, tm, sm)
+
+    vals = {k: jnp.asarray(v, jnp.float32) for k, v in grid.items()}
+    c, f = jax.jit(jax.vmap(one_point))(vals)
+    return {"correct": np.asarray(c, np.float64), "false_positives": np.asarray(f, np.float64)}
+
+
+def _sweep_summary(cfg: "InformedSearchConfig", env, recs: dict, vps: dict) -> dict:
+    """The "sweep" entry of results.json (see the module docstring)."""
+    axes = {"p_max": cfg.sweep_p_max, "n_scale": cfg.sweep_n_scale, "d_half": cfg.sweep_d_half,
+            "fp_rate": cfg.sweep_fp_rate}
+    mesh = np.meshgrid(*[np.asarray(v, np.float64) for v in axes.values()], indexing="ij")
+    grid = {k: m.ravel() for k, m in zip(axes, mesh)}
+    ids = np.arange(cfg.runs)
+    exp = {name: recognition_sweep(env, recs[name], ids, grid) for name in ("informed", "uninformed")}
+    points = []
+    for g in range(len(grid["p_max"])):
+        row = {k: float(grid[k][g]) for k in grid}
+        for name in ("informed", "uninformed"):
+            vp = vps[name]
+            row[f"{name}_correct"] = float(exp[name]["correct"][g].mean())
+            row[f"{name}_fp"] = float(exp[name]["false_positives"][g].mean())
+            row[f"{name}_cpv"] = float(np.mean(exp[name]["correct"][g][vp > 0] / vp[vp > 0])) if np.any(vp > 0) else float("nan")
+        both = (vps["informed"] > 0) & (vps["uninformed"] > 0)
+        dc = exp["informed"]["correct"][g] - exp["uninformed"]["correct"][g]
+        dv = (exp["informed"]["correct"][g][both] / vps["informed"][both]
+              - exp["uninformed"]["correct"][g][both] / vps["uninformed"][both])
+        row["diff_correct"] = mean_ci(dc)
+        row["diff_cpv"] = mean_ci(dv)
+        points.append(row)
+    holds = lambda key: float(np.mean([p[key]["ci95"][0] > 0 for p in points]))  # noqa: E731
+    return {"axes": {k: list(map(float, v)) for k, v in axes.items()}, "points": points,
+            "fraction_cpv_holds": holds("diff_cpv"), "fraction_correct_holds": holds("diff_correct"),
+            "fraction_cpv_reversed": float(np.mean([p["diff_cpv"]["ci95"][1] < 0 for p in points])),
+            "note": "expected outcomes replayed from the recorded views (shared layers, no fusion)"}
 
 
 def _summary(final: dict, budget: float) -> dict:
@@ -140,7 +269,8 @@ def make_behaviours(cfg: InformedSearchConfig, log=print) -> tuple:
     if cfg.ppo_run:
         for name in [n for n in names if n.startswith("ppo")]:
             pols[name] = load_ppo(cfg.ppo_run, untrained=(name == "ppo_untrained"))
-    base = next(iter(pols.values())).env_overrides if pols else None
+    base = dict(next(iter(pols.values())).env_overrides) if pols else {}
+    base.update(search_mode=cfg.search_mode, fusion=cfg.fusion)
     env, ecfg, steps, budget = search_env("informed-search", cfg, log, base=base)
     extras = {}
     behaviours = {}
@@ -174,25 +304,35 @@ def run_experiment(cfg: InformedSearchConfig, log=print) -> tuple[dict, dict]:
     results = {"runs": cfg.runs, "time_budget_s": budget, "steps": steps, "paper": PAPER,
                "config": dataclasses.asdict(cfg), "policies": list(behaviours)}
     paths = {}
+    record = _sweep_record(env) if cfg.sweep else _record
+    sweep_recs, sweep_vps = {}, {}
     for name, beh in behaviours.items():
         t1 = time.time()
-        finals, pos = [], []
+        finals, recs = [], []
         for lo in range(0, cfg.runs, cfg.batch):
             ids = np.arange(lo, min(lo + cfg.batch, cfg.runs))
             n = len(ids)
             pad = np.concatenate([ids, np.full(cfg.batch - n, ids[-1])])  # one batch shape: one compile
-            st, _, rec = rollout(env, beh, keys_all[pad], steps, record=_record, mode=cfg.rollout_mode,
-                                 reset_kwargs={"world_id": jnp.asarray(pad, jnp.int32)})
+            st, _, rec = rollout(env, beh, keys_all[pad], steps, record=record, mode=cfg.rollout_mode,
+                                 reset_kwargs={"world_id": jnp.asarray(pad, jnp.int32)}, freeze_done=not cfg.sweep)
             finals.append({k: np.asarray(v)[:n] for k, v in st.metrics.items()})
-            pos.append(np.asarray(rec["pose"])[:, :n])
+            recs.append({k: np.asarray(v)[:, :n] for k, v in rec.items()})
         final = {k: np.concatenate([f[k] for f in finals]) for k in finals[0]}
-        paths[name] = np.concatenate(pos, axis=1)
+        rec = {k: np.concatenate([r[k] for r in recs], axis=1) for k in recs[0]}
+        paths[name] = rec["pose"]
+        if cfg.sweep:
+            sweep_recs[name], sweep_vps[name] = rec, np.asarray(final["viewpoints"], np.float64)
         results[name] = {**_summary(final, budget), **extras.get(name, {})}
         results[name]["wall_s"] = time.time() - t1
         r = results[name]
         log(f"  {name}: correct {r['correct_per_run']['mean']:.2f}, FP {r['false_positives_per_run']['mean']:.2f}, "
             f"VP {r['viewpoints_per_run']['mean']:.2f} ({r['viewpoints_per_s']['mean']:.3f}/s), "
             f"C/VP {r['correct_per_viewpoint']['mean']:.3f}  [{r['wall_s']:.0f} s]")
+    if cfg.sweep:
+        t1 = time.time()
+        results["sweep"] = sw = _sweep_summary(cfg, env, sweep_recs, sweep_vps)
+        log(f"  sweep: {len(sw['points'])} grid points, informed > uninformed C/VP holds at "
+            f"{sw['fraction_cpv_holds']:.0%}, correct/run at {sw['fraction_correct_holds']:.0%}  [{time.time() - t1:.0f} s]")
     return results, {"env": env, "paths": paths, "ppo": pols}
 
 

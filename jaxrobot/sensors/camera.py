@@ -141,14 +141,24 @@ def _pixel_ab(cam: Camera):
     return (-cc / f).reshape(-1), (-rr / f).reshape(-1)
 
 
-def _view_bounds(cam: Camera):
-    """(half-angle of the horizontal wedge in radians (pi = no angular bound), horizontal range in m)."""
-    ta = (cam.width / 2) / cam.focal
-    tb = (cam.height / 2) / cam.focal
-    cp, sp = math.cos(cam.pitch), abs(math.sin(cam.pitch))
+def _view_bounds(cam: Camera, pitch=None, hfov=None):
+    """(half-angle of the horizontal wedge in radians (pi = no angular bound), horizontal range in m).
+    Python floats for the camera's own pitch / hfov; traced arrays when either is overridden."""
+    if pitch is None and hfov is None:
+        ta = (cam.width / 2) / cam.focal
+        tb = (cam.height / 2) / cam.focal
+        cp, sp = math.cos(cam.pitch), abs(math.sin(cam.pitch))
+        gmin, gmax = cp - tb * sp, cp + tb * sp
+        alpha = math.atan2(ta, gmin) if gmin > 1e-6 else math.pi
+        rng = cam.max_depth * math.hypot(gmax, ta)
+        return alpha + 1e-4, rng * (1 + 1e-5) + 1e-4
+    pitch = jnp.asarray(cam.pitch if pitch is None else pitch, jnp.float32)
+    ta = jnp.tan(jnp.asarray(cam.hfov if hfov is None else hfov, jnp.float32) / 2)
+    tb = ta * (cam.height / cam.width)
+    cp, sp = jnp.cos(pitch), jnp.abs(jnp.sin(pitch))
     gmin, gmax = cp - tb * sp, cp + tb * sp
-    alpha = math.atan2(ta, gmin) if gmin > 1e-6 else math.pi
-    rng = cam.max_depth * math.hypot(gmax, ta)
+    alpha = jnp.where(gmin > 1e-6, jnp.arctan2(ta, jnp.maximum(gmin, 1e-6)), jnp.pi)
+    rng = cam.max_depth * jnp.hypot(gmax, ta)
     return alpha + 1e-4, rng * (1 + 1e-5) + 1e-4
 
 
@@ -177,8 +187,9 @@ def _fold(fn, params, n: int, carry):
     return jax.lax.fori_loop(0, nchunk, body, carry)
 
 
-def camera_primitives(world: World, ox, oy, z, phi, cam: Camera):
-    """Per-robot primitive parameters relative to the camera, culled and compacted when asked.
+def camera_primitives(world: World, ox, oy, z, phi, cam: Camera, pitch=None, hfov=None):
+    """Per-robot primitive parameters relative to the camera, culled and compacted when asked
+    (pitch / hfov: optional run-time overrides of the camera's, radians, for the culling bounds).
 
     Returns (boxes tuple, objects tuple, overflow) where boxes = (X0, Y0, X1, Y1, Hz, id) with
     coordinates relative to (ox, oy), Hz = top - z and id the primitive id (2 + M + j), and objects =
@@ -208,7 +219,7 @@ def camera_primitives(world: World, ox, oy, z, phi, cam: Camera):
     if cam.max_primitives is None:
         return boxes, objs, overflow
 
-    alpha, rng = _view_bounds(cam)
+    alpha, rng = _view_bounds(cam, pitch, hfov)
     # horizontal distance from the camera to each box / object
     ex = jnp.maximum(jnp.maximum(X0, -X1), 0.0)
     ey = jnp.maximum(jnp.maximum(Y0, -Y1), 0.0)
@@ -216,14 +227,16 @@ def camera_primitives(world: World, ox, oy, z, phi, cam: Camera):
     odist = jnp.sqrt(CX * CX + CY * CY) - r
     bvis = bval & (bdist <= rng)
     ovis = oval & (odist <= rng)
-    if alpha < math.pi / 2:  # wedge = intersection of two half-planes through the camera
+    static = isinstance(alpha, float)
+    if not static or alpha < math.pi / 2:  # wedge = intersection of two half-planes through the camera
+        wedge = True if static else alpha < math.pi / 2
         for sgn in (1.0, -1.0):
             nx = -jnp.sin(phi + sgn * alpha) * sgn
             ny = jnp.cos(phi + sgn * alpha) * sgn
             cmin = jnp.minimum(jnp.minimum(nx * X0 + ny * Y0, nx * X1 + ny * Y0),
                                jnp.minimum(nx * X0 + ny * Y1, nx * X1 + ny * Y1))
-            bvis = bvis & (cmin <= 1e-4)
-            ovis = ovis & (nx * CX + ny * CY <= r + 1e-4)
+            bvis = bvis & ((cmin <= 1e-4) | ~jnp.asarray(wedge))
+            ovis = ovis & ((nx * CX + ny * CY <= r + 1e-4) | ~jnp.asarray(wedge))
 
     def compact(vis, dist, arrs, pad_vals, cap):
         n = vis.shape[0]
@@ -295,10 +308,13 @@ def cast_rays(world: World, ox, oy, z, dx, dy, dz, prims, t, ident):
     return _fold(cyl, objs, objs[0].shape[0], c)
 
 
-def camera_basis(pitch: float, phi):
-    """(forward, left, up) unit vectors of a camera at `pitch` (radians, static) and heading `phi`
-    (radians, any shape): tuples of 3 world-frame components each."""
-    cp, sp = math.cos(pitch), math.sin(pitch)
+def camera_basis(pitch, phi):
+    """(forward, left, up) unit vectors of a camera at `pitch` (radians: a Python float, or a traced
+    scalar) and heading `phi` (radians, any shape): tuples of 3 world-frame components each."""
+    if isinstance(pitch, (int, float)):
+        cp, sp = math.cos(pitch), math.sin(pitch)
+    else:
+        cp, sp = jnp.cos(pitch), jnp.sin(pitch)
     c, s = jnp.cos(phi), jnp.sin(phi)
     fwd = (cp * c, cp * s, sp)
     left = (-s, c, 0.0)
@@ -360,18 +376,21 @@ def _shade(world: World, ox, oy, z, dx, dy, dz, t, ident, cam: Camera):
     return jnp.where((ident >= 0)[..., None], rgb, 0.0)
 
 
-def _render_one(world: World, pose, yaw, cam: Camera):
+def _render_one(world: World, pose, yaw, cam: Camera, pitch=None, hfov=None):
     ox, oy, th = pose[0], pose[1], pose[2]
     phi = th + yaw
     z = jnp.float32(cam.z)
     pa, pb = _pixel_ab(cam)
-    fwd, left, up = camera_basis(cam.pitch, phi)
+    if hfov is not None:  # run-time zoom: the same pixel grid, focal (width / 2) / tan(hfov / 2)
+        scale = jnp.tan(hfov / 2) / math.tan(cam.hfov / 2)
+        pa, pb = jnp.asarray(pa, jnp.float32) * scale, jnp.asarray(pb, jnp.float32) * scale
+    fwd, left, up = camera_basis(cam.pitch if pitch is None else pitch, phi)
     dx = fwd[0] + pa * left[0] + pb * up[0]
     dy = fwd[1] + pa * left[1] + pb * up[1]
     dz = jnp.asarray(fwd[2] + pb * up[2], jnp.float32)  # static per row
     dx = dx.astype(jnp.float32)
     dy = dy.astype(jnp.float32)
-    prims = camera_primitives(world, ox, oy, z, phi, cam)
+    prims = camera_primitives(world, ox, oy, z, phi, cam, pitch, hfov)
     t0 = jnp.full(dx.shape, cam.max_depth, jnp.float32)
     i0 = jnp.full(dx.shape, -1, jnp.int32)
     t, ident = cast_rays(world, ox, oy, z, dx, dy, dz, prims, t0, i0)
@@ -383,13 +402,16 @@ def _render_one(world: World, pose, yaw, cam: Camera):
     return depth.reshape(hw), label.reshape(hw).astype(jnp.int32), rgb.reshape(hw + (3,)), prims[2]
 
 
-def render(world: World, pose, cam: Camera, key=None, yaw=None) -> Frame:
+def render(world: World, pose, cam: Camera, key=None, yaw=None, pitch=None, hfov=None) -> Frame:
     """Render depth, labels and RGB for one or many robots.
 
     world: a `World` (unbatched; vmap for a batch of worlds). pose: (..., 3) = (x, y, theta) in metres
     and radians. cam: a `Camera` (static). key: PRNG key for the camera's noise options (required when
     any is set; a noiseless camera ignores it). yaw: optional (...) radians overriding `cam.yaw` at
-    run time (gaze control; may be traced).
+    run time (gaze control; may be traced). pitch: optional (...) radians overriding `cam.pitch`
+    (negative looks down, within [-pi/2, pi/2]); hfov: optional (...) radians in (0, pi) overriding
+    `cam.hfov` (zoom: the same width x height pixels over a narrower field). Both may be traced; the
+    result equals a render with a `Camera` of those values (view culling uses bounds for them).
     Returns a `Frame`: depth (..., H, W) float32 z-depth in metres, label (..., H, W) int32,
     rgb (..., H, W, 3) uint8, overflow (...) bool.
     """
@@ -408,8 +430,14 @@ def render(world: World, pose, cam: Camera, key=None, yaw=None) -> Frame:
     lead = pose.shape[:-1]
     yaw = jnp.broadcast_to(jnp.asarray(cam.yaw if yaw is None else yaw, jnp.float32), lead)
     flat = pose.reshape(-1, 3)
-    fn = jax.vmap(lambda p, y: _render_one(world, p, y, cam))
-    depth, label, rgb, over = fn(flat, yaw.reshape(-1))
+    extra = [jnp.broadcast_to(jnp.asarray(v, jnp.float32), lead).reshape(-1) for v in (pitch, hfov) if v is not None]
+    has_p, has_h = pitch is not None, hfov is not None
+
+    def one(p, y, *ex):
+        it = iter(ex)
+        return _render_one(world, p, y, cam, next(it) if has_p else None, next(it) if has_h else None)
+
+    depth, label, rgb, over = jax.vmap(one)(flat, yaw.reshape(-1), *extra)
     if key is not None and cam.noisy:
         k1, k2, k3 = jax.random.split(key, 3)
         valid = depth > 0

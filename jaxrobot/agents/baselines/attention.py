@@ -22,6 +22,11 @@ recomputed from the current pose), and trigger a view when (a) at the viewpoint 
 centred, or (b) a registered object that still needs views is centred in the camera, at a usable
 distance, from a direction whose histogram score is below `new_view_score` ("looking back" while
 moving). Every view votes into the histograms of the registered objects inside the camera's view.
+With a foveal camera (`fovea_hfovs`, from `config_for` of an env that has one) every step's action
+also aims the fovea (`fovea`: gaze control, section III-C) at the object being viewed (the approach
+target, or the object being looked back at): yaw and pitch towards its registered point, zoom the
+tightest setting at which its registered region (width x height metres) fits; with no object in
+view it follows the peripheral camera at the widest zoom.
 """
 from __future__ import annotations
 
@@ -39,6 +44,7 @@ from ..._geometry import world_to_cell, wrap_angle
 from ...perception.saliency import BrightRegions, obstacle_map, salient_regions
 from ...perception.surfaces import backproject
 from . import coverage as cov
+from . import fovea as fv
 from . import frontier as fr
 from . import permanence as pm
 from .runner import Behaviour
@@ -63,6 +69,9 @@ class AttentionConfig:
     object before giving up), view_distance metres from the object, vp_tol metres (at the
     viewpoint), aim_tol radians (object centred), view_range (min, max) metres for looking back,
     new_view_score (histogram score below which a direction counts as new).
+    Foveal camera (empty fovea_hfovs: none, actions are (4,)): fovea_hfovs zoom settings (radians),
+    fovea_aspect (image height / width), fovea_max_yaw and fovea_max_tilt (radians, the env's
+    action scales), zoom_margin (the region must fit this many times over).
     """
 
     coverage: cov.CoverageConfig = cov.CoverageConfig()
@@ -87,6 +96,11 @@ class AttentionConfig:
     aim_tol: float = 0.2
     view_range: tuple[float, float] = (0.5, 2.5)
     new_view_score: float = 0.5
+    fovea_hfovs: tuple = ()
+    fovea_aspect: float = 0.75
+    fovea_max_yaw: float = 1.5708
+    fovea_max_tilt: float = 0.8
+    zoom_margin: float = 1.2
 
     def __post_init__(self):
         if self.max_objects < 1 or self.bins < 2:
@@ -104,20 +118,26 @@ def config_for(env, **kw) -> AttentionConfig:
     c = env.config
     covc = kw.pop("coverage", cov.CoverageConfig())
     covc = dataclasses.replace(covc, hfov=c.camera_hfov, max_pan=c.max_pan)
-    return AttentionConfig(coverage=covc, hfov=c.camera_hfov, cam_z=c.camera_z, cam_pitch=c.camera_pitch, **kw)
+    fov = dict(fovea_hfovs=tuple(float(h) for h in c.fovea_hfovs), fovea_aspect=c.fovea_height / c.fovea_width,
+               fovea_max_yaw=c.fovea_max_yaw, fovea_max_tilt=c.fovea_max_tilt)
+    fov.update(kw)
+    return AttentionConfig(coverage=covc, hfov=c.camera_hfov, cam_z=c.camera_z, cam_pitch=c.camera_pitch, **fov)
 
 
 @struct.dataclass
 class PotentialObjects:
     """Registered potential objects, padded to P slots (B view-histogram bins).
 
-    xy (P, 2) float32 metres (mean of the registered points); count (P,) int32 registrations;
-    views (P,) int32 views taken of it; hist (P, B) float32 view-angle histogram (`permanence`);
-    tries (P,) int32 plans spent approaching it; valid (P,) bool."""
+    xy (P, 2) float32 metres (mean of the registered points); z (P,) float32 metres (mean height of
+    the points); size (P, 2) float32 metres (mean width, height of the regions); count (P,) int32
+    registrations; views (P,) int32 views taken of it; hist (P, B) float32 view-angle histogram
+    (`permanence`); tries (P,) int32 plans spent approaching it; valid (P,) bool."""
     if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
         def replace(self, **changes: Any) -> PotentialObjects: ...
 
     xy: jax.Array
+    z: jax.Array
+    size: jax.Array
     count: jax.Array
     views: jax.Array
     hist: jax.Array
@@ -128,7 +148,8 @@ class PotentialObjects:
 def empty_objects(max_objects: int, bins: int) -> PotentialObjects:
     """An empty registry of `max_objects` slots with `bins`-bin histograms."""
     p = int(max_objects)
-    return PotentialObjects(xy=jnp.zeros((p, 2), jnp.float32), count=jnp.zeros((p,), jnp.int32),
+    return PotentialObjects(xy=jnp.zeros((p, 2), jnp.float32), z=jnp.zeros((p,), jnp.float32),
+                            size=jnp.zeros((p, 2), jnp.float32), count=jnp.zeros((p,), jnp.int32),
                             views=jnp.zeros((p,), jnp.int32), hist=jnp.zeros((p, int(bins)), jnp.float32),
                             tries=jnp.zeros((p,), jnp.int32), valid=jnp.zeros((p,), bool))
 
@@ -150,8 +171,9 @@ def attend(rgb, depth, cfg: AttentionConfig):
 
 
 def _region_points(regions: BrightRegions, sal, depth, pose, pan, cfg: AttentionConfig):
-    """(R, 2) map points of the regions' saliency peaks and (R,) validity (depth > 0, above
-    min_elevation / 2, within max_range)."""
+    """(R, 3) world points of the regions' saliency peaks, (R,) validity (depth > 0, above
+    min_elevation / 2, within max_range) and (R, 2) region sizes (width, height) in metres at the
+    peak's depth (box pixels x depth / focal length)."""
     hs, ws = sal.shape
     h, w = depth.shape
     f = max(1, w // cfg.sal_width)
@@ -167,21 +189,29 @@ def _region_points(regions: BrightRegions, sal, depth, pose, pan, cfg: Attention
     ok = regions.valid & valid[ri, ci] & jnp.any(inb.reshape(b.shape[0], -1), axis=1)
     ok = ok & (pt[:, 2] > 0.5 * cfg.min_elevation)
     ok = ok & (jnp.hypot(pt[:, 0] - pose[0], pt[:, 1] - pose[1]) <= cfg.max_range)
-    return pt[:, :2], ok
+    focal = (w / 2) / math.tan(cfg.hfov / 2)
+    zd = depth[ri, ci]
+    size = jnp.stack([regions.boxes[:, 3] - regions.boxes[:, 1], regions.boxes[:, 2] - regions.boxes[:, 0]], -1)
+    return pt, ok, size * zd[:, None] / focal
 
 
-def register_potential_objects(reg: PotentialObjects, points, ok, assoc_radius: float) -> PotentialObjects:
+def register_potential_objects(reg: PotentialObjects, points, ok, assoc_radius: float, z=None,
+                               size=None) -> PotentialObjects:
     """Register map points as potential objects.
 
-    reg: the registry (P slots). points: (R, 2) metres; ok: (R,) bool. In order, each valid point
-    joins the nearest registered object within `assoc_radius` metres (its xy becomes the running
-    mean, count + 1) or, if none is that close, takes the first empty slot (count 1, empty
-    histogram); with no empty slot it is dropped. Returns the new registry."""
+    reg: the registry (P slots). points: (R, 2) metres; ok: (R,) bool; z: (R,) heights and size:
+    (R, 2) region width, height in metres (default 0). In order, each valid point joins the nearest
+    registered object within `assoc_radius` metres (its xy, z and size become running means, count
+    + 1) or, if none is that close, takes the first empty slot (count 1, empty histogram); with no
+    empty slot it is dropped. Returns the new registry."""
     points = jnp.asarray(points, jnp.float32)
     ok = jnp.asarray(ok, bool)
+    nr = points.shape[0]
+    z = jnp.zeros((nr,), jnp.float32) if z is None else jnp.asarray(z, jnp.float32)
+    size = jnp.zeros((nr, 2), jnp.float32) if size is None else jnp.asarray(size, jnp.float32)
 
     def one(r: PotentialObjects, x):
-        p, good = x
+        p, good, pz, ps = x
         d = jnp.where(r.valid, jnp.hypot(r.xy[:, 0] - p[0], r.xy[:, 1] - p[1]), jnp.inf)
         k = jnp.argmin(d)
         join = good & (d[k] < assoc_radius)
@@ -191,15 +221,20 @@ def register_potential_objects(reg: PotentialObjects, points, ok, assoc_radius: 
         n = r.count[k].astype(jnp.float32)
         xy = r.xy.at[k].set(jnp.where(join, (r.xy[k] * n + p) / (n + 1.0), r.xy[k]))
         xy = xy.at[e].set(jnp.where(new, p, xy[e]))
+        zz = r.z.at[k].set(jnp.where(join, (r.z[k] * n + pz) / (n + 1.0), r.z[k]))
+        zz = zz.at[e].set(jnp.where(new, pz, zz[e]))
+        sz = r.size.at[k].set(jnp.where(join, (r.size[k] * n + ps) / (n + 1.0), r.size[k]))
+        sz = sz.at[e].set(jnp.where(new, ps, sz[e]))
         count = r.count.at[k].add(join.astype(jnp.int32))
         count = count.at[e].set(jnp.where(new, 1, count[e]))
         valid = r.valid.at[e].set(r.valid[e] | new)
         hist = r.hist.at[e].set(jnp.where(new, 0.0, r.hist[e]))
         views = r.views.at[e].set(jnp.where(new, 0, r.views[e]))
         tries = r.tries.at[e].set(jnp.where(new, 0, r.tries[e]))
-        return PotentialObjects(xy=xy, count=count, views=views, hist=hist, tries=tries, valid=valid), None
+        return PotentialObjects(xy=xy, z=zz, size=sz, count=count, views=views, hist=hist, tries=tries,
+                                valid=valid), None
 
-    reg, _ = lax.scan(one, reg, (points, ok))
+    reg, _ = lax.scan(one, reg, (points, ok, z, size))
     return reg
 
 
@@ -262,8 +297,8 @@ def plan(env_state, memory: AttentionMemory, key=None, cfg: AttentionConfig = At
     p = fr.percept(env_state)
     navc = cfg.coverage.nav
     sal, regions, _ = attend(p.rgb, p.depth, cfg)
-    pts, ok = _region_points(regions, sal, p.depth, p.pose, p.pan, cfg)
-    objs = register_potential_objects(memory.objects, pts, ok, cfg.assoc_radius)
+    pts, ok, size = _region_points(regions, sal, p.depth, p.pose, p.pan, cfg)
+    objs = register_potential_objects(memory.objects, pts[:, :2], ok, cfg.assoc_radius, pts[:, 2], size)
     # frontier decision (also gives the robot field and free space)
     g, r = fr.planning_grid(p.prob, p.res, navc.factor)
     free = fr.free_space(g, r, navc.radius)
@@ -285,7 +320,8 @@ def plan(env_state, memory: AttentionMemory, key=None, cfg: AttentionConfig = At
 
 def act(env_state, memory: AttentionMemory, key=None, cfg: AttentionConfig = AttentionConfig()):
     """Per step: drive along the goal field, pan to the gaze, trigger views (see the module
-    docstring). Returns (action (4,) (linear, angular, pan rate, view trigger), memory)."""
+    docstring). Returns (action (4,) (linear, angular, pan rate, view trigger), or (7,) with the
+    foveal command when cfg.fovea_hfovs is set, memory)."""
     p = fr.percept(env_state)
     navc = cfg.coverage.nav
     r = p.res * navc.factor
@@ -320,6 +356,20 @@ def act(env_state, memory: AttentionMemory, key=None, cfg: AttentionConfig = Att
     turn = jnp.clip(2.0 * (rel - jnp.clip(rel, -cfg.coverage.max_pan * 0.8, cfg.coverage.max_pan * 0.8)), -1, 1)
     drive = jnp.where(approach & at_vp & ~busy & ~view, jnp.stack([0.0, turn]), drive)
     action = fr.make_action(drive, pan_t, p.pan, view)
+    if cfg.fovea_hfovs:
+        # aim the fovea at the object being viewed (approach target, else the one looked back at)
+        j = jnp.where(approach, t, jnp.argmax(back)).astype(jnp.int32)
+        has = approach | jnp.any(back)
+        point = jnp.concatenate([objs.xy[j], objs.z[j][None]])
+        yaw, pitch, dist = fv.aim(p.pose, point, cfg.cam_z)
+        zi = fv.tightest_zoom(objs.size[j, 0], objs.size[j, 1], dist, cfg.fovea_hfovs, cfg.fovea_aspect,
+                              cfg.zoom_margin)
+        widest = int(max(range(len(cfg.fovea_hfovs)), key=lambda i: cfg.fovea_hfovs[i]))
+        yaw = jnp.where(has, yaw, p.pan)
+        pitch = jnp.where(has, pitch, cfg.cam_pitch)
+        zi = jnp.where(has, zi, widest)
+        action = jnp.concatenate([action, fv.fovea_command(yaw, pitch, zi, len(cfg.fovea_hfovs), cfg.fovea_max_yaw,
+                                                           cfg.fovea_max_tilt)])
     done_t = view_a  # the approach ends with its view; the next plan picks anew
     mem = memory.replace(objects=objs, mode=jnp.where(done_t, IDLE, memory.mode).astype(jnp.int32),
                          target=jnp.where(done_t, -1, memory.target).astype(jnp.int32),

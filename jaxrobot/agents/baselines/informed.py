@@ -20,7 +20,10 @@ frontiers remain (ending the session), visual exploration, remaining weak sugges
 approach that takes longer than `approach_timeout` seconds or whose goal becomes unreachable is
 abandoned (the goal counts as visited). Frontier and visual-exploration cells within
 `reached_radius` of a place the robot has been at a plan are not goals any more (progress).
-Camera pan is driven back to 0 (the robot turns instead).
+Camera pan is driven back to 0 (the robot turns instead). When the env searches one target at a
+time (`ObjectSearch` search_mode "sequential") and moves on to the next target, the visited
+viewpoints are forgotten (they were chosen on the previous target's attention layers, which the env
+clears) and a running viewpoint session ends.
 """
 from __future__ import annotations
 
@@ -102,6 +105,7 @@ class InformedMemory:
     weak_valid: jax.Array  # (kw,) bool
     n_frontier: jax.Array  # () int32 reachable laser-frontier goal cells at the last plan
     n_visual: jax.Array  # () int32 reachable unseen goal cells at the last plan
+    target: jax.Array  # () int32 the env's current target when the visited list was started
 
 
 
@@ -128,7 +132,8 @@ def make_informed(env, cfg: InformedConfig = InformedConfig()) -> Behaviour:
             n_visited=jnp.zeros((), jnp.int32), mode_time=z, plans=jnp.zeros((), jnp.int32),
             strong_xy=jnp.zeros((ks, 2), jnp.float32), strong_valid=jnp.zeros((ks,), bool),
             weak_xy=jnp.zeros((kw, 2), jnp.float32), weak_valid=jnp.zeros((kw,), bool),
-            n_frontier=jnp.zeros((), jnp.int32), n_visual=jnp.zeros((), jnp.int32))
+            n_frontier=jnp.zeros((), jnp.int32), n_visual=jnp.zeros((), jnp.int32),
+            target=jnp.asarray(getattr(state.pipeline_state, "current", 0), jnp.int32))
 
     def _store(mem, xy, do):
         slot = mem.n_visited % cfg.max_visited
@@ -146,6 +151,11 @@ def make_informed(env, cfg: InformedConfig = InformedConfig()) -> Behaviour:
     def plan(state, mem: InformedMemory, key):
         ps = state.pipeline_state
         pose = ps.robot.pose
+        cur = jnp.asarray(getattr(ps, "current", 0), jnp.int32)
+        new_target = cur != mem.target
+        mem = mem.replace(visited=jnp.where(new_target, far, mem.visited),
+                          n_visited=jnp.where(new_target, 0, mem.n_visited).astype(jnp.int32),
+                          session=mem.session & ~new_target, target=cur)
         occ = env.occupancy_prob(ps)
         obstacle = occ > cfg.occ_threshold
         free = ~inflate(obstacle, res, cfg.clearance) & (occ < 0.5)
