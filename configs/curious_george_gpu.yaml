@@ -14,3 +14,7 @@ max_objects: 10
 min_view_pixels: 4
 saliency_reps: 20
 figures: true
+variants: [attention, frontier, attention_no_permanence, attention_fovea]
+fovea_hfovs: [0.6, 0.35, 0.2]   # attention_fovea: zoom settings, radians
+fovea_width: 32
+fovea_height: 24

@@ -10,3 +10,8 @@ env_set: []
 plan_every_s: 2.0
 reactive_period: 4.0
 figures: true
+search_mode: sequential   # one target at a time (paper); "shared" keeps one set of layers for all three
+fusion: true              # successive classification results fused over time (paper)
+# sensitivity of the recognition stand-in (exact replay; needs the shared mode without fusion):
+# jaxrobot experiment informed-search --config configs/informed_search_gpu.yaml --out DIR \
+#     --set search_mode=shared --set fusion=false --set sweep=true

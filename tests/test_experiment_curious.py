@@ -29,6 +29,10 @@ def test_config_errors():
         cg.main(None, None, ["nope=1"])
     with pytest.raises(ConfigError, match="time_budget"):
         cg.main(None, None, ["time_budget=0"])
+    with pytest.raises(ConfigError, match="variants"):
+        cg.main(None, None, ["variants=[attention, nope]"])
+    with pytest.raises(ConfigError, match="fovea_hfovs"):
+        cg.main(None, None, ["fovea_hfovs=[4.0]"])
 
 
 def test_gpu_config_loads():
@@ -45,7 +49,8 @@ def test_tiny_experiment_writes_contract(tmp_path):
     assert rc == 0
     r = json.loads((out / "results.json").read_text())
     assert r["runs"] == 2 and r["steps"] == 12
-    for name in ("attention", "frontier"):
+    assert r["variants"] == list(cg.VARIANTS)
+    for name in cg.VARIANTS:
         for k in ("objects_found_per_run", "views_per_object", "view_angle_spread_deg"):
             m = r[name][k]
             assert set(m) == {"mean", "ci95"} and len(m["ci95"]) == 2
