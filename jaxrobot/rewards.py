@@ -10,8 +10,8 @@ SLAYO-RL (Montes, Kohwalter, Clua; `../shared/papers/003_*.txt`):
   R_hit     = 10 when the body touches the target (the episode ends); −0.001 every step (weighted
               by `SlayoWeights.hit` / `.step`).
 
-`SlayoWeights` is a pytree of dynamic scalars, so a sweep can `vmap` over reward settings; `combine`
-forms the weighted sum of a dict of terms. The terms themselves are logged separately by the env.
+`SlayoWeights` is a pytree of dynamic scalars, so a sweep can `vmap` over reward settings; the env
+forms the weighted sum and logs each weighted term separately.
 """
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ from flax import struct
 from .curiosity.intrinsic import (RNDConfig, RNDState, learning_progress_reward, novelty_reward, novelty_update,
                                   rnd_error, rnd_init, rnd_reward, rnd_update)
 
-__all__ = ["SlayoWeights", "map_exp", "r_exp", "yolo_distance", "r_yolo", "combine",
+__all__ = ["SlayoWeights", "map_exp", "r_exp", "yolo_distance", "r_yolo",
            "learning_progress_reward", "novelty_reward", "novelty_update", "RNDConfig", "RNDState", "rnd_init",
            "rnd_error", "rnd_reward", "rnd_update"]
 
@@ -78,15 +78,3 @@ def r_yolo(box, scale: float = 1e-3) -> jax.Array:
     detected = jnp.any(box != 0, axis=-1)
     f = 1.0 / (1.0 + jnp.power(10.0, 4.0 * yolo_distance(box) - 2.0))
     return jnp.where(detected, scale * f, 0.0).astype(jnp.float32)
-
-
-def combine(terms: dict, weights: SlayoWeights) -> jax.Array:
-    """Weighted sum of unweighted SLAYO terms {'r_exp', 'r_yolo', 'r_hit' (0/1 touched), 'r_step'}."""
-    unknown = set(terms) - {"r_exp", "r_yolo", "r_hit", "r_step"}
-    if unknown:
-        raise KeyError(f"combine: unknown reward terms {sorted(unknown)}")
-    w = {"r_exp": weights.exp, "r_yolo": weights.yolo, "r_hit": weights.hit, "r_step": weights.step}
-    total = jnp.float32(0.0)
-    for k, v in terms.items():
-        total = total + w[k] * v
-    return total.astype(jnp.float32)

@@ -145,26 +145,6 @@ def test_planning_grid_matches_numpy(f, seed):
     assert r == pytest.approx(0.05 * f)
 
 
-def test_path_aim_and_steer_in_an_l_corridor():
-    # L-shaped corridor: row 2 from col 1..15, then col 15 from row 2..15; goal at (15, 15)
-    free = np.zeros((18, 18), bool)
-    free[2, 1:16] = True
-    free[2:16, 15] = True
-    pose = jnp.array([0.15, 0.25, 0.0])  # cell (2, 1), facing +x
-    dist = F.robot_field(free, pose, RES)
-    aim, rem = F.path_aim(dist, jnp.array([15, 15]), pose, RES, lookahead=0.5)
-    # the aim is the farthest path cell within 0.5 m of the robot's block, along row 2
-    ref = _dijkstra(free, np.isin(np.arange(18), [0, 1, 2])[None, :] & np.isin(np.arange(18), [1, 2, 3])[:, None] & free, RES)
-    assert float(rem) == pytest.approx(ref[15, 15], abs=1e-5)
-    ai, aj = int(aim[1] / RES), int(aim[0] / RES)
-    assert ai == 2 and ref[ai, aj] <= 0.5 + 1e-6 and ref[2, aj + 1] > 0.5
-    a = F.steer(pose, aim)
-    assert float(a[0]) > 0.9 and abs(float(a[1])) < 0.1
-    # facing away: turn first, no forward motion
-    a2 = F.steer(jnp.array([0.15, 0.25, math.pi]), aim)
-    assert float(a2[0]) == 0.0 and abs(float(a2[1])) == 1.0
-
-
 def test_make_action_pan_and_trigger():
     a = F.make_action(jnp.array([0.5, -0.2]), 1.0, 0.8, True, pan_gain=2.0)
     np.testing.assert_allclose(np.asarray(a), [0.5, -0.2, 0.4, 1.0], atol=1e-6)

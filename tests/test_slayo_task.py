@@ -40,14 +40,9 @@ def test_r_yolo_peaks_at_the_bottom_centre():
     assert float(far) < float(near) / 50
 
 
-def test_map_exp_eq_1_and_combine():
+def test_map_exp_eq_1():
     c = np.random.default_rng(0).integers(0, 256, (7, 9)).astype(np.uint8)
     assert abs(float(rw.map_exp(c)) - c.astype(np.float64).sum() / 255 / c.size) < 1e-6
-    w = rw.SlayoWeights.make(exp=2.0, yolo=0.0, hit=10.0, step=0.001)
-    tot = rw.combine({"r_exp": 0.5, "r_yolo": 3.0, "r_hit": 1.0, "r_step": -1.0}, w)
-    assert abs(float(tot) - (1.0 + 0 + 10 - 0.001)) < 1e-6
-    with pytest.raises(KeyError, match="r_bogus"):
-        rw.combine({"r_bogus": 1.0}, w)
 
 
 def _rollout(env, n, key=0, params=None, policy=None):

@@ -11,9 +11,6 @@ Everything is a pure function of arrays with static shapes (works under `jit` an
   single field per step.
 - `choose_frontier`: the frontier whose nearest cell is closest along the grid path (Yamauchi's
   rule), among those of at least `min_size` cells, with hysteresis towards the current goal.
-- `path_aim` / `steer`: the grid path from the goal back down the robot field, the farthest path
-  cell within `lookahead` metres, and a turn-then-drive command towards it (the descent step and
-  the controller of `planning.wavefront.follow`: `descent_step`, `steer_to`).
 
 The behaviour: `plan` (every `plan_every` steps under the runner) re-chooses the frontier on the
 robot field (keeping the previous goal unless another frontier is cheaper by more than `hysteresis`
@@ -21,8 +18,6 @@ metres) and stores a `goal_field` (wavefront from the goal cell); `act` (every s
 field with `planning.wavefront.follow`, spins in place when nothing is left, holds the camera pan at
 `FrontierConfig.pan` and, with `view_period` > 0, triggers a view every that many seconds (the
 frontier-only baseline of the Curious George experiment). `policy` = plan + act in one call.
-`path_aim` / `steer` steer along the robot field itself (no second wavefront), for callers that
-have only that field.
 """
 from __future__ import annotations
 
@@ -33,15 +28,14 @@ import functools
 import jax
 import jax.numpy as jnp
 from flax import struct
-from jax import lax
 
 from ..._geometry import world_to_cell, wrap_angle
 from ...mapping.frontiers import Frontiers, frontiers
-from ...planning.wavefront import descent_step, field_value, follow, inflate, steer_to, wavefront
+from ...planning.wavefront import follow, inflate, wavefront
 from .runner import Behaviour
 
 __all__ = ["Percept", "percept", "FrontierConfig", "FrontierMemory", "planning_grid", "free_space", "robot_field",
-           "choose_frontier", "path_aim", "steer", "make_action", "goal_field", "explore_plan", "drive_to", "init",
+           "choose_frontier", "make_action", "goal_field", "explore_plan", "drive_to", "init",
            "plan", "act", "policy", "behaviour"]
 
 INF = float("inf")
@@ -195,47 +189,6 @@ def choose_frontier(fr: Frontiers, dist, min_size: int = 2, current=None, hyster
         goal = jnp.where(keep & any_c, cur, goal)
     goal = jnp.where(any_c, goal, -1)
     return slot, goal, cost
-
-
-def path_aim(dist, goal, pose, res: float, lookahead: float = 0.5, max_len: int = 256):
-    """Where to drive now on the way to `goal` (2,) int32 (row, col) along the robot field `dist`.
-
-    The path is traced from the goal cell down `dist` (the 8-neighbour of least dist + move cost, no
-    diagonal past an unreachable cell) for up to `max_len` cells, i.e. backwards towards the robot.
-    The aim point is the centre of the first path cell whose dist <= lookahead metres (the farthest
-    point of the path within the lookahead); the goal itself when it is that close.
-    Returns (aim (2,) float32 x, y metres, remaining path length () float32 metres = dist at the
-    goal (inf when unreachable or goal row < 0))."""
-    dist = jnp.asarray(dist, jnp.float32)
-    h, w = dist.shape
-    goal = jnp.asarray(goal, jnp.int32)
-
-    def step(c, _):
-        i, j, found, ai, aj = c
-        hit = ~found & (field_value(dist, i, j) <= lookahead)
-        ai = jnp.where(hit, i, ai)
-        aj = jnp.where(hit, j, aj)
-        found = found | hit
-        i, j = descent_step(dist, i, j, res)
-        return (i, j, found, ai, aj), None
-
-    gi = jnp.clip(goal[0], 0, h - 1)
-    gj = jnp.clip(goal[1], 0, w - 1)
-    c0 = (gi, gj, jnp.bool_(False), gi, gj)
-    (i, j, found, ai, aj), _ = lax.scan(step, c0, None, length=int(max_len))
-    ai = jnp.where(found, ai, i)
-    aj = jnp.where(found, aj, j)
-    aim = jnp.stack([(aj.astype(jnp.float32) + 0.5) * res, (ai.astype(jnp.float32) + 0.5) * res])
-    remaining = jnp.where(goal[0] >= 0, field_value(dist, goal[0], goal[1]), INF)
-    return aim, remaining
-
-
-def steer(pose, aim, turn_gain: float = 2.0, heading_tol: float = 0.6) -> jax.Array:
-    """Turn-then-drive towards the point `aim` (2,) metres from pose (3,) (`planning.wavefront.steer_to`).
-
-    angular = clip(turn_gain * heading error, -1, 1); linear = cos(error) while |error| < heading_tol
-    radians, else 0. Returns (2,) float32 (linear, angular) in [-1, 1]; zeros when on the aim point."""
-    return steer_to(pose, aim, turn_gain=turn_gain, heading_tol=heading_tol, near_tol=1e-3)
 
 
 def make_action(drive, pan_target, pan, view, pan_gain: float = 2.0) -> jax.Array:
