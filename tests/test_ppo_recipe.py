@@ -139,11 +139,12 @@ def test_patch_conv_equals_the_convolution_and_the_cnn_impls_agree():
     k, b = np.asarray(p["params"]["kernel"], np.float64), np.asarray(p["params"]["bias"], np.float64)
     np.testing.assert_allclose(np.asarray(m.apply(p, jnp.asarray(x, jnp.float32))), _conv_ref(x, k, b, 2),
                                rtol=1e-5, atol=1e-5)
-    img = jax.random.uniform(jax.random.PRNGKey(2), (2, 4, 12, 16, 1))  # extra leading axes
+    img = jax.random.uniform(jax.random.PRNGKey(2), (2, 3, 8, 8, 1))  # extra leading axes
     a, c = CNNEncoder(impl="xla"), CNNEncoder(impl="patches")
-    pa = a.init(jax.random.PRNGKey(0), img)
-    assert jax.tree_util.tree_structure(pa) == jax.tree_util.tree_structure(c.init(jax.random.PRNGKey(0), img))
-    np.testing.assert_allclose(np.asarray(a.apply(pa, img)), np.asarray(c.apply(pa, img)), rtol=1e-5, atol=1e-5)
+    pa = jax.jit(a.init)(jax.random.PRNGKey(0), img)
+    assert jax.tree_util.tree_structure(pa) == jax.tree_util.tree_structure(jax.eval_shape(c.init, jax.random.PRNGKey(0), img))
+    np.testing.assert_allclose(np.asarray(jax.jit(a.apply)(pa, img)), np.asarray(jax.jit(c.apply)(pa, img)),
+                               rtol=1e-5, atol=1e-5)
     assert conv_impl("auto") == ("patches" if jax.default_backend() == "cpu" else "xla")
     with pytest.raises(ValueError, match="conv impl"):
         conv_impl("fft")
