@@ -8,9 +8,8 @@ ppo:
   rollout_length: 32
   minibatch_size: 32768     # fixed SGD batch: 16 minibatches x 4 epochs per iteration (docs/training.md)
   update_epochs: 4
-  learning_rate: 3.0e-4
-  lr_scale: sqrt            # x sqrt(32768 / 2048) = 4 -> 1.2e-3
-  lr_ref_minibatch: 2048    # the CPU default's minibatch, where 3e-4 is known to work
+  learning_rate: 3.0e-4     # not scaled up: a 4x rate stalled at B = 1,024 (docs/training.md)
+  value_norm: true          # the one lever that helped at B = 1,024 on the CPU
   gamma: 0.99
   gae_lambda: 0.95
   ent_coef: 0.0
