@@ -1,10 +1,10 @@
 # jaxrobot train: PPO with a curiosity reward on SaliencyExploration (RL-IAC's office world, rooms
 # graph, the online saliency learner), sized for a 2-core CPU (a few minutes).
-# Pick the reward with --set env.reward=lp|rnd|novelty; compare with the RL-IAC planner:
+# Pick the reward with --set env.reward=lp|distill|novelty; compare with the RL-IAC planner:
 #   jaxrobot experiment rliac-ppo --set 'run_dirs=[DIR]'
 env:
   name: SaliencyExploration
-  reward: lp            # lp (RL-IAC Eq. 5) | rnd (prediction error) | novelty (counts on the exploration map)
+  reward: lp            # lp (RL-IAC Eq. 5) | distill (random network distillation prediction error) | novelty (counts on the exploration map)
   budget_s: 300.0       # simulated seconds per episode (the time budget of the comparison)
   episode_length: 400   # step cap (> 300 s / shortest action)
   sim:                  # the RL-IAC simulation (jaxrobot.tasks.rliac.RliacSimConfig)

@@ -21,12 +21,12 @@ import jax.numpy as jnp
 from flax import struct
 
 # curiosity rewards of RL-IAC: defined in jaxrobot.curiosity.intrinsic, offered here with the SLAYO terms
-from .curiosity.intrinsic import (RNDConfig, RNDState, learning_progress_reward, novelty_reward, novelty_update,
-                                  rnd_error, rnd_init, rnd_reward, rnd_update)
+from .curiosity.intrinsic import (DistillConfig, DistillState, learning_progress_reward, novelty_reward, novelty_update,
+                                  distill_error, distill_init, distill_reward, distill_update)
 
 __all__ = ["SlayoWeights", "map_exp", "r_exp", "yolo_distance", "r_yolo", "combine",
-           "learning_progress_reward", "novelty_reward", "novelty_update", "RNDConfig", "RNDState", "rnd_init",
-           "rnd_error", "rnd_reward", "rnd_update"]
+           "learning_progress_reward", "novelty_reward", "novelty_update", "DistillConfig", "DistillState", "distill_init",
+           "distill_error", "distill_reward", "distill_update"]
 
 
 @struct.dataclass

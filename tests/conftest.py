@@ -92,7 +92,7 @@ CONTRACT_CONFIGS = {
     "SaliencyExploration": dict(sim=dict(regions="rooms", num_orientations=1, frames_per_region=1, camera_width=16,
                                          camera_height=12, random_features=16, memory=256, samples_per_learn=64,
                                          steps_per_learn=2, batch_size=32),
-                                budget_s=40.0, rnd_features=8, rnd_hidden=16, novelty_cell=1.0, episode_length=8),
+                                budget_s=40.0, distill_features=8, distill_hidden=16, novelty_cell=1.0, episode_length=8),
 }
 
 

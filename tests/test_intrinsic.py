@@ -6,8 +6,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from _hyp import examples
 
-from jaxrobot.curiosity.intrinsic import (RNDConfig, learning_progress_reward, novelty_reward,
-                                          novelty_update, rnd_error, rnd_init, rnd_reward, rnd_update)
+from jaxrobot.curiosity.intrinsic import (DistillConfig, learning_progress_reward, novelty_reward,
+                                          novelty_update, distill_error, distill_init, distill_reward, distill_update)
 from jaxrobot.curiosity.progress import learning_progress
 
 H, W, M = 5, 7, 12
@@ -120,9 +120,9 @@ def test_novelty_bad_input():
         novelty_update(jnp.zeros((H, W), jnp.int32), jnp.zeros((3,), jnp.float32))
 
 
-# ----------------------------------------------------------------------------- RND
+# ----------------------------------------------------------------------------- random network distillation
 
-CFG = RNDConfig(obs_size=6, features=16, hidden=(32, 32), lr=3e-3)
+CFG = DistillConfig(obs_size=6, features=16, hidden=(32, 32), lr=3e-3)
 B = 64
 
 
@@ -136,57 +136,57 @@ def _np_mlp(params, x):
     return x
 
 
-_rnd_upd = jax.jit(lambda s, o: rnd_update(CFG, s, o))
-_rnd_rew = jax.jit(lambda s, o: rnd_reward(CFG, s, o))
-_rnd_err = jax.jit(lambda s, o: rnd_error(CFG, s, o))
-_rnd_init = jax.jit(lambda k: rnd_init(CFG, k))
+_distill_upd = jax.jit(lambda s, o: distill_update(CFG, s, o))
+_distill_rew = jax.jit(lambda s, o: distill_reward(CFG, s, o))
+_distill_err = jax.jit(lambda s, o: distill_error(CFG, s, o))
+_distill_init = jax.jit(lambda k: distill_init(CFG, k))
 
 
 def _train(state, obs, steps):
     def body(s, _):
-        s, loss = rnd_update(CFG, s, obs)
+        s, loss = distill_update(CFG, s, obs)
         return s, loss
     return jax.jit(lambda s: jax.lax.scan(body, s, None, length=steps))(state)
 
 
-def test_rnd_error_reward_against_numpy():
-    st0 = _rnd_init(jax.random.PRNGKey(0))
+def test_distill_error_reward_against_numpy():
+    st0 = _distill_init(jax.random.PRNGKey(0))
     obs = np.random.default_rng(1).normal(size=(B, CFG.obs_size)).astype(np.float32)
     want = np.mean((_np_mlp(st0.predictor, obs) - _np_mlp(st0.target, obs)) ** 2, axis=-1)
-    np.testing.assert_allclose(np.asarray(_rnd_err(st0, obs)), want, rtol=2e-4, atol=1e-7)
+    np.testing.assert_allclose(np.asarray(_distill_err(st0, obs)), want, rtol=2e-4, atol=1e-7)
     # before any update the running variance is 1: the reward is the raw error
-    np.testing.assert_allclose(np.asarray(_rnd_rew(st0, obs)), want, rtol=2e-4, atol=1e-7)
+    np.testing.assert_allclose(np.asarray(_distill_rew(st0, obs)), want, rtol=2e-4, atol=1e-7)
     # after updates on three batches, the stats are the mean / variance of all their pre-step errors
     rng = np.random.default_rng(2)
     s, all_err = st0, []
     for _ in range(3):
         o = rng.normal(size=(B, CFG.obs_size)).astype(np.float32)
         all_err.append(np.mean((_np_mlp(s.predictor, o) - _np_mlp(s.target, o)) ** 2, axis=-1))
-        s, loss = _rnd_upd(s, o)
+        s, loss = _distill_upd(s, o)
         assert float(loss) == pytest.approx(all_err[-1].mean(), rel=2e-4)
     all_err = np.concatenate(all_err)
     assert float(s.err_count) == 3 * B
     assert float(s.err_mean) == pytest.approx(all_err.mean(), rel=1e-4)
     assert float(s.err_var) == pytest.approx(all_err.var(), rel=1e-3)
     raw = np.mean((_np_mlp(s.predictor, obs) - _np_mlp(s.target, obs)) ** 2, axis=-1)
-    np.testing.assert_allclose(np.asarray(_rnd_rew(s, obs)), raw / np.sqrt(all_err.var()),
+    np.testing.assert_allclose(np.asarray(_distill_rew(s, obs)), raw / np.sqrt(all_err.var()),
                                rtol=2e-3)
 
 
-def test_rnd_learns_seen_not_unseen():
+def test_distill_learns_seen_not_unseen():
     rng = np.random.default_rng(3)
     seen = rng.normal(size=(B, CFG.obs_size)).astype(np.float32)
     unseen = (rng.uniform(-1, 1, size=(B, CFG.obs_size)) * 0.5 + 3.0).astype(np.float32)
-    st0 = _rnd_init(jax.random.PRNGKey(4))
-    e_seen0 = float(jnp.mean(_rnd_err(st0, seen)))
+    st0 = _distill_init(jax.random.PRNGKey(4))
+    e_seen0 = float(jnp.mean(_distill_err(st0, seen)))
     s, losses = _train(st0, seen, 50)
     losses = np.asarray(losses)
     assert losses[-1] < 0.3 * losses[0]
-    e_seen = float(jnp.mean(_rnd_err(s, seen)))
-    e_unseen = float(jnp.mean(_rnd_err(s, unseen)))
+    e_seen = float(jnp.mean(_distill_err(s, seen)))
+    e_unseen = float(jnp.mean(_distill_err(s, unseen)))
     assert e_seen < 0.3 * e_seen0
     assert e_unseen > 3.0 * e_seen
-    r_seen, r_unseen = np.asarray(_rnd_rew(s, seen)), np.asarray(_rnd_rew(s, unseen))
+    r_seen, r_unseen = np.asarray(_distill_rew(s, seen)), np.asarray(_distill_rew(s, unseen))
     assert r_unseen.mean() > 3.0 * r_seen.mean()
     # the target network never changes
     jax.tree_util.tree_map(lambda a, b: np.testing.assert_array_equal(np.asarray(a), np.asarray(b)),
@@ -194,28 +194,43 @@ def test_rnd_learns_seen_not_unseen():
 
 
 @pytest.mark.slow
-def test_rnd_vmap_equals_separate():
+def test_distill_vmap_equals_separate():
     keys = jax.random.split(jax.random.PRNGKey(7), 2)
-    states = jax.jit(jax.vmap(_rnd_init))(keys)
+    states = jax.jit(jax.vmap(_distill_init))(keys)
     rng = np.random.default_rng(8)
     obs = rng.normal(size=(2, B, CFG.obs_size)).astype(np.float32)
-    vs, vloss = jax.jit(jax.vmap(lambda s, o: rnd_update(CFG, s, o)))(states, obs)
-    vr = jax.jit(jax.vmap(_rnd_rew))(vs, obs)
+    vs, vloss = jax.jit(jax.vmap(lambda s, o: distill_update(CFG, s, o)))(states, obs)
+    vr = jax.jit(jax.vmap(_distill_rew))(vs, obs)
     for i in range(2):
-        si = _rnd_init(keys[i])
+        si = _distill_init(keys[i])
         jax.tree_util.tree_map(lambda a, b: np.testing.assert_array_equal(np.asarray(a[i]), np.asarray(b)),
                                states, si)
-        si, li = _rnd_upd(si, obs[i])
+        si, li = _distill_upd(si, obs[i])
         assert float(vloss[i]) == pytest.approx(float(li), rel=1e-5)
         jax.tree_util.tree_map(lambda a, b: np.testing.assert_allclose(np.asarray(a[i]), np.asarray(b),
                                                                        rtol=1e-5, atol=1e-6), vs, si)
-        np.testing.assert_allclose(np.asarray(vr[i]), np.asarray(_rnd_rew(si, obs[i])), rtol=1e-5)
+        np.testing.assert_allclose(np.asarray(vr[i]), np.asarray(_distill_rew(si, obs[i])), rtol=1e-5)
 
 
-def test_rnd_bad_input():
+def test_distill_bad_input():
     with pytest.raises(ValueError, match="obs_size"):
-        RNDConfig(obs_size=0)
+        DistillConfig(obs_size=0)
     with pytest.raises(ValueError, match="lr"):
-        RNDConfig(obs_size=3, lr=-1.0)
+        DistillConfig(obs_size=3, lr=-1.0)
     with pytest.raises(ValueError, match="obs"):
-        rnd_reward(CFG, _rnd_init(jax.random.PRNGKey(0)), jnp.zeros((4, CFG.obs_size + 1)))
+        distill_reward(CFG, _distill_init(jax.random.PRNGKey(0)), jnp.zeros((4, CFG.obs_size + 1)))
+
+
+def test_old_rnd_names_are_gone():
+    """The distillation reward is `distill_*`; the names `rnd_*` / `RND*` (which clashed with
+    RL-IAC's random strategy RND) are no longer part of the public API."""
+    import jaxrobot.curiosity as cur
+    import jaxrobot.rewards as rw
+    from jaxrobot.envs.saliency_exploration import REWARDS, SaliencyExplorationConfig
+    for mod in (cur, rw, cur.intrinsic):
+        for old in ("RNDConfig", "RNDState", "rnd_init", "rnd_error", "rnd_reward", "rnd_update"):
+            assert not hasattr(mod, old), (mod.__name__, old)
+        assert "distill_reward" in mod.__all__
+    assert REWARDS == ("lp", "distill", "novelty")
+    with pytest.raises(ValueError, match="reward must be one of"):
+        SaliencyExplorationConfig(reward="rnd")

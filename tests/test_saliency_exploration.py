@@ -1,5 +1,5 @@
 """SaliencyExploration: the env's rewards against independent references (numpy
-least squares for Eq. 5's LP, numpy count-based novelty, `rnd_reward` on a numpy-pooled view),
+least squares for Eq. 5's LP, numpy count-based novelty, `distill_reward` on a numpy-pooled view),
 the reward switch and scale, moves earning nothing and costing their displacement time, the episode
 ending at the time budget, action decoding over the available slots, the view footprints by hand,
 and one compile of `step` for states of one structure."""
@@ -14,14 +14,14 @@ import numpy as np
 import pytest
 
 import jaxrobot as jr
-from jaxrobot.curiosity import meta_record, rnd_init, rnd_reward, rnd_update
+from jaxrobot.curiosity import meta_record, distill_init, distill_reward, distill_update
 from jaxrobot.envs.saliency_exploration import (SaliencyExplorationConfig, pool_view,
                                                 view_footprints)
 from jaxrobot.planning.regions import LEARN, NUM_ACTIONS
 
 SMALL = dict(sim=dict(regions="rooms", num_orientations=1, frames_per_region=1, camera_width=16, camera_height=12,
                       random_features=16, memory=256, samples_per_learn=64, steps_per_learn=2, batch_size=32),
-             budget_s=40.0, rnd_features=8, rnd_hidden=16, novelty_cell=1.0, novelty_range=3.0, reward_scale=2.0)
+             budget_s=40.0, distill_features=8, distill_hidden=16, novelty_cell=1.0, novelty_range=3.0, reward_scale=2.0)
 
 
 @pytest.fixture(scope="module")
@@ -48,8 +48,8 @@ def test_registered_and_sizes(env):
     assert s.obs.shape == (3 * r + 1,) and s.obs.dtype == jnp.float32
     with pytest.raises(ValueError, match="reward"):
         SaliencyExplorationConfig(reward="money")
-    with pytest.raises(ValueError, match="rnd_pool"):
-        SaliencyExplorationConfig(rnd_pool=5)
+    with pytest.raises(ValueError, match="distill_pool"):
+        SaliencyExplorationConfig(distill_pool=5)
 
 
 @pytest.mark.slow
@@ -66,11 +66,11 @@ def test_rewards_equal_independent_functions(env):
     # hand-made visit counts on the novelty map
     hn, wn = env.grid_shape
     counts = (np.arange(hn * wn).reshape(hn, wn) % 4).astype(np.int32)
-    rnd = rnd_update(env.rnd_cfg, rnd_init(env.rnd_cfg, jax.random.PRNGKey(5)),
-                     jax.random.uniform(jax.random.PRNGKey(6), (4, env.rnd_cfg.obs_size)))[0]
-    ps = ps.replace(meta=meta, counts=jnp.asarray(counts), rnd=rnd)
+    distill = distill_update(env.distill_cfg, distill_init(env.distill_cfg, jax.random.PRNGKey(5)),
+                     jax.random.uniform(jax.random.PRNGKey(6), (4, env.distill_cfg.obs_size)))[0]
+    ps = ps.replace(meta=meta, counts=jnp.asarray(counts), distill=distill)
     s0 = s0.replace(pipeline_state=ps)
-    out = {k: with_reward(env, k).step(s0, onehot(LEARN)) for k in ("lp", "rnd", "novelty")}
+    out = {k: with_reward(env, k).step(s0, onehot(LEARN)) for k in ("lp", "distill", "novelty")}
     s1 = out["lp"]
     assert float(s1.metrics["learned"]) == 1.0
     # LP (Eq. 5): the region's progress before the action
@@ -86,15 +86,15 @@ def test_rewards_equal_independent_functions(env):
     exp_counts = counts.reshape(-1).copy()
     exp_counts[cells] += 1
     np.testing.assert_array_equal(np.asarray(s1.pipeline_state.counts).reshape(-1), exp_counts)
-    # RND: the error of the numpy-pooled view under the pre-step RND state, then one update
+    # distillation: the error of the numpy-pooled view under the pre-step distillation state, then one update
     rgb = np.asarray(env.bank["rgb"][reg, 0], np.float64) / 255.0
     view = rgb.reshape(3, 4, 4, 4, 3).mean((1, 3)).reshape(1, -1)
     np.testing.assert_allclose(np.asarray(pool_view(env.bank["rgb"][reg, 0], 4)), view[0], rtol=1e-5)
-    rnd_ref = float(rnd_reward(env.rnd_cfg, rnd, jnp.asarray(view, jnp.float32))[0])
-    assert float(s1.metrics["reward_rnd"]) == pytest.approx(rnd_ref, rel=1e-4)
-    assert float(s1.pipeline_state.rnd.err_count) == float(rnd.err_count) + 1
+    distill_ref = float(distill_reward(env.distill_cfg, distill, jnp.asarray(view, jnp.float32))[0])
+    assert float(s1.metrics["reward_distill"]) == pytest.approx(distill_ref, rel=1e-4)
+    assert float(s1.pipeline_state.distill.err_count) == float(distill.err_count) + 1
     # the PPO reward is reward_scale x the configured one
-    for k, name in (("lp", "reward_lp"), ("rnd", "reward_rnd"), ("novelty", "reward_novelty")):
+    for k, name in (("lp", "reward_lp"), ("distill", "reward_distill"), ("novelty", "reward_novelty")):
         assert float(out[k].reward) == pytest.approx(2.0 * float(out[k].metrics[name]), rel=1e-6)
     # the learn costs 1 s and records one sample in the region
     assert float(s1.pipeline_state.clock) == pytest.approx(1.0)
@@ -110,7 +110,7 @@ def test_move_earns_nothing_and_costs_its_time(env):
     move = int(np.flatnonzero(mask[1:LEARN])[0]) + 1  # first available move other than stay
     s1 = env.step(s0, onehot(move))
     assert float(s1.reward) == 0.0 and float(s1.metrics["learned"]) == 0.0
-    for k in ("reward_lp", "reward_rnd", "reward_novelty"):
+    for k in ("reward_lp", "reward_distill", "reward_novelty"):
         assert float(s1.metrics[k]) == 0.0
     assert int(s1.pipeline_state.region) == int(np.asarray(env.regions.next_region())[reg, move])
     assert float(s1.pipeline_state.clock) == pytest.approx(float(np.asarray(env.regions.action_time())[reg, move]))

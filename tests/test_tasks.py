@@ -39,8 +39,8 @@ def test_env_config_nests_the_sim_and_applies_mappings_over_its_defaults():
         SaliencyExplorationConfig(sim={"camera_widht": 16})
     with pytest.raises(ValueError, match="sim must be"):
         SaliencyExplorationConfig(sim=3)
-    with pytest.raises(ValueError, match="rnd_pool"):
-        SaliencyExplorationConfig(sim={"camera_width": 30})  # not divisible by rnd_pool = 4
+    with pytest.raises(ValueError, match="distill_pool"):
+        SaliencyExplorationConfig(sim={"camera_width": 30})  # not divisible by distill_pool = 4
 
 
 @pytest.mark.parametrize("field,value,message", [("history", 5, "history"), ("regions", "hex", "regions"),

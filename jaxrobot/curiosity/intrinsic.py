@@ -27,8 +27,8 @@ import numpy as np
 import optax
 from flax import struct
 
-__all__ = ["learning_progress_reward", "novelty_reward", "novelty_update", "RNDConfig", "RNDState",
-           "rnd_init", "rnd_error", "rnd_reward", "rnd_update"]
+__all__ = ["learning_progress_reward", "novelty_reward", "novelty_update", "DistillConfig", "DistillState",
+           "distill_init", "distill_error", "distill_reward", "distill_update"]
 
 
 # --------------------------------------------------------------------------- learning progress
@@ -103,12 +103,12 @@ def novelty_update(counts, cells) -> jax.Array:
     return flat.at[tgt].set(new, mode="drop").reshape(c.shape)
 
 
-# --------------------------------------------------------------------------- RND curiosity
+# --------------------------------------------------------------------------- distillation curiosity
 
 
 @dataclasses.dataclass(frozen=True)
-class RNDConfig:
-    """Static RND settings (hashable; pass as a closure or static argument under jit).
+class DistillConfig:
+    """Static random-network-distillation settings (hashable; pass as a closure or static argument under jit).
 
     obs_size: D, length of a flat observation vector; features: size of the target / predictor
     embedding; hidden: MLP hidden widths (ReLU); lr: Adam learning rate of the predictor.
@@ -122,14 +122,14 @@ class RNDConfig:
     def __post_init__(self):
         def _posint(name, v):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"RNDConfig: {name} must be an int >= 1, got {v!r}")
+                raise ValueError(f"DistillConfig: {name} must be an int >= 1, got {v!r}")
         _posint("obs_size", self.obs_size)
         _posint("features", self.features)
         object.__setattr__(self, "hidden", tuple(self.hidden))
         for h in self.hidden:
             _posint("hidden width", h)
         if not (isinstance(self.lr, (int, float)) and self.lr > 0 and np.isfinite(self.lr)):
-            raise ValueError(f"RNDConfig: lr must be a finite float > 0, got {self.lr!r}")
+            raise ValueError(f"DistillConfig: lr must be a finite float > 0, got {self.lr!r}")
 
 
 class _MLP(nn.Module):
@@ -144,15 +144,15 @@ class _MLP(nn.Module):
 
 
 @struct.dataclass
-class RNDState:
-    """RND parameters and statistics of one learner (vmap `rnd_init` over keys for a batch).
+class DistillState:
+    """Distillation parameters and statistics of one learner (vmap `distill_init` over keys for a batch).
 
     target: fixed random target-network params (never trained); predictor: trained params;
     opt_state: optax Adam state of the predictor; err_mean, err_var, err_count: () float32 running
     mean / variance / sample count of the per-observation prediction error (for normalisation).
     """
     if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
-        def replace(self, **changes: Any) -> RNDState: ...
+        def replace(self, **changes: Any) -> DistillState: ...
 
     target: Any
     predictor: Any
@@ -162,60 +162,60 @@ class RNDState:
     err_count: jax.Array
 
 
-def _net(cfg: RNDConfig) -> _MLP:
+def _net(cfg: DistillConfig) -> _MLP:
     return _MLP(hidden=cfg.hidden, features=cfg.features)
 
 
-def _tx(cfg: RNDConfig):
+def _tx(cfg: DistillConfig):
     return optax.adam(cfg.lr)
 
 
-def _check_obs(cfg: RNDConfig, obs):
+def _check_obs(cfg: DistillConfig, obs):
     obs = jnp.asarray(obs, jnp.float32)
     if obs.ndim != 2 or obs.shape[-1] != cfg.obs_size:
-        raise ValueError(f"RND: obs must be (B, {cfg.obs_size}), got shape {obs.shape}")
+        raise ValueError(f"distill: obs must be (B, {cfg.obs_size}), got shape {obs.shape}")
     return obs
 
 
-def rnd_init(cfg: RNDConfig, key) -> RNDState:
-    """Fresh RND learner: target and predictor MLPs (D -> hidden -> features) from independent
+def distill_init(cfg: DistillConfig, key) -> DistillState:
+    """Fresh distillation learner: target and predictor MLPs (D -> hidden -> features) from independent
     random inits, Adam state, and running error stats (mean 0, variance 1, count 0)."""
     k_t, k_p = jax.random.split(key)
     x = jnp.zeros((1, cfg.obs_size), jnp.float32)
     net = _net(cfg)
     target = net.init(k_t, x)["params"]
     predictor = net.init(k_p, x)["params"]
-    return RNDState(target=target, predictor=predictor, opt_state=_tx(cfg).init(predictor),
+    return DistillState(target=target, predictor=predictor, opt_state=_tx(cfg).init(predictor),
                     err_mean=jnp.zeros((), jnp.float32), err_var=jnp.ones((), jnp.float32),
                     err_count=jnp.zeros((), jnp.float32))
 
 
-def _errors(cfg: RNDConfig, target, predictor, obs):
+def _errors(cfg: DistillConfig, target, predictor, obs):
     net = _net(cfg)
     f_t = jax.lax.stop_gradient(cast(jax.Array, net.apply({"params": target}, obs)))
     f_p = cast(jax.Array, net.apply({"params": predictor}, obs))
     return jnp.mean(jnp.square(f_p - f_t), axis=-1)
 
 
-def rnd_error(cfg: RNDConfig, state: RNDState, obs) -> jax.Array:
+def distill_error(cfg: DistillConfig, state: DistillState, obs) -> jax.Array:
     """Raw prediction error (B,) float32: mean over the `features` of (predictor - target)^2 for
     observations obs (B, D)."""
     obs = _check_obs(cfg, obs)
     return _errors(cfg, state.target, state.predictor, obs)
 
 
-def rnd_reward(cfg: RNDConfig, state: RNDState, obs) -> jax.Array:
-    """RND curiosity reward (B,) float32 for observations obs (B, D): the raw prediction error
-    (`rnd_error`) divided by the running standard deviation of the error (sqrt(err_var + 1e-8);
-    err_var is 1 before the first `rnd_update`). Does not change the state."""
-    return rnd_error(cfg, state, obs) / jnp.sqrt(state.err_var + 1e-8)
+def distill_reward(cfg: DistillConfig, state: DistillState, obs) -> jax.Array:
+    """Distillation curiosity reward (B,) float32 for observations obs (B, D): the raw prediction error
+    (`distill_error`) divided by the running standard deviation of the error (sqrt(err_var + 1e-8);
+    err_var is 1 before the first `distill_update`). Does not change the state."""
+    return distill_error(cfg, state, obs) / jnp.sqrt(state.err_var + 1e-8)
 
 
-def rnd_update(cfg: RNDConfig, state: RNDState, obs):
+def distill_update(cfg: DistillConfig, state: DistillState, obs):
     """One Adam step of the predictor on obs (B, D) (loss = mean prediction error over the batch),
     and fold the batch's pre-step errors into the running mean / variance (parallel Welford).
 
-    Returns (new RNDState, () float32 loss before the step). The target params are unchanged.
+    Returns (new DistillState, () float32 loss before the step). The target params are unchanged.
     """
     obs = _check_obs(cfg, obs)
 

@@ -23,16 +23,16 @@ Reward (`reward`, static; only a *learn* action earns one, every kind times `rew
 
 * ``lp``: RL-IAC Eq. 5, r = LP_j of the region j learnt in, from the progress before the action
   (the value the planner holds constant; `jaxrobot.curiosity.learning_progress_reward`).
-* ``rnd``: RND prediction-error curiosity (`rnd_reward`) of the learnt view (the frame mean-pooled
-  by `rnd_pool` px, RGB / 255, flattened); the RND predictor takes one Adam step on it
-  (`rnd_update`) after each learn: the RND network is per robot and trained alongside.
+* ``distill``: random network distillation (Burda et al. 2018) prediction-error curiosity (`distill_reward`) of the learnt view (the frame mean-pooled
+  by `distill_pool` px, RGB / 255, flattened); the distillation predictor takes one Adam step on it
+  (`distill_update`) after each learn: the distillation network is per robot and trained alongside.
 * ``novelty``: count-based novelty on an exploration map of `novelty_cell` m cells over the world
   (`novelty_reward`): beta * sum over the cells in the learnt view's footprint of 1 / sqrt(1 + n);
   the footprint of each bank frame is precomputed on the host as the cells whose centres lie within
   `novelty_range` m and hfov / 2 of the camera's pose (`view_footprints`; occlusion ignored);
   counts added after.
 
-All three are computed every step (and reported as metrics reward_lp / reward_rnd /
+All three are computed every step (and reported as metrics reward_lp / reward_distill /
 reward_novelty); `reward` picks the one PPO gets. Metrics: learned (1 for a learn action), err_seg
 (region error of the learnt frame, 0 for moves), clock_s, success (1 at the episode's end: the
 budget was used; PPO's evaluation counts it).
@@ -49,8 +49,8 @@ import numpy as np
 from flax import struct
 
 from .._geometry import wrap_angle
-from ..curiosity import (RNDConfig, learner_init, learning_progress_reward, meta_init, novelty_reward, novelty_update,
-                         rnd_init, rnd_reward, rnd_update)
+from ..curiosity import (DistillConfig, learner_init, learning_progress_reward, meta_init, novelty_reward, novelty_update,
+                         distill_init, distill_reward, distill_update)
 from ..planning.regions import NUM_ACTIONS
 from ..tasks import rliac as T
 from ..tasks.rliac import RliacSimConfig
@@ -58,20 +58,20 @@ from . import specs
 from .base import JaxRobotEnv, State, apply_overrides, raw_key
 
 if TYPE_CHECKING:
-    from ..curiosity.intrinsic import RNDState
+    from ..curiosity.intrinsic import DistillState
     from ..curiosity.progress import MetaState
 
 __all__ = ["SaliencyExploration", "SaliencyExplorationConfig", "SaliencyState", "SaliencyParams", "REWARDS",
            "view_footprints", "pool_view"]
 
-REWARDS = ("lp", "rnd", "novelty")
+REWARDS = ("lp", "distill", "novelty")
 
 @dataclasses.dataclass(frozen=True)
 class SaliencyExplorationConfig:
     """Settings (defaults: CPU-sized). `sim`: the RL-IAC simulation's world, regions, camera, frame
     bank, meta-learner and learner (`jaxrobot.tasks.rliac.RliacSimConfig`)."""
 
-    reward: str = "lp"  # lp | rnd | novelty
+    reward: str = "lp"  # lp | distill | novelty
     reward_scale: float = 1.0
     budget_s: float = 300.0  # simulated seconds per episode
     episode_length: int = 400  # step limit (PPO's truncation); > budget_s / shortest action
@@ -80,11 +80,11 @@ class SaliencyExplorationConfig:
     sim: RliacSimConfig = RliacSimConfig(regions="rooms", frames_per_region=4, camera_width=32, camera_height=24,
                                          random_features=64, memory=1024, samples_per_learn=128, batch_size=64,
                                          lr=0.03)
-    # RND
-    rnd_pool: int = 4
-    rnd_features: int = 16
-    rnd_hidden: int = 32
-    rnd_lr: float = 1e-3
+    # random network distillation
+    distill_pool: int = 4
+    distill_features: int = 16
+    distill_hidden: int = 32
+    distill_lr: float = 1e-3
     # count-based novelty
     novelty_cell: float = 0.5
     novelty_range: float = 3.0
@@ -98,17 +98,17 @@ class SaliencyExplorationConfig:
             raise ValueError(f"SaliencyExplorationConfig: sim must be a RliacSimConfig or a mapping, got {self.sim!r}")
         if self.reward not in REWARDS:
             raise ValueError(f"SaliencyExplorationConfig: reward must be one of {REWARDS}, got {self.reward!r}")
-        for name in ("budget_s", "novelty_cell", "novelty_range", "rnd_lr"):
+        for name in ("budget_s", "novelty_cell", "novelty_range", "distill_lr"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"SaliencyExplorationConfig: {name} must be > 0, got {getattr(self, name)}")
-        for name in ("episode_length", "rnd_pool", "rnd_features", "rnd_hidden"):
+        for name in ("episode_length", "distill_pool", "distill_features", "distill_hidden"):
             if getattr(self, name) < 1:
                 raise ValueError(f"SaliencyExplorationConfig: {name} must be >= 1, got {getattr(self, name)}")
         if self.sim.frames_per_region < 1:
             raise ValueError(f"SaliencyExplorationConfig: sim.frames_per_region must be >= 1, "
                              f"got {self.sim.frames_per_region}")
-        if self.sim.camera_width % self.rnd_pool or self.sim.camera_height % self.rnd_pool:
-            raise ValueError(f"SaliencyExplorationConfig: rnd_pool={self.rnd_pool} must divide the camera size "
+        if self.sim.camera_width % self.distill_pool or self.sim.camera_height % self.distill_pool:
+            raise ValueError(f"SaliencyExplorationConfig: distill_pool={self.distill_pool} must divide the camera size "
                              f"{self.sim.camera_width} x {self.sim.camera_height}")
 
 
@@ -132,7 +132,7 @@ class SaliencyState:
     clock: jax.Array  # () float32 seconds
     learner: object  # LearnerState
     meta: MetaState
-    rnd: RNDState
+    distill: DistillState
     counts: jax.Array  # (Hn, Wn) int32 novelty visit counts
     key: jax.Array
     t: jax.Array  # () int32 steps
@@ -140,7 +140,7 @@ class SaliencyState:
 
 
 def pool_view(rgb, pool: int) -> jax.Array:
-    """RND input of a view: rgb (H, W, 3) uint8 -> (H / pool * W / pool * 3,) float32, the mean of
+    """Distillation input of a view: rgb (H, W, 3) uint8 -> (H / pool * W / pool * 3,) float32, the mean of
     RGB / 255 over pool x pool blocks, row-major."""
     rgb = jnp.asarray(rgb, jnp.float32) / 255.0
     h, w, _ = rgb.shape
@@ -192,8 +192,8 @@ class SaliencyExploration(JaxRobotEnv):
         self.grid_shape = (int(math.ceil(wh / c.novelty_cell)), int(math.ceil(ww / c.novelty_cell)))
         self.footprints = jnp.asarray(view_footprints(self.bank["pose"], self.grid_shape, c.novelty_cell,
                                                       c.novelty_range, c.sim.camera_hfov))  # (R, F, M)
-        self.rnd_cfg = RNDConfig(obs_size=(c.sim.camera_width // c.rnd_pool) * (c.sim.camera_height // c.rnd_pool) * 3,
-                                 features=c.rnd_features, hidden=(c.rnd_hidden, c.rnd_hidden), lr=c.rnd_lr)
+        self.distill_cfg = DistillConfig(obs_size=(c.sim.camera_width // c.distill_pool) * (c.sim.camera_height // c.distill_pool) * 3,
+                                 features=c.distill_features, hidden=(c.distill_hidden, c.distill_hidden), lr=c.distill_lr)
         self._mask = self.regions.action_mask()
 
     # ------------------------------------------------------------------ sizes
@@ -258,13 +258,13 @@ class SaliencyExploration(JaxRobotEnv):
                                 jnp.reshape(ps.clock / c.budget_s, (1,))]).astype(jnp.float32)
 
     def rewards(self, ps: SaliencyState, view, cells, learned):
-        """The three curiosity rewards of one step, before `reward_scale`: {"lp", "rnd", "novelty"}
+        """The three curiosity rewards of one step, before `reward_scale`: {"lp", "distill", "novelty"}
         () float32, each 0 unless `learned`. ps: the state before the action; view (1, D): the
         learnt frame pooled (`pool_view`); cells (M,): its novelty-map footprint."""
         lp = learning_progress_reward(self.progress(ps.meta), ps.region, 1.0, learned)
-        rnd = jnp.where(learned, rnd_reward(self.rnd_cfg, ps.rnd, view)[0], 0.0)
+        distill = jnp.where(learned, distill_reward(self.distill_cfg, ps.distill, view)[0], 0.0)
         nov = jnp.where(learned, novelty_reward(ps.counts, cells, ps.params.novelty_beta), 0.0)
-        return {"lp": lp, "rnd": rnd.astype(jnp.float32), "novelty": nov.astype(jnp.float32)}
+        return {"lp": lp, "distill": distill.astype(jnp.float32), "novelty": nov.astype(jnp.float32)}
 
     # ------------------------------------------------------------------ Brax API
     def reset(self, rng, params: SaliencyParams | None = None) -> State:
@@ -276,12 +276,12 @@ class SaliencyExploration(JaxRobotEnv):
         key, k1, k2, k3 = jax.random.split(key, 4)
         region = jax.random.randint(k1, (), 0, self.regions.num_regions, dtype=jnp.int32)
         ps = SaliencyState(region=region, clock=jnp.zeros((), jnp.float32), learner=learner_init(self.lc, k2),
-                           meta=meta_init(self.num_regions, self.config.sim.history), rnd=rnd_init(self.rnd_cfg, k3),
+                           meta=meta_init(self.num_regions, self.config.sim.history), distill=distill_init(self.distill_cfg, k3),
                            counts=jnp.zeros(self.grid_shape, jnp.int32), key=key, t=jnp.zeros((), jnp.int32),
                            params=params)
         zero = jnp.zeros((), jnp.float32)
         metrics = {"learned": zero, "err_seg": zero, "clock_s": zero, "success": zero, "reward_lp": zero,
-                   "reward_rnd": zero, "reward_novelty": zero}
+                   "reward_distill": zero, "reward_novelty": zero}
         return State(pipeline_state=ps, obs=self._obs(ps), reward=zero, done=zero, metrics=metrics,
                      info={"t": ps.t})
 
@@ -293,20 +293,20 @@ class SaliencyExploration(JaxRobotEnv):
         active = ps.clock < c.budget_s
         out = self.act_fn(ps.learner, ps.meta, ps.region, ps.clock, a, active, k_frame, k_learn)
         learned = out.learned
-        view = pool_view(out.rgb, c.rnd_pool)[None]
+        view = pool_view(out.rgb, c.distill_pool)[None]
         cells = self.footprints[ps.region, out.frame]
         rw = self.rewards(ps, view, cells, learned)
-        new_rnd, _ = rnd_update(self.rnd_cfg, ps.rnd, view)
-        rnd = jax.tree.map(lambda n, o: jnp.where(learned, n, o), new_rnd, ps.rnd)
+        new_rnd, _ = distill_update(self.distill_cfg, ps.distill, view)
+        distill = jax.tree.map(lambda n, o: jnp.where(learned, n, o), new_rnd, ps.distill)
         counts = jnp.where(learned, novelty_update(ps.counts, cells), ps.counts)
         t = ps.t + 1
-        nps = SaliencyState(region=out.region, clock=out.clock, learner=out.learner, meta=out.meta, rnd=rnd,
+        nps = SaliencyState(region=out.region, clock=out.clock, learner=out.learner, meta=out.meta, distill=distill,
                             counts=counts, key=key, t=t, params=ps.params)
         done = (out.clock >= c.budget_s).astype(jnp.float32)
         reward = (ps.params.reward_scale * rw[c.reward]).astype(jnp.float32)
         lf = learned.astype(jnp.float32)
         metrics = {**state.metrics, "learned": lf, "err_seg": jnp.where(learned, out.err_seg, 0.0).astype(jnp.float32),
-                   "clock_s": out.clock, "success": done, "reward_lp": rw["lp"], "reward_rnd": rw["rnd"],
+                   "clock_s": out.clock, "success": done, "reward_lp": rw["lp"], "reward_distill": rw["distill"],
                    "reward_novelty": rw["novelty"]}
         return state.replace(pipeline_state=nps, obs=self._obs(nps), reward=reward, done=done, metrics=metrics,
                              info={**state.info, "t": t})

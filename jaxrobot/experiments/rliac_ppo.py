@@ -1,9 +1,9 @@
 """`jaxrobot experiment rliac-ppo`: PPO policies trained with curiosity rewards on
-`SaliencyExploration` against the RL-IAC planner and the RND baselines.
+`SaliencyExploration` against the RL-IAC planner and the random-strategy (RND) baselines.
 
     jaxrobot train --config configs/saliency_exploration.yaml --out runs/se-lp            # PPO, LP reward
-    jaxrobot train --config configs/saliency_exploration.yaml --set env.reward=rnd --out runs/se-rnd
-    jaxrobot experiment rliac-ppo --set 'run_dirs=[runs/se-lp, runs/se-rnd]' --out runs/rliac-ppo
+    jaxrobot train --config configs/saliency_exploration.yaml --set env.reward=distill --out runs/se-distill
+    jaxrobot experiment rliac-ppo --set 'run_dirs=[runs/se-lp, runs/se-distill]' --out runs/rliac-ppo
 
 For every PPO run directory (all must share one world / frame / learner config; only the reward may
 differ), `runs` fresh robots run the trained policy (`deterministic` picks the Gaussian mean,
