@@ -195,6 +195,7 @@ def test_q_learning_horizon_limits_the_lookahead():
 @pytest.mark.slow
 def test_rliac_action_epsilon_and_batching():
     lp = lp_near_far(1, 0, 2)
+    _chain()  # built outside the traces below
     cfg = P.PlannerConfig(planner="vi", epsilon=0.0)
     keys = jax.random.split(jax.random.PRNGKey(0), 64)
     act = jax.jit(jax.vmap(lambda r, k: P.rliac_action(_chain(), lp, r, k, cfg)))
@@ -202,10 +203,65 @@ def test_rliac_action_epsilon_and_batching():
     assert (a == RIGHT).all()  # 5 g / (1 - g) beats 0.2 g / (1 - g) and learning here (LP 0)
     a2 = np.asarray(act(jnp.full(64, 2, jnp.int32), keys))
     assert (a2 == LEARN).all()
-    cfg_e = P.PlannerConfig(planner="vi", epsilon=1.0)
+    cfg_e = P.PlannerConfig(planner="vi", epsilon=1.0, epsilon_move="adjacent")
     a3 = np.asarray(jax.jit(jax.vmap(lambda r, k: P.rliac_action(_chain(), lp, r, k, cfg_e)))(
         jnp.full(64, 2, jnp.int32), keys))
     assert set(a3.tolist()) <= {STAY, LEFT, RIGHT} and len(set(a3.tolist())) == 3  # random moves only
+    # with the paper's epsilon step (a random region, kept in the strategy state) the action is Eq. 7
+    cfg_r = P.PlannerConfig(planner="vi", epsilon=1.0)
+    a4 = np.asarray(jax.jit(jax.vmap(lambda r, k: P.rliac_action(_chain(), lp, r, k, cfg_r)))(
+        jnp.full(64, 2, jnp.int32), keys))
+    assert (a4 == LEARN).all()
+
+
+def test_rliac_epsilon_moves_to_a_random_region():
+    """Eq. 7's epsilon step is "move to a random region": with probability epsilon a uniformly random
+    region of the chain (from region 0: hop distance k = 0..7 with probability 1/8 each), reached
+    along the fastest path (one hop closer per action, no learn on the way)."""
+    reg = _chain()
+    lp = jnp.zeros(N, jnp.float32).at[0].set(1.0)  # Eq. 7 alone would learn in region 0 forever
+    b = 2000
+    inits = {eps: jax.jit(jax.vmap(lambda k, c=P.PlannerConfig(planner="vi", epsilon=eps):
+                                   P.strategy_init(reg, P.RL_IAC, lp, k, c))) for eps in (0.1, 1.0)}
+    for eps, init in inits.items():
+        s0 = init(jax.random.split(jax.random.PRNGKey(11), b))
+        travel, target = np.asarray(s0.travel), np.asarray(s0.target)
+        # binomial: mean of b draws within 4 standard deviations of epsilon
+        assert abs(travel.mean() - eps) < 4 * np.sqrt(eps * (1 - eps) / b) + 1e-9
+        counts = np.bincount(target[travel], minlength=N)
+        exp = travel.sum() / N
+        chi2 = ((counts - exp) ** 2 / exp).sum()
+        assert chi2 < 24.3  # chi-square, 7 degrees of freedom, p = 0.001
+    with pytest.raises(ValueError, match="epsilon_move"):
+        P.PlannerConfig(epsilon_move="teleport")
+
+
+@pytest.mark.slow
+def test_rliac_epsilon_walks_the_fastest_path():
+    """epsilon = 1: every decision is a random region; 20 actions of 16 robots from region 0."""
+    reg = _chain()
+    lp = jnp.zeros(N, jnp.float32).at[0].set(1.0)
+    cfg = P.PlannerConfig(planner="vi", epsilon=1.0)
+    init = jax.jit(jax.vmap(lambda k: P.strategy_init(reg, P.RL_IAC, lp, k, cfg)))
+    sel = jax.jit(jax.vmap(lambda s, r, k: P.select_action(reg, P.RL_IAC, s, r, lp, k, cfg)))
+    upd = jax.jit(jax.vmap(lambda s, r, a, k: P.strategy_update(reg, P.RL_IAC, s, r, a, lp, k, cfg)))
+    nxt = np.asarray(reg.next_region())
+    state = init(jax.random.split(jax.random.PRNGKey(12), 16))
+    region = np.zeros(16, np.int32)
+    far = 0
+    for t in range(20):
+        k1, k2 = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(13), t))
+        tgt = np.asarray(state.target)
+        assert np.asarray(state.travel).all()
+        a = np.asarray(sel(state, jnp.asarray(region), jax.random.split(k1, 16)))
+        assert (a != LEARN).all()
+        new = nxt[region, a]
+        d0, d1 = np.abs(region - tgt), np.abs(new - tgt)
+        assert (d1 == np.maximum(d0 - 1, 0)).all()  # a hop of the fastest path (stay when there)
+        far += int((d0 >= 2).sum())
+        state = upd(state, jnp.asarray(region), jnp.asarray(a), jax.random.split(k2, 16))
+        region = new
+    assert far > 0  # destinations beyond the adjacent regions
 
 
 _CFG_VI = P.PlannerConfig(planner="vi")

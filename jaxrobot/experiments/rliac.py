@@ -103,6 +103,7 @@ class RliacConfig:
     max_steps: int = 64
     episode_epsilon: float = 0.5
     epsilon: float = 0.1
+    epsilon_move: str = "region"  # region (the paper: a random region) | adjacent (one random move)
     vi_iters: int = 40
     # meta-learner
     tau: int = 10
@@ -149,6 +150,8 @@ class RliacConfig:
             raise ConfigError("RliacConfig.eval_every must be <= duration_s")
         if self.planner not in ("vi", "qlearning"):
             raise ConfigError(f"RliacConfig.planner must be 'vi' or 'qlearning', got {self.planner!r}")
+        if self.epsilon_move not in ("region", "adjacent"):
+            raise ConfigError(f"RliacConfig.epsilon_move must be 'region' or 'adjacent', got {self.epsilon_move!r}")
         if not 0.0 <= self.gamma < 1.0:
             raise ConfigError(f"RliacConfig.gamma must be in [0, 1), got {self.gamma}")
         for name in ("epsilon", "episode_epsilon", "proposals_iou", "seg_threshold", "edge_threshold"):
@@ -178,7 +181,7 @@ def planner_config(cfg: RliacConfig) -> PlannerConfig:
     """The RL-IAC planner's `PlannerConfig` of the experiment's config."""
     return PlannerConfig(gamma=cfg.gamma, time_aware=cfg.time_aware, planner=cfg.planner, episodes=cfg.episodes,
                          horizon_s=cfg.horizon_s, max_steps=cfg.max_steps, episode_epsilon=cfg.episode_epsilon,
-                         epsilon=cfg.epsilon, vi_iters=cfg.vi_iters)
+                         epsilon=cfg.epsilon, epsilon_move=cfg.epsilon_move, vi_iters=cfg.vi_iters)
 
 
 def build_frames(cfg: RliacConfig, world, regions):
@@ -236,7 +239,7 @@ def make_simulation(cfg: RliacConfig, world, regions, bank, ev):
         meta = meta_init(regions.max_regions, cfg.history)
         region = jax.random.randint(k1, (), 0, regions.num_regions, dtype=jnp.int32)
         return _Robot(strategy=strategy, region=region, clock=jnp.float32(0.0), key=k3,
-                      strat=P.strategy_init(regions, strategy, progress(meta), k2),
+                      strat=P.strategy_init(regions, strategy, progress(meta), k2, pc),
                       learner=learner_init(lc, jax.random.fold_in(k2, 1)), meta=meta,
                       counts=jnp.zeros((n_bins, n_areas), jnp.int32), learns=jnp.int32(0), moves=jnp.int32(0))
 
@@ -248,7 +251,7 @@ def make_simulation(cfg: RliacConfig, world, regions, bank, ev):
         learn = a == LEARN
         o = act(rb.learner, rb.meta, rb.region, rb.clock, a, active, k2, k3)
         do_learn, learner, meta, region, clock = o.learned, o.learner, o.meta, o.region, o.clock
-        strat = P.strategy_update(regions, rb.strategy, rb.strat, rb.region, a, progress(meta), k4)
+        strat = P.strategy_update(regions, rb.strategy, rb.strat, rb.region, a, progress(meta), k4, pc)
         strat = jax.tree.map(lambda n, o: jnp.where(active, n, o), strat, rb.strat)
         b = jnp.clip(jnp.floor(rb.clock / cfg.eval_every).astype(jnp.int32) + 1, 0, n_bins - 1)
         counts = rb.counts.at[b, jnp.maximum(regions.area[rb.region], 0)].add(do_learn.astype(jnp.int32))

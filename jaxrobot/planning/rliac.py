@@ -21,7 +21,12 @@ vi_iters times the value range). Strategies (all batched: vmap over robots, seed
 * RND: draw a random region, follow the fastest path of the graph to it, learn once there, repeat;
 * IAC: as RND with the region of highest progress as the destination;
 * RND+learn: as RND, learning once in every region visited on the way;
-* RL-IAC: re-plan Q after every action; with probability `epsilon` a random move, else Eq. 7.
+* RL-IAC: re-plan Q after every action and take Eq. 7's action; with probability `epsilon` per
+  decision instead "move to a random region" (Sec. III-D, last paragraph): a uniformly random
+  region (the current one included: a new pose there) is drawn and the robot follows the fastest
+  path of the graph to it without learning or re-planning on the way (`epsilon_move="region"`, the
+  default). `epsilon_move="adjacent"` takes one uniformly random available move instead (a random
+  adjacent region or turn; an earlier reading of the paper).
 """
 from __future__ import annotations
 
@@ -50,7 +55,9 @@ class PlannerConfig:
     "qlearning" (episodic, Eq. 6) or "vi" (exact value iteration). episodes: simulated episodes per
     plan (1000); horizon_s: episode length in simulated seconds (3600); max_steps: cap on actions per
     episode (the loop length); episode_epsilon: random-action rate of the episodes' behaviour policy;
-    epsilon: rate of random moves of the robot (10 %); vi_iters: value-iteration sweeps.
+    epsilon: rate of RL-IAC's random moves (10 %); epsilon_move: "region" (move to a uniformly random
+    region along the fastest path, the paper) or "adjacent" (one random available move);
+    vi_iters: value-iteration sweeps.
     """
 
     gamma: float = 0.1
@@ -61,6 +68,7 @@ class PlannerConfig:
     max_steps: int = 64
     episode_epsilon: float = 0.5
     epsilon: float = 0.1
+    epsilon_move: str = "region"
     vi_iters: int = 60
 
     def __post_init__(self):
@@ -74,6 +82,8 @@ class PlannerConfig:
                 raise ValueError(f"PlannerConfig: {name} must be an integer >= 1, got {v!r}")
         if not self.horizon_s > 0:
             raise ValueError(f"PlannerConfig: horizon_s must be > 0 seconds, got {self.horizon_s}")
+        if self.epsilon_move not in ("region", "adjacent"):
+            raise ValueError(f"PlannerConfig: epsilon_move must be 'region' or 'adjacent', got {self.epsilon_move!r}")
         for name in ("episode_epsilon", "epsilon"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"PlannerConfig: {name} must be in [0, 1], got {getattr(self, name)}")
@@ -81,14 +91,15 @@ class PlannerConfig:
 
 @struct.dataclass
 class StrategyState:
-    """Per-robot state of the RND / IAC / RND+learn strategies: destination region () int32 and
-    whether the next action is *learn* () bool (arrived at the destination, or for RND+learn in a
-    newly visited region). RL-IAC keeps no state."""
+    """Per-robot state of a strategy: destination region () int32, whether the next action is *learn*
+    () bool (RND / IAC / RND+learn: arrived at the destination, or for RND+learn in a newly visited
+    region) and whether RL-IAC is on an epsilon move to the random region `target` () bool."""
     if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
         def replace(self, **changes: Any) -> StrategyState: ...
 
     target: jax.Array
     pending: jax.Array
+    travel: jax.Array
 
 
 def _check_progress(regions: Regions, progress):
@@ -193,15 +204,20 @@ def greedy(q_row, mask_row, key) -> jax.Array:
 
 
 def rliac_action(regions: Regions, progress, region, key, cfg: PlannerConfig = PlannerConfig()) -> jax.Array:
-    """RL-IAC's next action () int32 in region `region`: re-plan Q with the current progress (R,),
-    then with probability `cfg.epsilon` a uniformly random available move (not learn), else Eq. 7.
-    Batched use: vmap over (progress, region, key)."""
+    """RL-IAC's planned action () int32 in region `region`: re-plan Q with the current progress
+    (R,), then Eq. 7. With `cfg.epsilon_move="adjacent"`, with probability `cfg.epsilon` a uniformly
+    random available move (not learn) instead; with "region" (the default) the epsilon step is a
+    move to a random region, kept in the `StrategyState` (`select_action`, `strategy_update`), and
+    this is Eq. 7 alone. Batched use: vmap over (progress, region, key)."""
     k1, k2, k3, k4 = jax.random.split(key, 4)
     q = plan(regions, progress, region, k1, cfg)
     mask = regions.action_mask()[region]
+    act = greedy(q[region], mask, k4)
+    if cfg.epsilon_move == "region":
+        return act
     moves = mask & (jnp.arange(NUM_ACTIONS) < NUM_MOVES)
     explore = jax.random.uniform(k2) < cfg.epsilon
-    return jnp.where(explore, _random_action(k3, moves), greedy(q[region], mask, k4))
+    return jnp.where(explore, _random_action(k3, moves), act)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -215,12 +231,26 @@ def _draw_target(regions: Regions, strategy, progress, key):
     return jnp.where(strategy == IAC, iac, rnd)
 
 
-def strategy_init(regions: Regions, strategy, progress, key) -> StrategyState:
+def _epsilon_region(regions: Regions, strategy, key, cfg: PlannerConfig):
+    """RL-IAC's epsilon decision: (travel () bool with probability epsilon, a uniform random region
+    () int32). Never travels for the other strategies or with `epsilon_move="adjacent"`."""
+    k1, k2 = jax.random.split(key)
+    on = (strategy == RL_IAC) & (cfg.epsilon_move == "region")
+    travel = on & (jax.random.uniform(k1) < cfg.epsilon)
+    return travel, jax.random.randint(k2, (), 0, regions.num_regions, dtype=jnp.int32)
+
+
+def strategy_init(regions: Regions, strategy, progress, key, cfg: PlannerConfig = PlannerConfig()) -> StrategyState:
     """Initial `StrategyState` of a robot: a first destination (strategy () int32 index into
-    STRATEGIES; progress (R,)), nothing pending. Jittable, vmappable."""
+    STRATEGIES; progress (R,)), nothing pending; for RL-IAC the first epsilon decision (a random
+    region with probability `cfg.epsilon`). Jittable, vmappable."""
     progress = _check_progress(regions, progress)
-    return StrategyState(target=_draw_target(regions, jnp.asarray(strategy), progress, key),
-                         pending=jnp.bool_(False))
+    strategy = jnp.asarray(strategy, jnp.int32)
+    k1, k2 = jax.random.split(key)
+    target = _draw_target(regions, strategy, progress, k1)
+    travel, rand = _epsilon_region(regions, strategy, k2, cfg)
+    return StrategyState(target=jnp.where(travel, rand, target).astype(jnp.int32), pending=jnp.bool_(False),
+                         travel=travel)
 
 
 def select_action(regions: Regions, strategy, state: StrategyState, region, progress, key,
@@ -228,7 +258,8 @@ def select_action(regions: Regions, strategy, state: StrategyState, region, prog
     """The next action () int32 of `strategy` (() int32 index into STRATEGIES, may be traced) for a
     robot in `region` (() int32) with the current progress (R,). RND / IAC / RND+learn: learn when
     `state.pending`, else the first hop of the fastest path to `state.target` (stay when already
-    there: a new pose in the region); RL-IAC: `rliac_action`. vmap for robots / strategies."""
+    there: a new pose in the region); RL-IAC: the next hop to `state.target` while `state.travel`
+    (an epsilon move to a random region), else `rliac_action`. vmap for robots / strategies."""
     progress = _check_progress(regions, progress)
     strategy = jnp.asarray(strategy, jnp.int32)
     hop = regions.first_move[region, state.target]
@@ -238,21 +269,30 @@ def select_action(regions: Regions, strategy, state: StrategyState, region, prog
                       lambda: jnp.int32(0))
     else:
         rl = rliac_action(regions, progress, region, key, cfg)
+    rl = jnp.where(state.travel, hop, rl)
     return jnp.where(strategy == RL_IAC, rl, base)
 
 
-def strategy_update(regions: Regions, strategy, state: StrategyState, region, action, progress, key
-                    ) -> StrategyState:
+def strategy_update(regions: Regions, strategy, state: StrategyState, region, action, progress, key,
+                    cfg: PlannerConfig = PlannerConfig()) -> StrategyState:
     """`StrategyState` after `action` was taken in `region` (progress (R,) as after the action, for
     IAC's next destination). After learn at the destination a new destination is drawn; after a move
-    `pending` becomes True on arrival (RND, IAC) or in every region reached (RND+learn)."""
+    `pending` becomes True on arrival (RND, IAC) or in every region reached (RND+learn). RL-IAC: an
+    epsilon move goes on until the robot reaches its random region; otherwise (and on arrival) the
+    next epsilon decision is drawn."""
     progress = _check_progress(regions, progress)
     strategy = jnp.asarray(strategy, jnp.int32)
     new_region = jnp.where(action == LEARN, region, regions.nbr[region, jnp.minimum(action, NUM_MOVES - 1)])
     learned = action == LEARN
     at_target = region == state.target
     redraw = learned & at_target
-    target = jnp.where(redraw, _draw_target(regions, strategy, progress, key), state.target)
     pend_move = jnp.where(strategy == RND_LEARN, True, new_region == state.target)
     pending = jnp.where(learned, False, pend_move)
-    return StrategyState(target=target.astype(jnp.int32), pending=pending)
+    k1, k2 = jax.random.split(key)
+    target = jnp.where(redraw, _draw_target(regions, strategy, progress, k1), state.target)
+    going = state.travel & (new_region != state.target)
+    travel, rand = _epsilon_region(regions, strategy, k2, cfg)
+    travel = going | travel
+    rl_target = jnp.where(going, state.target, jnp.where(travel, rand, state.target))
+    target = jnp.where(strategy == RL_IAC, rl_target, target)
+    return StrategyState(target=target.astype(jnp.int32), pending=pending, travel=travel)
