@@ -339,3 +339,27 @@ def test_rooms_layout():
             s = (slice(round(y0 / res), round(y1 / res)), slice(round(x0 / res), round(x1 / res)))
             assert (lab[s] == sid).any()
         assert int(a["obj_valid"].sum()) == 1 + g.num_distractors
+
+
+def test_office_corridor_is_bare():
+    """The office corridor (x 0.1-15.9 m, y 4.2-5.8 m) holds no salient element by default: every
+    grid cell of it is free floor and no object (disc of radius r) reaches into it, for 5 seeds;
+    `bare_corridor=False` puts the lockers (0.4 m x 0.8 m) and the printer (0.6 m x 0.6 m) back:
+    (8 x 16) + (12 x 12) = 272 solid cells of 5 cm."""
+    x0, y0, x1, y1 = Office.REGIONS["corridor"]
+    res = Office.resolution
+    rows = slice(int(round(y0 / res)), int(round(y1 / res)))
+    cols = slice(int(round(x0 / res)), int(round(x1 / res)))
+
+    def inside(xy, r):
+        return (xy[:, 0] + r > x0) & (xy[:, 0] - r < x1) & (xy[:, 1] + r > y0) & (xy[:, 1] - r < y1)
+
+    for seed in range(5):
+        w = host(Office().make(seed)[0])
+        assert not w["occupancy"][rows, cols].any()
+        assert not (inside(w["obj_xy"], w["obj_radius"]) & w["obj_valid"]).any()
+    assert "corridor" not in {f[1] for f in Office().furniture()}
+    assert int(Office().plan().occ[rows, cols].sum()) == 0
+    assert int(Office(bare_corridor=False).plan().occ[rows, cols].sum()) == 272
+    full = [host(Office(bare_corridor=False).make(seed)[0]) for seed in range(5)]
+    assert sum(int((inside(w["obj_xy"], w["obj_radius"]) & w["obj_valid"]).sum()) for w in full) > 0

@@ -289,12 +289,18 @@ class Office(Generator):
     tops (base = the block's height), the rest on the floor where they block no passage. The first
     `num_targets` of them (random ones) are red and marked `is_target`. Region rectangles: `REGIONS`
     / `regions()`.
+
+    With `bare_corridor` (default) the corridor holds no salient element, as the corridor of the
+    RL-IAC building ("the corridor does not contain any salient element", Sec. IV-B): no furniture
+    (the `corridor` entries of `FURNITURE` are left out) and no object on its floor. With
+    `bare_corridor=False` the corridor has lockers, a printer and objects like every other region.
     """
 
     resolution: float = 0.05
     num_objects: tuple[int, int] = (6, 12)
     num_targets: int = 0
     on_furniture: float = 0.5  # probability that an object stands on a desk / table top
+    bare_corridor: bool = True  # no furniture and no objects in the corridor
     max_boxes: int = 48
     max_objects: int = 12
 
@@ -355,6 +361,10 @@ class Office(Generator):
         """Region name -> (x0, y0, x1, y1) metres of its free floor: corridor, lab, office1, office2, hall."""
         return dict(self.REGIONS)
 
+    def furniture(self) -> tuple:
+        """The `FURNITURE` entries of this layout (without the corridor's when `bare_corridor`)."""
+        return tuple(f for f in self.FURNITURE if not (self.bare_corridor and f[1] == "corridor"))
+
     def plan(self) -> _Plan:
         """The fixed floor plan (walls, doors, furniture) without objects."""
         p = _Plan(*self.SIZE, self.resolution)
@@ -363,7 +373,7 @@ class Office(Generator):
             p.solid(rect)
         for rect in self.DOORS:
             p.clear(rect)
-        for _, _, rect, h, c, _ in self.FURNITURE:
+        for _, _, rect, h, c, _ in self.furniture():
             p.solid(rect, h, c, furniture=True)
         return p
 
@@ -376,8 +386,8 @@ class Office(Generator):
         n = int(rng.integers(lo, hi + 1))
         objs = _Objects()
         cr = self.robot_radius + 0.05
-        surfaces = [f for f in self.FURNITURE if f[5]]
-        names = list(self.REGIONS)
+        surfaces = [f for f in self.furniture() if f[5]]
+        names = [r for r in self.REGIONS if not (self.bare_corridor and r == "corridor")]
         while len(objs) < n:
             r = float(rng.uniform(0.04, 0.1))
             h = float(rng.uniform(0.08, 0.35))
