@@ -232,3 +232,44 @@ def test_detection_rate_vs_numpy_loop():
     assert np.isnan(detection_rate(props[0], pv[0], gt[0], np.zeros(g, bool))[0])
     m = np.asarray(box_iou_matrix(props[0], gt[0]))
     np.testing.assert_allclose(m, [[iou_ref(a, b) for b in gt[0]] for a in props[0]], atol=1e-6)
+
+
+def test_edge_orientation_follows_dollars_convention():
+    """O = normal direction of the edge mod pi: a vertical edge line 0, a horizontal one pi / 2,
+    the diagonal r = c 3 pi / 4, the anti-diagonal pi / 4 (image rows grow downwards)."""
+    from jaxrobot.perception.proposals import edge_orientation
+    e = np.zeros((20, 20), np.float32)
+    e[:, 10] = 1
+    np.testing.assert_allclose(edge_orientation(e)[5:15, 10], 0.0, atol=1e-3)
+    np.testing.assert_allclose(edge_orientation(e.T.copy())[10, 5:15], np.pi / 2, atol=1e-3)
+    d = np.eye(30, dtype=np.float32)
+    np.testing.assert_allclose(edge_orientation(d)[np.arange(8, 22), np.arange(8, 22)], 3 * np.pi / 4, atol=1e-3)
+    a = np.fliplr(d).copy()
+    np.testing.assert_allclose(edge_orientation(a)[np.arange(8, 22), 29 - np.arange(8, 22)], np.pi / 4, atol=1e-3)
+
+
+def test_edge_nms_keeps_the_ridge():
+    from jaxrobot.perception.proposals import edge_nms
+    e = np.tile(np.array([0, 0.2, 0.6, 1.0, 0.6, 0.2, 0], np.float32), (5, 1))  # a vertical ridge at column 3
+    out = edge_nms(e, np.zeros_like(e))  # normal along x
+    np.testing.assert_array_equal(out[:, 3], 1.0)
+    assert (out[:, [1, 2, 4, 5]] == 0).all()
+
+
+def test_edgeboxes_find_a_bright_rectangle():
+    """opencv-contrib's EdgeBoxes on our maps: a 24 x 18 px bright rectangle on a dark 64 x 48 image
+    is found by the best box (IoU >= 0.7), scores fall with rank, every box has at least the scaled
+    minimum area 1000 * 64 * 48 / (640 * 480) = 10 px, and a blank image gives no box."""
+    from jaxrobot.perception.proposals import edgeboxes
+    img = np.full((48, 64, 3), 40, np.uint8)
+    img[12:30, 20:44] = 200
+    b, s, v = edgeboxes(img, k=100)
+    assert b.shape == (100, 4) and s.shape == (100,) and v.shape == (100,) and v.sum() >= 10
+    iou = np.asarray(box_iou_matrix(b[v][:1], np.array([[20, 12, 44, 30]])))[0, 0]
+    assert iou >= 0.7, (b[:3], iou)
+    assert np.all(np.diff(s[v]) <= 1e-6) and np.all(s[v] >= 0.01)
+    area = (b[v, 2] - b[v, 0]) * (b[v, 3] - b[v, 1])
+    assert area.min() >= 10
+    assert not edgeboxes(np.full((48, 64, 3), 90, np.uint8))[2].any()
+    with pytest.raises(ValueError, match="rgb"):
+        edgeboxes(img[..., 0])

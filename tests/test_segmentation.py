@@ -161,6 +161,23 @@ def test_scene_segboxes(scene):
     assert 0.4 <= ext <= math.hypot(0.4, 0.4) + 1e-3
 
 
+def test_paper_rule_keeps_supports(scene):
+    """`remove_supports=False` (Sec. II-A.2: only the floor and walls are removed): the 0.8 m x 0.7 m
+    table top and the object on it form one cluster of extent <= hypot(0.8, 0.7) = 1.06 m, within
+    10-150 cm, so both are SALIENT; floor and wall stay NOT_SALIENT, the other boxes as before."""
+    depth, ids, pts, seg = scene
+    got = jax.tree_util.tree_map(np.asarray, seg_j(jnp.asarray(depth, jnp.float32), CAMH,
+                                                   SegConfig(remove_supports=False)))
+    z = pts[..., 2]
+    table, on = ids == 2 + 3, (ids == 6) & (z > 0.70 + 0.05 + 1e-6)
+    assert np.all(got.classes[table] == SALIENT) and np.all(got.classes[on] == SALIENT)
+    assert len(np.unique(got.clusters[table | on])) == 1
+    assert np.all(got.classes[ids == 0] == NOT_SALIENT) and np.all(got.classes[ids == 1] == NOT_SALIENT)
+    for k in (0, 1, 2):
+        m = (ids == 2 + k) & (z > 0.05 + 1e-6)
+        np.testing.assert_array_equal(got.classes[m], seg.classes[m])
+
+
 def test_sizes_and_config(scene):
     """A larger min_size turns the 40 cm box undetermined; a smaller max_size too."""
     depth = jnp.asarray(scene[0], jnp.float32)

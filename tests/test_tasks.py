@@ -21,7 +21,7 @@ def test_experiment_reexports_the_simulation():
 
 def test_sim_fields_are_the_experiments_and_round_trip():
     exp_fields = {f.name for f in dataclasses.fields(X.RliacConfig)}
-    assert set(T.SIM_FIELDS) <= exp_fields and len(T.SIM_FIELDS) == 28
+    assert set(T.SIM_FIELDS) <= exp_fields and len(T.SIM_FIELDS) == 35
     sim = T.RliacSimConfig(regions="rooms", camera_width=16, lr=0.5)
     cfg = X.RliacConfig.from_sim(sim, runs=3)
     assert cfg.sim() == sim and cfg.runs == 3 and cfg.camera_width == 16
@@ -44,7 +44,7 @@ def test_env_config_nests_the_sim_and_applies_mappings_over_its_defaults():
 
 
 @pytest.mark.parametrize("field,value,message", [("history", 5, "history"), ("regions", "hex", "regions"),
-                                                 ("samples_per_learn", 10_000, "samples_per_learn"),
+                                                 ("samples_per_learn", 100_000, "samples_per_learn"),
                                                  ("lr", 0.0, "lr"), ("threshold", 1.5, "threshold")])
 def test_sim_validation_names_the_field(field, value, message):
     bad = dataclasses.replace(T.RliacSimConfig(), **{field: value})

@@ -67,14 +67,20 @@ def frame_errors(cfg: LearnerConfig, state: LearnerState, rgb, seg_classes, labe
     return err_seg, err_gt
 
 
-def overall_error(cfg: LearnerConfig, state: LearnerState, feats, label, threshold: float = 0.5) -> jax.Array:
+def overall_error(cfg: LearnerConfig, state: LearnerState, feats, label, threshold: float = 0.5,
+                  target=None) -> jax.Array:
     """The overall error rate of Sec. IV-B: mean over an evaluation set of 1 - F1 against the
-    ground-truth object masks. feats: (N, H, W, D) features of the N evaluation frames (compute them
-    once with `rgb_features`); label: (N, H, W) renderer labels. Returns a float32 scalar."""
+    ground-truth masks. feats: (N, H, W, D) features of the N evaluation frames (compute them
+    once with `rgb_features`); label: (N, H, W) renderer labels (pixels with label >= 0 count);
+    target: optional (N, H, W) bool ground truth (default: the objects, label >= 2). Returns a
+    float32 scalar."""
     sal = learner_predict(cfg, state, jnp.asarray(feats))
     label = jnp.asarray(label)
     if label.shape != sal.shape or label.ndim != 3:
         raise ValueError(f"overall_error: label must be (N, H, W) matching feats, got {label.shape} vs {sal.shape}")
+    tgt = label >= 2 if target is None else jnp.asarray(target, bool)
+    if tgt.shape != label.shape:
+        raise ValueError(f"overall_error: target must be (N, H, W) = {label.shape}, got {tgt.shape}")
     n = label.shape[0]
-    err = 1.0 - f1((sal > threshold).reshape(n, -1), (label >= 2).reshape(n, -1), (label >= 0).reshape(n, -1))
+    err = 1.0 - f1((sal > threshold).reshape(n, -1), tgt.reshape(n, -1), (label >= 0).reshape(n, -1))
     return jnp.mean(err)

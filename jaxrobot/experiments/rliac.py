@@ -54,14 +54,15 @@ from ..planning import rliac as P
 from ..planning.regions import LEARN
 from ..planning.rliac import STRATEGIES, PlannerConfig
 from ..tasks.rliac import (SIM_FIELDS, Act, RliacSimConfig, build_bank, build_world, camera_of, check_sim, frame_key,
-                           learner_config, make_act, pose_sampler, progress_of, render_frames)
+                           interest_boxes, learner_config, make_act, pose_sampler, progress_of, render_frames,
+                           seg_config)
 from ._common import mean_ci, out_dir, parse_config, write_json
 from .rliac_proposals import plot_proposals, run_proposals
 
 NAME = "rliac"
 
 # the simulation's public names, re-exported (they live in `jaxrobot.tasks.rliac`)
-__all__ = ["RliacConfig", "RliacSimConfig", "Act", "build_world", "build_bank", "build_frames", "build_eval",
+__all__ = ["GROUND_TRUTHS", "RliacConfig", "RliacSimConfig", "Act", "build_world", "build_bank", "build_frames", "build_eval",
            "make_act", "make_simulation", "make_overall_error", "progress_of", "area_shares", "plot_regions",
            "planner_config", "run", "main"]
 
@@ -86,6 +87,7 @@ class RliacConfig:
     learn_time: float = 1.0  # s
     # frames
     frames_per_region: int = 6  # 0: render and segment live at every learn action
+    bank_poses: str = "spread"  # spread (farthest-point positions, stratified headings) | random
     eval_frames: int = 24
     eval_min_object_px: int = 30
     camera_width: int = 64
@@ -94,6 +96,9 @@ class RliacConfig:
     camera_z: float = 1.0  # metres (the paper's Kinect at 1 m)
     camera_pitch: float = -0.35  # radians, tilted down
     camera_max_depth: float = 6.0
+    # segmentation and ground truth
+    seg_remove_supports: bool = False  # False: the paper's rule, floor and walls removed only
+    ground_truth: str = "interest"  # interest (objects + furniture of 10-150 cm) | objects
     # planner (RL-IAC)
     planner: str = "vi"  # vi | qlearning
     gamma: float = 0.1
@@ -112,9 +117,13 @@ class RliacConfig:
     smooth: int = 0
     history: int = 16
     # learner
-    learner: str = "logistic"  # logistic | mlp
-    random_features: int = 128
-    memory: int = 2048
+    learner: str = "ferns"  # ferns (random-fern ensemble, the paper's tree family) | logistic | mlp
+    trees: int = 32  # ferns
+    tree_depth: int = 12  # ferns: 2^12 leaves each
+    balance: bool = True  # draw a frame's samples half salient / half not salient
+    random_features: int = 128  # logistic
+    memory_kind: str = "reservoir"  # reservoir (uniform over the whole run) | ring (the newest samples)
+    memory: int = 16384  # samples; ~64 frames' worth, a uniform sample of every frame learnt
     samples_per_learn: int = 256
     steps_per_learn: int = 8
     batch_size: int = 128
@@ -126,6 +135,7 @@ class RliacConfig:
     proposals_iou: float = 0.7
     seg_threshold: float = 0.2  # SCscore threshold of SegBoxes (paper)
     edge_threshold: float = 0.01  # SCscore x edge score threshold of the edge proposals (paper)
+    edge_method: str = "edgeboxes"  # edgeboxes (opencv-contrib, on our maps) | substitute (JAX sliding boxes)
     proposals_min_gt_px: int = 10  # an object needs this many pixels in a frame to be a ground-truth box
 
     @classmethod
@@ -150,6 +160,8 @@ class RliacConfig:
             raise ConfigError("RliacConfig.eval_every must be <= duration_s")
         if self.planner not in ("vi", "qlearning"):
             raise ConfigError(f"RliacConfig.planner must be 'vi' or 'qlearning', got {self.planner!r}")
+        if self.edge_method not in ("edgeboxes", "substitute"):
+            raise ConfigError(f"RliacConfig.edge_method must be 'edgeboxes' or 'substitute', got {self.edge_method!r}")
         if self.epsilon_move not in ("region", "adjacent"):
             raise ConfigError(f"RliacConfig.epsilon_move must be 'region' or 'adjacent', got {self.epsilon_move!r}")
         if not 0.0 <= self.gamma < 1.0:
@@ -190,9 +202,10 @@ def build_frames(cfg: RliacConfig, world, regions):
 
 
 def build_eval(cfg: RliacConfig, world, regions):
-    """Host: the evaluation set {rgb, seg, label, area, seg_boxes, seg_box_valid} of `eval_frames`
-    frames drawn round-robin over the areas at random region poses with enough object pixels
-    (SegBoxes as [x0, y0, x1, y1] pixels, for the box proposals)."""
+    """Host: the evaluation set {rgb, seg, label, interest, area, seg_boxes, seg_box_valid} of
+    `eval_frames` frames drawn round-robin over the areas at random region poses showing at least
+    `eval_min_object_px` pixels of the ground truth (`ground_truth`: objects of interest, or
+    objects; SegBoxes as [x0, y0, x1, y1] pixels, for the box proposals)."""
     cam = camera_of(cfg)
     key = frame_key(cfg)
     n = regions.num_regions
@@ -201,9 +214,9 @@ def build_eval(cfg: RliacConfig, world, regions):
     cand_per_region = max(4, int(math.ceil(8 * cfg.eval_frames / n)))
     rr = jnp.repeat(jnp.arange(n, dtype=jnp.int32), cand_per_region)
     poses = draw(rr, jax.random.split(jax.random.fold_in(key, 2), n * cand_per_region))
-    rgb, seg, lab, sboxes, svalid = render_frames(world, cam, poses)
+    rgb, seg, lab, sboxes, svalid, gt = render_frames(world, cam, poses, seg=seg_config(cfg))
     area = np.asarray(regions.area)[np.asarray(rr)]
-    obj = (lab >= 2).reshape(len(lab), -1).sum(1)
+    obj = ((gt if cfg.ground_truth == "interest" else lab) >= 2).reshape(len(lab), -1).sum(1)
     ok = obj >= cfg.eval_min_object_px
     rng = np.random.default_rng(cfg.world_seed)
     pools = [list(rng.permutation(np.flatnonzero(ok & (area == a)))) for a in range(len(regions.area_names))]
@@ -213,15 +226,15 @@ def build_eval(cfg: RliacConfig, world, regions):
             if p and len(pick) < cfg.eval_frames:
                 pick.append(p.pop())
     if len(pick) < cfg.eval_frames:
-        raise ConfigError(f"rliac: only {len(pick)} candidate frames show >= {cfg.eval_min_object_px} object pixels; "
-                          "lower eval_frames or eval_min_object_px")
+        raise ConfigError(f"rliac: only {len(pick)} candidate frames show >= {cfg.eval_min_object_px} ground-truth "
+                          "pixels; lower eval_frames or eval_min_object_px")
     idx = np.asarray(pick)
-    return {"rgb": rgb[idx], "seg": seg[idx], "label": lab[idx], "area": area[idx], "seg_boxes": sboxes[idx],
-            "seg_box_valid": svalid[idx]}
+    return {"rgb": rgb[idx], "seg": seg[idx], "label": lab[idx], "interest": gt[idx], "area": area[idx],
+            "seg_boxes": sboxes[idx], "seg_box_valid": svalid[idx]}
 
 
 def make_simulation(cfg: RliacConfig, world, regions, bank, ev):
-    """A jitted `sim(key) -> (errors (K + 1, S, runs) float32, counts (S, runs, bins, areas) int32,
+    """A jitted `sim(key) -> (errors (K + 1, S, runs, 2) float32 against GROUND_TRUTHS, counts (S, runs, bins, areas) int32,
     learns (S, runs), moves (S, runs), learners)` for the S = 4 strategies; K = duration_s //
     eval_every; learners: the final `LearnerState`s stacked over S x runs (strategy-major)."""
     lc, pc = learner_config(cfg), planner_config(cfg)
@@ -276,7 +289,7 @@ def make_simulation(cfg: RliacConfig, world, regions, bank, ev):
         robots = jax.vmap(init)(strategy, keys)
         e0 = verr(robots.learner)
         robots, errs = lax.scan(interval, robots, jnp.arange(k_eval))
-        errs = jnp.concatenate([e0[None], errs]).reshape(k_eval + 1, s, cfg.runs)
+        errs = jnp.concatenate([e0[None], errs]).reshape(k_eval + 1, s, cfg.runs, len(GROUND_TRUTHS))
         sh = (s, cfg.runs)
         return (errs, robots.counts.reshape(sh + robots.counts.shape[1:]), robots.learns.reshape(sh),
                 robots.moves.reshape(sh), robots.learner)
@@ -284,13 +297,19 @@ def make_simulation(cfg: RliacConfig, world, regions, bank, ev):
     return sim
 
 
+GROUND_TRUTHS = ("interest", "objects")
+
+
 def make_overall_error(cfg: RliacConfig, ev):
-    """`verr(learners) -> (B,) float32`: the overall error rate (1 - F1 against the ground-truth
-    object masks, mean over the evaluation frames `ev`) of a batch of B `LearnerState`s."""
+    """`verr(learners) -> (B, 2) float32`: the overall error rate (1 - F1, mean over the evaluation
+    frames `ev`) of a batch of B `LearnerState`s against the two ground truths of GROUND_TRUTHS:
+    the objects of interest (`ev["interest"] >= 2`) and the objects alone (label >= 2)."""
     lc = learner_config(cfg)
     ev_feats = rgb_features(jnp.asarray(ev["rgb"]), space=lc.space)
     ev_label = jnp.asarray(ev["label"])
-    return jax.vmap(lambda ls: overall_error(lc, ls, ev_feats, ev_label, cfg.threshold))
+    targets = (jnp.asarray(ev["interest"]) >= 2, ev_label >= 2)
+    return jax.vmap(lambda ls: jnp.stack([overall_error(lc, ls, ev_feats, ev_label, cfg.threshold, target=t)
+                                          for t in targets]))
 
 
 def area_shares(counts, window_bins: int):
@@ -405,20 +424,27 @@ def run(cfg: RliacConfig, out: str | None = None, verbose: bool = True) -> dict:
     times = (np.arange(k) * cfg.eval_every).tolist()
     wb = max(int(round(cfg.window_s / cfg.eval_every)), 1)
     res = {}
+    main = GROUND_TRUTHS.index(cfg.ground_truth)
     for s, name in enumerate(STRATEGIES):
-        e = errs[:, s, :]
-        cis = [mean_ci(e[i], seed=cfg.seed + i) for i in range(k)]
         sh = area_shares(counts[s], wb)
-        res[name] = {"time_s": times, "error_mean": [float(c["mean"]) for c in cis],
-                     "error_ci": [[float(c["ci95"][0]), float(c["ci95"][1])] for c in cis],
+        res[name] = {"time_s": times, "ground_truth": cfg.ground_truth,
                      "area_share": {a: sh[:, j].tolist() for j, a in enumerate(regions.area_names)},
-                     "error_runs_final": e[-1].tolist(),
                      "learn_actions_mean": float(np.mean(learns[s])), "move_actions_mean": float(np.mean(moves[s]))}
+        for g, gname in enumerate(GROUND_TRUTHS):
+            e = errs[:, s, :, g]
+            cis = [mean_ci(e[i], seed=cfg.seed + i) for i in range(k)]
+            sfx = "" if g == main else f"_{gname}"
+            res[name].update({f"error{sfx}_mean": [float(c["mean"]) for c in cis],
+                              f"error{sfx}_ci": [[float(c["ci95"][0]), float(c["ci95"][1])] for c in cis],
+                              f"error{sfx}_runs_final": e[-1].tolist()})
     extra = {}
     if cfg.proposals:
-        extra["proposals"] = run_proposals(learner_config(cfg), ev, learners, list(STRATEGIES), world.num_objects,
+        n_gt = world.num_objects + (len(interest_boxes(seg_config(cfg))) if cfg.ground_truth == "interest" else 0)
+        ev_gt = {**ev, "label": ev["interest"]} if cfg.ground_truth == "interest" else ev
+        extra["proposals"] = run_proposals(learner_config(cfg), ev_gt, learners, list(STRATEGIES), n_gt,
                                            k=cfg.proposals_k, iou=cfg.proposals_iou, seg_threshold=cfg.seg_threshold,
-                                           edge_threshold=cfg.edge_threshold, min_gt_px=cfg.proposals_min_gt_px)
+                                           edge_threshold=cfg.edge_threshold, min_gt_px=cfg.proposals_min_gt_px,
+                                           edge_method=cfg.edge_method)
     t3 = time.time()
     meta = {"config": dataclasses.asdict(cfg), "num_regions": regions.num_regions,
             "area_names": list(regions.area_names), "setup_s": t1 - t0, "simulation_s": t2 - t1,

@@ -135,7 +135,9 @@ def run(cfg: RliacPPOConfig, out: str | None = None, verbose: bool = True) -> di
                                    proposals=False)
     rcfg.validate()
     ev = X.build_eval(rcfg, env0.office, env0.regions)
-    verr = X.make_overall_error(rcfg, ev)
+    verr_both = X.make_overall_error(rcfg, ev)
+    g = X.GROUND_TRUTHS.index(rcfg.ground_truth)
+    verr = lambda ls: verr_both(ls)[:, g]  # noqa: E731  (the configured ground truth)
     k = int(budget // cfg.eval_every) + 1
     times = (np.arange(k) * cfg.eval_every).tolist()
     res, names, wall = {}, [], {}
@@ -154,7 +156,7 @@ def run(cfg: RliacPPOConfig, out: str | None = None, verbose: bool = True) -> di
     sim = X.make_simulation(rcfg, env0.office, env0.regions, env0.bank, ev)
     errs, _, learns, moves, _ = jax.device_get(sim(jax.random.PRNGKey(cfg.seed)))
     for s, name in enumerate(STRATEGIES):
-        res[name] = _summary(errs[:, s, :], times, learns[s], moves[s], cfg.seed)
+        res[name] = _summary(errs[:, s, :, g], times, learns[s], moves[s], cfg.seed)
     wall["baselines"] = time.time() - t1
     meta = {"config": dataclasses.asdict(cfg), "env_config": dataclasses.asdict(env0.config),
             "budget_s": budget, "num_regions": env0.regions.num_regions, "wall_s": wall,

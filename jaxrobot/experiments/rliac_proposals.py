@@ -11,10 +11,13 @@ Here (the experiment's analogue): the test frames are the experiment's evaluatio
 frames of the office world from every area, not used for learning); the learnt saliency is that
 of the *final* learners of the exploration runs (the model at the end of learning; the main
 curves use the RL-IAC runs, pooled over runs; every strategy's final learners give a
-EB+SegBoxes+SCscore curve too); EdgeBoxes is `jaxrobot.perception.proposals`' offline substitute
-(`edge_proposals`, top 100 after NMS); the bottom-up saliency is the spectral residual of
-`jaxrobot.perception.saliency` (the BMS slot); ground truth: one box per object seen in the
-renderer's label image (>= `min_gt_px` pixels). Reference curves beside the paper's: all SegBoxes
+EB+SegBoxes+SCscore curve too); EdgeBoxes is opencv-contrib's EdgeBoxes on our own edge and
+orientation maps (`jaxrobot.perception.proposals.edgeboxes`, top 100, scores h_b^in, so the
+paper's SCscore x h_b^in >= 0.01 applies as written; `edge_method="substitute"`: the JAX sliding-box
+substitute `edge_proposals`, whose scores are on another scale); the bottom-up saliency is the
+spectral residual of `jaxrobot.perception.saliency` (the BMS slot); ground truth: one box per
+object of interest (objects and furniture of 10-150 cm, or the objects alone, as the experiment's
+`ground_truth`) seen in the frame (>= `min_gt_px` pixels). Reference curves beside the paper's: all SegBoxes
 without the SCscore filter, EdgeBoxes re-ranked by SCscore x h without a threshold, and the
 ground-truth object mask as the saliency (the ceiling of SCscore filtering).
 
@@ -31,8 +34,8 @@ import numpy as np
 
 from ..curiosity import learner_predict
 from ..perception.features import rgb_features
-from ..perception.proposals import (EDGE_THRESHOLD, SEG_THRESHOLD, detection_rate, edge_proposals, gt_boxes,
-                                    rank_proposals)
+from ..perception.proposals import (EDGE_THRESHOLD, SEG_THRESHOLD, detection_rate, edgeboxes, edge_proposals,
+                                    gt_boxes, rank_proposals)
 from ..perception.saliency import saliency as sr_saliency
 
 __all__ = ["METHODS", "method_proposals", "proposal_curves", "run_proposals", "plot_proposals"]
@@ -132,7 +135,7 @@ def proposal_curves(saliency, bottom_up, seg_boxes, seg_valid, edge_boxes, edge_
 
 def run_proposals(lc, ev: dict, learners, strategies, num_objects: int, k: int = 100, iou: float = 0.7,
                   seg_threshold: float = SEG_THRESHOLD, edge_threshold: float = EDGE_THRESHOLD,
-                  min_gt_px: int = 10) -> dict:
+                  min_gt_px: int = 10, edge_method: str = "edgeboxes") -> dict:
     """Host driver: the Fig. 3 entry of results.json.
 
     ev: the experiment's evaluation set (rgb (N, H, W, 3) uint8, label (N, H, W), seg_boxes (N, S, 4)
@@ -145,7 +148,12 @@ def run_proposals(lc, ev: dict, learners, strategies, num_objects: int, k: int =
     rgb = jnp.asarray(ev["rgb"])
     label = jnp.asarray(ev["label"])
     n, h, w = label.shape
-    eb, es, evv = jax.jit(jax.vmap(lambda x: edge_proposals(x, k=k)))(rgb)
+    if edge_method == "edgeboxes":  # opencv-contrib's EdgeBoxes on our edge / orientation maps (host)
+        eb, es, evv = (jnp.asarray(np.stack(a)) for a in zip(*[edgeboxes(np.asarray(x), k=k) for x in rgb]))
+    elif edge_method == "substitute":
+        eb, es, evv = jax.jit(jax.vmap(lambda x: edge_proposals(x, k=k)))(rgb)
+    else:
+        raise ValueError(f"run_proposals: edge_method must be 'edgeboxes' or 'substitute', got {edge_method!r}")
     sr = jax.jit(jax.vmap(lambda x: sr_saliency(x, width=w)))(rgb)
     if sr.shape[1:] != (h, w):  # the spectral residual works on a downsampled map: back to full size
         sr = jax.image.resize(sr, (n, h, w), "linear")
@@ -166,7 +174,7 @@ def run_proposals(lc, ev: dict, learners, strategies, num_objects: int, k: int =
     per = {name: np.asarray(curves_fn(sal[i])[0]["EB+SegBoxes+SCscore"]).tolist() for i, name in enumerate(strategies)}
     tolist = lambda d: {m: np.asarray(d[m]).tolist() for m in METHODS}  # noqa: E731  (METHODS order)
     return {"n": list(range(1, k + 1)), "iou": iou, "seg_threshold": seg_threshold, "edge_threshold": edge_threshold,
-            "saliency": f"final learners of the {strategies[main_s]} runs",
+            "saliency": f"final learners of the {strategies[main_s]} runs", "edge_method": edge_method,
             "frames": int(n), "gt_boxes": int(np.sum(np.asarray(gtv))), "min_gt_px": int(min_gt_px),
             "curves": tolist(main), "proposals_per_frame": {m: float(counts[m]) for m in METHODS},
             "oracle": tolist(oracle), "untrained": tolist(untrained), "per_strategy": per}

@@ -9,8 +9,16 @@ y0 .. y1 - 1), area (x1 - x0) (y1 - y0); SegBoxes of `segment_depth` ([r0, c0, r
   the inside term; we implement exactly that (no surround term). (The authors' Matlab,
   `get_saliency_score.m`, adds ten times the mean over the central third of the box and divides by
   11; that variant is not the paper's equation and is not used.) Integral images make it O(1) per box.
-* **Edge proposals**, an offline substitute for EdgeBoxes (Zitnick & Dollar 2014, which needs
-  opencv-contrib and a trained structured-edge model): a static set of sliding boxes at several
+* **EdgeBoxes** (Zitnick & Dollar 2014), the real algorithm of opencv-contrib
+  (`cv2.ximgproc.createEdgeBoxes`), run on our own maps instead of a trained structured-edge
+  model (`edgeboxes`): the Sobel edge magnitude of `edge_map`, thinned by non-maximum suppression
+  across the edge (`edge_nms`), and the orientation map of Dollar's `edgesNms` convention
+  (`edge_orientation`: O = atan(O_yy sign(-O_xy) / (O_xx + 1e-5)) mod pi from the second
+  derivatives of the smoothed edge map). EdgeBoxes' defaults (alpha 0.65, beta 0.75, min score 0.01)
+  and the paper's 100 boxes; the minimum box area (1000 px at 640 x 480 by default) is scaled to
+  the image. Its scores are EdgeBoxes' h_b^in, the scale of the paper's SCscore x h_b^in >= 0.01.
+  Host (numpy / OpenCV), once per frame.
+* **Edge proposals**, an offline substitute for EdgeBoxes in JAX: a static set of sliding boxes at several
   scales and aspect ratios (`candidate_boxes`), each scored from a Sobel edge-magnitude map
   (`edge_map`, luminance in [0, 1], magnitude / (4 sqrt 2) so it lies in [0, 1], weaker than
   `min_edge` zeroed) with an EdgeBoxes-like objectness (`edge_scores`):
@@ -36,7 +44,8 @@ import jax.numpy as jnp
 import numpy as np
 
 __all__ = ["sc_score", "segboxes_xyxy", "edge_map", "candidate_boxes", "edge_scores", "top_proposals",
-           "edge_proposals", "rank_proposals", "gt_boxes", "box_iou_matrix", "detection_rate"]
+           "edge_proposals", "edge_orientation", "edge_nms", "edgeboxes", "rank_proposals", "gt_boxes",
+           "box_iou_matrix", "detection_rate"]
 
 SEG_THRESHOLD = 0.2  # SCscore threshold for SegBoxes (paper)
 EDGE_THRESHOLD = 0.01  # SCscore x edge score threshold for the other proposals (paper)
@@ -257,6 +266,87 @@ def edge_proposals(rgb, k: int = 100, nms_iou: float = 0.75, boxes=None, kappa: 
     e = edge_map(rgb, min_edge)
     sc = edge_scores(e, cand, kappa, ring)
     return top_proposals(cand, sc, sc > 0, k, nms_iou)
+
+
+def edge_orientation(edges, radius: int = 4) -> np.ndarray:
+    """Orientation map of an edge map, Dollar's convention (structured edges' `edgesNms`): edges
+    (H, W) float -> (H, W) float32 in [0, pi): O = atan(O_yy sign(-O_xy) / (O_xx + 1e-5)) mod pi,
+    sign(0) = +1 here, O_.. the second derivatives (3 x 3 Sobel, replicated borders) of the edge map smoothed by a
+    triangle filter of `radius` pixels. A vertical edge (intensity step along x) gives 0, a
+    horizontal one pi / 2. Host (numpy / OpenCV)."""
+    import cv2
+
+    e = np.asarray(edges, np.float32)
+    if e.ndim != 2:
+        raise ValueError(f"edge_orientation: edges must be (H, W), got shape {e.shape}")
+    r = int(radius)
+    tri = np.concatenate([np.arange(1, r + 2), np.arange(r, 0, -1)]).astype(np.float32)
+    tri /= tri.sum()
+    sm = cv2.sepFilter2D(e, cv2.CV_32F, tri, tri, borderType=cv2.BORDER_REFLECT)
+    sob = lambda a, dx, dy: cv2.Sobel(a, cv2.CV_32F, dx, dy, ksize=3, borderType=cv2.BORDER_REPLICATE)  # noqa: E731
+    ox, oy = sob(sm, 1, 0), sob(sm, 0, 1)
+    oxx, oxy, oyy = sob(ox, 1, 0), sob(ox, 0, 1), sob(oy, 0, 1)
+    o = np.arctan(oyy * np.where(oxy > 0, -1.0, 1.0) / (oxx + 1e-5))  # sign(-O_xy), +1 at O_xy = 0
+    return np.mod(o, np.pi).astype(np.float32)
+
+
+def edge_nms(edges, orient) -> np.ndarray:
+    """Non-maximum suppression of an edge map across the edge: a pixel is kept when it is >= both
+    neighbours at +-(cos O, sin O) (rounded to the 8-neighbourhood; O from `edge_orientation`),
+    else set to 0. edges, orient (H, W) -> (H, W) float32. Host (numpy)."""
+    e = np.asarray(edges, np.float32)
+    o = np.asarray(orient, np.float32)
+    if e.shape != o.shape or e.ndim != 2:
+        raise ValueError(f"edge_nms: edges and orient must be (H, W) of one shape, got {e.shape}, {o.shape}")
+    h, w = e.shape
+    dx = np.rint(np.cos(o)).astype(int)
+    dy = np.rint(np.sin(o)).astype(int)
+    rr, cc = np.mgrid[0:h, 0:w]
+    pad = np.pad(e, 1, mode="edge")
+    n1 = pad[rr + 1 + dy, cc + 1 + dx]
+    n2 = pad[rr + 1 - dy, cc + 1 - dx]
+    return np.where((e >= n1) & (e >= n2), e, 0.0).astype(np.float32)
+
+
+def edgeboxes(rgb, k: int = 100, alpha: float = 0.65, beta: float = 0.75, min_score: float = 0.01,
+              min_box_area: float | None = None, min_edge: float = 0.05):
+    """EdgeBoxes (opencv-contrib's `cv2.ximgproc.createEdgeBoxes`) on our edge and orientation maps.
+
+    rgb: (H, W, 3) uint8. Edges: `edge_map(rgb, min_edge)` thinned by `edge_nms`; orientation:
+    `edge_orientation`. k: boxes kept (the paper's 100); alpha, beta, min_score: EdgeBoxes' step,
+    NMS and score thresholds (its defaults); min_box_area: pixels (default 1000 x H W / (640 x 480),
+    EdgeBoxes' default scaled to the image). Returns numpy (boxes (k, 4) int32 [x0, y0, x1, y1]
+    pixels half-open, best first; scores (k,) float32 h_b^in; valid (k,) bool). Host: loop over
+    frames.
+    """
+    import cv2
+
+    img = np.asarray(rgb)
+    if img.ndim != 3 or img.shape[-1] != 3:
+        raise ValueError(f"edgeboxes: rgb must be (H, W, 3), got shape {img.shape} (loop for batches)")
+    if int(k) < 1:
+        raise ValueError(f"edgeboxes: k must be >= 1, got {k}")
+    h, w = img.shape[:2]
+    area = 1000.0 * h * w / (640 * 480) if min_box_area is None else float(min_box_area)
+    e = np.asarray(edge_map(jnp.asarray(img), min_edge), np.float32)
+    o = edge_orientation(e)
+    e = edge_nms(e, o)
+    eb = cv2.ximgproc.createEdgeBoxes(alpha=float(alpha), beta=float(beta), minScore=float(min_score),
+                                      maxBoxes=int(k), minBoxArea=area)
+    res = eb.getBoundingBoxes(e, o)
+    bx, sc = (res if isinstance(res, tuple) else (res, None))
+    bx = np.asarray(bx, np.int64).reshape(-1, 4)
+    sc = np.ones(len(bx), np.float32) if sc is None else np.asarray(sc, np.float32).reshape(-1)
+    keep = np.isfinite(sc) & (sc >= min_score) & (bx[:, 2] > 0) & (bx[:, 3] > 0) & (bx[:, 2] * bx[:, 3] >= area)
+    bx, sc = bx[keep][:k], sc[keep][:k]  # (degenerate boxes of the image corner come with score inf)
+    out_b = np.zeros((k, 4), np.int32)
+    out_s = np.zeros((k,), np.float32)
+    out_v = np.zeros((k,), bool)
+    n = len(bx)
+    out_b[:n] = np.stack([bx[:, 0], bx[:, 1], bx[:, 0] + bx[:, 2], bx[:, 1] + bx[:, 3]], -1)
+    out_s[:n] = sc
+    out_v[:n] = True
+    return out_b, out_s, out_v
 
 
 def rank_proposals(saliency, seg_boxes, seg_valid, edge_boxes, edge_score, edge_valid, k: int = 100,

@@ -3,7 +3,8 @@
 From a z-depth image alone every pixel gets one of four classes:
 
 * `INVALID`: no depth (0, negative or non-finite);
-* `NOT_SALIENT`: the floor, walls and large horizontal supporting surfaces (table tops, shelves);
+* `NOT_SALIENT`: the floor, walls and (with `remove_supports`, the default) large horizontal
+  supporting surfaces (table tops, shelves);
 * `SALIENT`: a 3D cluster whose metric extent is within [min_size, max_size] (10 to 150 cm);
 * `UNDETERMINED`: a cluster that is too small, too large, or touches the image border.
 
@@ -17,8 +18,9 @@ Method (all static shapes, jit / vmap):
     that stays on a surface, so creases do not blur them); pixels with a near-horizontal normal are
     wall candidates, pixels with a near-vertical normal above the floor are support candidates;
     connected components of candidates (close neighbours, agreeing normals) that are planar and big
-    become walls (bounding-box diagonal >= wall_min_diag) or supports (horizontal extent >=
-    support_min_extent); pixels within `plane_tol` of a neighbouring wall / support pixel's plane
+    become walls (bounding-box diagonal >= wall_min_diag) or, with `remove_supports`, supports
+    (horizontal extent >= support_min_extent; without it a table top stays part of the table's
+    cluster: the paper's rule of Sec. II-A.2 removes the floor and the walls only); pixels within `plane_tol` of a neighbouring wall / support pixel's plane
     are absorbed for `absorb_iters` steps (the rims of thin slabs, corner pixels), and pixels within
     `plane_tol` of the plane of one of the `max_planes` largest walls / supports and inside its
     bounding box join it (slivers of wall seen between objects);
@@ -75,6 +77,7 @@ class SegConfig:
     max_boxes: int = struct.field(pytree_node=False, default=16)  # static number of SegBox slots
     min_box_pixels: int = struct.field(pytree_node=False, default=1)  # smaller clusters get no SegBox
     max_planes: int = struct.field(pytree_node=False, default=8)  # largest walls / supports extended
+    remove_supports: bool = struct.field(pytree_node=False, default=True)  # False: floor and walls only
     cc_iters: int | None = struct.field(pytree_node=False, default=None)  # None: components to convergence
 
     def __post_init__(self):
@@ -301,6 +304,8 @@ def _segment_one(depth, cam, cfg: SegConfig) -> Segmentation:
     ext_h = jnp.maximum(hi[..., 0] - lo[..., 0], hi[..., 1] - lo[..., 1])
     sz = hi[..., 2]  # the top of the plane
     support = sc & (ext_h >= cfg.support_min_extent) & (hi[..., 2] - lo[..., 2] <= cfg.plane_tol)
+    if not cfg.remove_supports:
+        support = jnp.zeros_like(support)
 
     # pixels on the plane of one of the largest walls / supports and inside its bounding box (grown
     # by plane_tol) join it: slivers of wall seen between objects, parts of a table top cut off
