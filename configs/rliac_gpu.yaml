@@ -1,7 +1,8 @@
 # jaxrobot experiment rliac --config configs/rliac_gpu.yaml
 # GPU-sized RL-IAC experiment (Craye et al. 2016, Sec. IV-B): more runs, a longer exploration, the
 # paper's episodic Q-learning planner (1000 simulated episodes per decision, horizon 3600 s,
-# gamma 0.1 per action), finer regions (2 m cells x 4 orientations) and a bigger frame bank.
+# gamma 0.1 per action), finer regions (2 m cells x 4 orientations), a frame bank of 50 frames per
+# region at poses spread across each region, and a learner memory sized for the run.
 runs: 32
 duration_s: 3600.0
 eval_every: 60.0
@@ -12,10 +13,13 @@ regions: grid
 cell_size: 2.0
 num_orientations: 4
 distance: euclidean
-frames_per_region: 16
+frames_per_region: 50
+bank_poses: spread
 eval_frames: 64
 camera_width: 64
 camera_height: 48
+seg_remove_supports: false
+ground_truth: interest
 planner: qlearning
 gamma: 0.1
 time_aware: false
@@ -23,11 +27,17 @@ episodes: 1000
 horizon_s: 3600.0
 max_steps: 64
 epsilon: 0.1
+epsilon_move: region
 tau: 10
 rmax_samples: 3
-learner: logistic
+learner: ferns
+trees: 32
+tree_depth: 12
+balance: true
+memory_kind: reservoir
+memory: 65536
 random_features: 256
-memory: 4096
 samples_per_learn: 512
 steps_per_learn: 16
 batch_size: 256
+edge_method: edgeboxes

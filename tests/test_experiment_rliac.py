@@ -42,7 +42,10 @@ def test_contract_keys_and_shapes(result):
         assert sh.shape == (4, len(t)) and (sh >= 0).all() and (sh <= 1 + 1e-9).all()
         tot = sh.sum(0)
         assert tot[0] == 0.0  # no frame before t = 0
-        assert np.allclose(tot[1:], 1.0, atol=1e-6)  # every later window holds frames of every run
+        # a window's shares sum to the fraction of runs with a frame in it (a run may spend a whole
+        # window travelling); the last windows (240 s, 500 s wide) hold frames of every run
+        runs = 2
+        assert np.allclose(tot * runs, np.round(tot * runs), atol=1e-6) and np.isclose(tot[-1], 1.0)
     for png in ("error.png", "area_share.png", "regions.png"):
         assert os.path.getsize(os.path.join(out, png)) > 1000
 
@@ -114,3 +117,8 @@ def test_gpu_config_loads():
     path = os.path.join(os.path.dirname(X.__file__), "..", "..", "configs", "rliac_gpu.yaml")
     cfg = parse_config(X.RliacConfig, path, [])
     assert cfg.runs >= 32 and cfg.planner == "qlearning" and cfg.episodes == 1000
+    assert cfg.frames_per_region >= 50 and cfg.bank_poses == "spread"  # >= 50 frames per region, spread
+    assert cfg.memory_kind == "reservoir" and cfg.learner == "ferns" and cfg.edge_method == "edgeboxes"
+    assert cfg.epsilon_move == "region" and not cfg.seg_remove_supports and cfg.ground_truth == "interest"
+    cpu = X.RliacConfig()
+    assert 0 < cpu.frames_per_region < cfg.frames_per_region and cpu.runs >= 10  # smaller bank on the CPU

@@ -19,7 +19,8 @@ from jaxrobot.envs.saliency_exploration import (SaliencyExplorationConfig, pool_
                                                 view_footprints)
 from jaxrobot.planning.regions import LEARN, NUM_ACTIONS
 
-SMALL = dict(sim=dict(regions="rooms", num_orientations=1, frames_per_region=1, camera_width=16, camera_height=12,
+SMALL = dict(sim=dict(regions="rooms", num_orientations=1, frames_per_region=1, bank_poses="random", camera_width=16,
+                      camera_height=12,
                       random_features=16, memory=256, samples_per_learn=64, steps_per_learn=2, batch_size=32),
              budget_s=40.0, distill_features=8, distill_hidden=16, novelty_cell=1.0, novelty_range=3.0, reward_scale=2.0)
 
@@ -186,9 +187,10 @@ def test_policy_simulation_bookkeeping(env):
 
     rcfg = X.RliacConfig.from_sim(env.config.sim, duration_s=40.0, eval_every=10.0)
     lab = np.asarray(env.bank["label"][:, 0])  # the bank frames as evaluation set (16 x 12 frames)
-    ev = {"rgb": np.asarray(env.bank["rgb"][:, 0]), "label": lab}
+    ev = {"rgb": np.asarray(env.bank["rgb"][:, 0]), "label": lab, "interest": np.asarray(env.bank["interest"][:, 0])}
     untrained = float(np.mean((lab >= 2).reshape(len(lab), -1).any(1)))
-    verr = X.make_overall_error(rcfg, ev)
+    both = X.make_overall_error(rcfg, ev)  # (B, 2) against GROUND_TRUTHS; this test scores the objects
+    verr = lambda ls: both(ls)[:, X.GROUND_TRUTHS.index("objects")]  # noqa: E731
     errs, learns, moves = make_policy_simulation(env, _FixedPolicy(LEARN), None, verr, 3, 10.0, True)(
         jax.random.PRNGKey(0))
     errs = np.asarray(errs)

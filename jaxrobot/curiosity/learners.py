@@ -157,15 +157,15 @@ class LearnerConfig:
 class LearnerState:
     """One learner (add leading dims by vmapping). D = num_features, M = random_features.
 
-    params: model parameters (dict of arrays). opt_state: Adam state. rf_w (D, M), rf_b (M,): fixed
-    random Fourier projection (logistic; (D, 0) / (0,) for the MLP). mem_x (memory, D) float32,
+    params: model parameters (dict of arrays; empty for ferns). opt_state: Adam state. rf_w (D, M),
+    rf_b (M,): fixed random projection (logistic; (D, 1) / (1,) placeholders for the other kinds). mem_x (memory, D) float32,
     mem_y (memory,) float32 in {0, 1} (1 = salient), mem_valid (memory,) bool: the replay memory;
     ptr: int32 next write slot (ring) or slots filled (reservoir); seen: int32 samples ever written; updates: int32 learn calls so far.
     feat_mean, feat_m2 (D,) float32: running mean and sum of squared deviations of every sample ever
     written (the 'running' normalisation; std = sqrt(feat_m2 / seen)).
     fern_feat (T, depth) int32, fern_thr (T, depth) float32: the tests x[f] > t of the T ferns;
-    fern_counts (T, 2^depth, 2) float32: (not salient, salient) samples per leaf ((0, ...) shapes
-    unless kind='ferns').
+    fern_counts (T, 2^depth, 2) float32: (not salient, salient) samples per leaf ((1, depth) /
+    (1, 1, 2) placeholders unless kind='ferns').
     """
     if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
         def replace(self, **changes: Any) -> LearnerState: ...
@@ -247,14 +247,15 @@ def learner_init(cfg: LearnerConfig, key) -> LearnerState:
     weights from `key` (a PRNG key), an empty memory. vmap over keys for a batch of robots."""
     _check_cfg(cfg, "learner_init")
     k_rf, k_b, k_p = jax.random.split(key, 3)
-    d, m = cfg.num_features, (cfg.random_features if cfg.kind == "logistic" else 0)
+    # arrays a learner kind does not use get size 1, never 0 (checkpointers refuse empty arrays)
+    d, m = cfg.num_features, (max(cfg.random_features, 1) if cfg.kind == "logistic" else 1)
     rf_w = jax.random.normal(k_rf, (d, m), jnp.float32) / cfg.bandwidth
     if cfg.random == "fourier":
         rf_b = jax.random.uniform(k_b, (m,), jnp.float32, 0.0, 2 * math.pi)
     else:
         rf_b = jax.random.normal(k_b, (m,), jnp.float32)
     params = _init_params(cfg, k_p)
-    t = cfg.num_trees if cfg.kind == "ferns" else 0
+    t, leaves = (cfg.num_trees, 2 ** cfg.depth) if cfg.kind == "ferns" else (1, 1)
     return LearnerState(params=params, opt_state=_optimizer(cfg).init(params), rf_w=rf_w, rf_b=rf_b,
                         mem_x=jnp.zeros((cfg.memory, d), jnp.float32), mem_y=jnp.zeros((cfg.memory,), jnp.float32),
                         mem_valid=jnp.zeros((cfg.memory,), bool), ptr=jnp.zeros((), jnp.int32),
@@ -262,7 +263,7 @@ def learner_init(cfg: LearnerConfig, key) -> LearnerState:
                         feat_mean=jnp.zeros((d,), jnp.float32), feat_m2=jnp.zeros((d,), jnp.float32),
                         fern_feat=jax.random.randint(k_p, (t, cfg.depth), 0, d, jnp.int32),
                         fern_thr=jnp.zeros((t, cfg.depth), jnp.float32),
-                        fern_counts=jnp.zeros((t, 2 ** cfg.depth if t else 0, 2), jnp.float32))
+                        fern_counts=jnp.zeros((t, leaves, 2), jnp.float32))
 
 
 def _pick(key, mask, k):
@@ -335,9 +336,12 @@ def _write(cfg: LearnerConfig, state: LearnerState, x, y, ok, key):
 
 
 def _leaves(feat, thr, x):
-    """Leaf index (..., T) int32 of features x (..., D) in ferns with tests feat / thr (T, depth)."""
-    bits = (x[..., feat] > thr).astype(jnp.int32)  # (..., T, depth)
-    return jnp.sum(bits << jnp.arange(feat.shape[-1], dtype=jnp.int32), -1)
+    """Leaf index (..., T) int32 of features x (..., D) in ferns with tests feat / thr (T, depth)
+    (one level at a time: no (..., T, depth) intermediate)."""
+    lf = jnp.zeros(x.shape[:-1] + feat.shape[:1], jnp.int32)
+    for lv in range(feat.shape[-1]):
+        lf = lf | ((x[..., feat[:, lv]] > thr[:, lv]).astype(jnp.int32) << lv)
+    return lf
 
 
 def _fern_counts(feat, thr, x, y, w, leaves: int):

@@ -71,7 +71,7 @@ __all__ = ["GROUND_TRUTHS", "RliacConfig", "RliacSimConfig", "Act", "build_world
 class RliacConfig:
     """Settings of `jaxrobot experiment rliac` (defaults: 2-core CPU, a few minutes)."""
 
-    runs: int = 6  # robots (independent runs) per strategy
+    runs: int = 10  # robots (independent runs) per strategy (the paper: 10)
     duration_s: float = 1500.0  # simulated seconds per run
     eval_every: float = 50.0  # seconds between overall-error evaluations
     window_s: float = 500.0  # sliding window of the area shares, seconds
@@ -86,7 +86,7 @@ class RliacConfig:
     turn_speed: float = 0.5  # rad/s
     learn_time: float = 1.0  # s
     # frames
-    frames_per_region: int = 6  # 0: render and segment live at every learn action
+    frames_per_region: int = 8  # 0: render and segment live at every learn action
     bank_poses: str = "spread"  # spread (farthest-point positions, stratified headings) | random
     eval_frames: int = 24
     eval_min_object_px: int = 30
@@ -308,13 +308,16 @@ def make_overall_error(cfg: RliacConfig, ev):
     ev_feats = rgb_features(jnp.asarray(ev["rgb"]), space=lc.space)
     ev_label = jnp.asarray(ev["label"])
     targets = (jnp.asarray(ev["interest"]) >= 2, ev_label >= 2)
-    return jax.vmap(lambda ls: jnp.stack([overall_error(lc, ls, ev_feats, ev_label, cfg.threshold, target=t)
-                                          for t in targets]))
+    one = lambda ls: jnp.stack([overall_error(lc, ls, ev_feats, ev_label, cfg.threshold, target=t)  # noqa: E731
+                                for t in targets])
+    # one learner at a time: a batch of learners on every evaluation pixel would not fit in memory
+    return lambda learners: lax.map(one, learners)
 
 
-def area_shares(counts, window_bins: int):
+def area_shares(counts, window_bins: int, per_run: bool = False):
     """Sliding-window shares: counts (runs, bins, areas) of frames per time bin -> (bins, areas) mean
-    over runs of the fraction of the window's frames in each area (0 where a window has none)."""
+    over runs of the fraction of the window's frames in each area (0 where a window has none);
+    with `per_run` the (runs, bins, areas) shares of every run."""
     c = np.asarray(counts, np.float64)
     cs = np.cumsum(np.pad(c, ((0, 0), (1, 0), (0, 0))), axis=1)
     nb = c.shape[1]
@@ -323,7 +326,7 @@ def area_shares(counts, window_bins: int):
     win = cs[:, hi] - cs[:, lo]  # (runs, bins, areas)
     tot = win.sum(-1, keepdims=True)
     share = np.where(tot > 0, win / np.maximum(tot, 1), 0.0)
-    return share.mean(0)
+    return share if per_run else share.mean(0)
 
 
 def _figures(out, res, area_names, regions, world):
@@ -427,8 +430,10 @@ def run(cfg: RliacConfig, out: str | None = None, verbose: bool = True) -> dict:
     main = GROUND_TRUTHS.index(cfg.ground_truth)
     for s, name in enumerate(STRATEGIES):
         sh = area_shares(counts[s], wb)
+        shr = area_shares(counts[s], wb, per_run=True)
         res[name] = {"time_s": times, "ground_truth": cfg.ground_truth,
                      "area_share": {a: sh[:, j].tolist() for j, a in enumerate(regions.area_names)},
+                     "area_share_runs": {a: shr[:, :, j].tolist() for j, a in enumerate(regions.area_names)},
                      "learn_actions_mean": float(np.mean(learns[s])), "move_actions_mean": float(np.mean(moves[s]))}
         for g, gname in enumerate(GROUND_TRUTHS):
             e = errs[:, s, :, g]
@@ -436,7 +441,7 @@ def run(cfg: RliacConfig, out: str | None = None, verbose: bool = True) -> dict:
             sfx = "" if g == main else f"_{gname}"
             res[name].update({f"error{sfx}_mean": [float(c["mean"]) for c in cis],
                               f"error{sfx}_ci": [[float(c["ci95"][0]), float(c["ci95"][1])] for c in cis],
-                              f"error{sfx}_runs_final": e[-1].tolist()})
+                              f"error{sfx}_runs_final": e[-1].tolist(), f"error{sfx}_runs": e.T.tolist()})
     extra = {}
     if cfg.proposals:
         n_gt = world.num_objects + (len(interest_boxes(seg_config(cfg))) if cfg.ground_truth == "interest" else 0)

@@ -293,19 +293,20 @@ def _segment_one(depth, cam, cfg: SegConfig) -> Segmentation:
     diag = jnp.linalg.norm(hi_w - lo_w, axis=-1)
     wall = wc & (nrm > 0) & (diag >= cfg.wall_min_diag) & (resid[..., 0] <= cfg.plane_tol)
 
-    # supports: horizontal planes above the floor that are flat and wide
-    sc = valid & ~floor & ~wall & (nz_max > cos_t) & (z > cfg.floor_tol)
-    (za, zb), (yza, yzb) = _pairs(z)
-    (ca, cb), (ea, eb) = _pairs(sc)
-    s_right = right & ca & cb & (jnp.abs(zb - za) < cfg.plane_tol)
-    s_down = down & ea & eb & (jnp.abs(yzb - yza) < cfg.plane_tol)
-    sl = _edge_labels(sc, s_right, s_down, cfg.cc_iters)
-    lo, hi, _ = _minmax(sl, p)
-    ext_h = jnp.maximum(hi[..., 0] - lo[..., 0], hi[..., 1] - lo[..., 1])
-    sz = hi[..., 2]  # the top of the plane
-    support = sc & (ext_h >= cfg.support_min_extent) & (hi[..., 2] - lo[..., 2] <= cfg.plane_tol)
-    if not cfg.remove_supports:
-        support = jnp.zeros_like(support)
+    # supports: horizontal planes above the floor that are flat and wide (with remove_supports)
+    if cfg.remove_supports:
+        sc = valid & ~floor & ~wall & (nz_max > cos_t) & (z > cfg.floor_tol)
+        (za, zb), (yza, yzb) = _pairs(z)
+        (ca, cb), (ea, eb) = _pairs(sc)
+        s_right = right & ca & cb & (jnp.abs(zb - za) < cfg.plane_tol)
+        s_down = down & ea & eb & (jnp.abs(yzb - yza) < cfg.plane_tol)
+        sl = _edge_labels(sc, s_right, s_down, cfg.cc_iters)
+        lo, hi, _ = _minmax(sl, p)
+        ext_h = jnp.maximum(hi[..., 0] - lo[..., 0], hi[..., 1] - lo[..., 1])
+        sz = hi[..., 2]  # the top of the plane
+        support = sc & (ext_h >= cfg.support_min_extent) & (hi[..., 2] - lo[..., 2] <= cfg.plane_tol)
+    else:
+        sl, sz, support = None, jnp.zeros((h, w), jnp.float32), jnp.zeros((h, w), bool)
 
     # pixels on the plane of one of the largest walls / supports and inside its bounding box (grown
     # by plane_tol) join it: slivers of wall seen between objects, parts of a table top cut off
@@ -313,7 +314,8 @@ def _segment_one(depth, cam, cfg: SegConfig) -> Segmentation:
     planar = wall | support
     k_pl = cfg.max_planes
     on_plane = jnp.zeros((h, w), bool)
-    for lab_pl, is_pl, dist in ((wl, wall, jnp.abs(proj - off)), (sl, support, jnp.abs(z - sz))):
+    planes = ((wl, wall), (sl, support)) if cfg.remove_supports else ((wl, wall),)
+    for lab_pl, is_pl in planes:  # (no support planes: nothing to extend, and no constant to fold)
         _, _, pv, pid = component_boxes(jnp.where(is_pl, lab_pl, 0), k_pl, return_ids=True)
         root = jnp.maximum(pid - 1, 0)
         if lab_pl is wl:

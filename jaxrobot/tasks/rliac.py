@@ -8,6 +8,23 @@ bank rendered and depth-segmented once (`build_bank`, `render_frames`), and one 
 records the region error Err = 1 - F1 against the depth segmentation (Eq. 2) in the meta-learner
 and updates the online saliency learner). `progress_of` gives the learning progress per region.
 
+Fidelity to the paper (each a config field; the paper's reading is the default):
+
+* segmentation (`seg_remove_supports=False`): Sec. II-A.2's rule, the floor and the walls are
+  removed and the remaining 3D clusters of 10-150 cm are salient (`segment_depth` with
+  `remove_supports=False`; True also removes table tops and shelves);
+* ground truth (`ground_truth="interest"`): the objects of interest are what that rule is meant to
+  find, elements of 10-150 cm standing on the floor or a support: the objects and the furniture
+  pieces of that size (`interest_boxes`: cabinets, small tables), per pixel `interest_ids`;
+  "objects" scores against the small objects alone;
+* the learner (`learner="ferns"`, `memory_kind="reservoir"`): a random-fern ensemble whose leaf
+  counts hold every sample since the start (the paper retrains an online random forest on all
+  samples), and a memory that is a uniform reservoir sample of the whole run for the gradient
+  learners (`logistic`, `mlp`);
+* the frame bank (`bank_poses="spread"`): `frames_per_region` poses spread across each region
+  (`spread_poses`: farthest-point positions, stratified headings), as the paper's frames covered
+  every position of its recorded sequence.
+
 Every function takes any config object with `RliacSimConfig`'s fields (the experiment's
 `RliacConfig` has them all).
 """
@@ -51,7 +68,7 @@ class RliacSimConfig:
     turn_speed: float = 0.5  # rad/s
     learn_time: float = 1.0  # s
     # frames
-    frames_per_region: int = 6  # 0: render and segment live at every learn action
+    frames_per_region: int = 8  # 0: render and segment live at every learn action
     bank_poses: str = "spread"  # spread (farthest-point positions, stratified headings) | random
     camera_width: int = 64
     camera_height: int = 48
