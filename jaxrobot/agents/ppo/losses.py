@@ -47,20 +47,23 @@ def next_values(values, last_value, truncated, final_value):
 
 
 def ppo_loss_terms(logp, logp_old, advantages, values, values_old, targets, entropy, clip_eps, vf_coef,
-                   ent_coef, clip_value: bool = False, normalize_advantage: bool = True):
+                   ent_coef, clip_value: bool = False, normalize_advantage: bool = True, sb3: bool = False):
     """Clipped PPO loss of a minibatch (all inputs (N,) float; coefficients scalars, may be traced).
 
     ratio = exp(logp - logp_old); A normalised to zero mean / unit std over the minibatch if asked;
     policy_loss = -mean(min(ratio A, clip(ratio, 1 - eps, 1 + eps) A));
     value_loss = 0.5 mean((values - targets)^2), or with `clip_value` 0.5 mean(max of that and of
     (values_old + clip(values - values_old, -eps, eps) - targets)^2);
+    with `sb3` Stable-Baselines3's conventions instead: value_loss is the plain mean squared error
+    (no 1/2, torch's `F.mse_loss`), and the advantage std is the unbiased one (N - 1 in the
+    denominator, torch's `Tensor.std`), with no normalisation of a minibatch of one sample;
     total = policy_loss + vf_coef value_loss - ent_coef mean(entropy).
     Returns (total, dict policy_loss, value_loss, entropy, approx_kl, clip_fraction); approx_kl is
     the estimator mean((ratio - 1) - log ratio) (Schulman's k3), always >= 0.
     """
     adv = advantages
-    if normalize_advantage:
-        adv = (adv - jnp.mean(adv)) / (jnp.std(adv) + 1e-8)
+    if normalize_advantage and not (sb3 and adv.shape[0] < 2):
+        adv = (adv - jnp.mean(adv)) / (jnp.std(adv, ddof=1 if sb3 else 0) + 1e-8)
     log_ratio = logp - logp_old
     ratio = jnp.exp(log_ratio)
     pg = -jnp.minimum(ratio * adv, jnp.clip(ratio, 1.0 - clip_eps, 1.0 + clip_eps) * adv)
@@ -69,7 +72,7 @@ def ppo_loss_terms(logp, logp_old, advantages, values, values_old, targets, entr
     if clip_value:
         v_clip = values_old + jnp.clip(values - values_old, -clip_eps, clip_eps)
         v_err = jnp.maximum(v_err, jnp.square(v_clip - targets))
-    value_loss = 0.5 * jnp.mean(v_err)
+    value_loss = (1.0 if sb3 else 0.5) * jnp.mean(v_err)
     ent = jnp.mean(entropy)
     total = policy_loss + vf_coef * value_loss - ent_coef * ent
     aux = {"policy_loss": policy_loss, "value_loss": value_loss, "entropy": ent,

@@ -57,9 +57,12 @@ from ...envs.wrappers import EpisodeWrapper, auto_reset_batch, default_reset_slo
 from . import networks as nets
 from .losses import gae, next_values, ppo_loss_terms
 
-__all__ = ["PPOConfig", "TrainState", "Trainer", "make_train", "HPARAM_NAMES"]
+__all__ = ["PPOConfig", "TrainState", "Trainer", "make_train", "HPARAM_NAMES", "optimizer_transform",
+           "clip_coefficient"]
 
 LR_SCALES = {"none": 0.0, "sqrt": 0.5, "linear": 1.0}
+OPTIMIZERS = ("adam", "rmsprop", "rmsprop_torch")
+LOSS_CONVENTIONS = ("default", "sb3")
 HPARAM_NAMES = ("learning_rate", "ent_coef", "clip_eps", "vf_coef", "gamma", "gae_lambda", "max_grad_norm")
 
 
@@ -77,7 +80,7 @@ class PPOConfig:
     update_epochs: int = 4
     learning_rate: float = 3e-4
     lr_schedule: str = "constant"  # "constant" | "linear" (to 0 over num_iterations)
-    optimizer: str = "adam"  # "adam" | "rmsprop"
+    optimizer: str = "adam"  # "adam" | "rmsprop" | "rmsprop_torch" (see `optimizer_transform`)
     gamma: float = 0.99
     gae_lambda: float = 0.95
     clip_eps: float = 0.2
@@ -103,6 +106,7 @@ class PPOConfig:
     lr_ref_minibatch: int = 4096  # the minibatch size at which learning_rate is used as given
     reward_scale: float = 1.0  # rewards are multiplied by it before GAE (episode returns stay unscaled)
     value_norm: bool = False  # critic predicts value targets normalised by their running mean / std
+    loss_convention: str = "default"  # "default" | "sb3": SB3's value loss, advantage std and grad clip (see Trainer)
 
     def __post_init__(self):
         object.__setattr__(self, "hidden_sizes", tuple(int(h) for h in self.hidden_sizes))
@@ -136,8 +140,11 @@ class PPOConfig:
             raise ValueError(f"PPOConfig: hidden_sizes must be positive, got {self.hidden_sizes}")
         if self.lr_schedule not in ("constant", "linear"):
             raise ValueError(f"PPOConfig: lr_schedule must be 'constant' or 'linear', got {self.lr_schedule!r}")
-        if self.optimizer not in ("adam", "rmsprop"):
-            raise ValueError(f"PPOConfig: optimizer must be 'adam' or 'rmsprop', got {self.optimizer!r}")
+        if self.optimizer not in OPTIMIZERS:
+            raise ValueError(f"PPOConfig: optimizer must be one of {OPTIMIZERS}, got {self.optimizer!r}")
+        if self.loss_convention not in LOSS_CONVENTIONS:
+            raise ValueError(f"PPOConfig: loss_convention must be one of {LOSS_CONVENTIONS}, "
+                             f"got {self.loss_convention!r}")
         if self.activation not in nets.ACTIVATIONS:
             raise ValueError(f"PPOConfig: activation must be one of {sorted(nets.ACTIVATIONS)}, got {self.activation!r}")
         if self.distribution not in nets.DISTRIBUTIONS:
@@ -234,10 +241,7 @@ class Trainer:
         self.episode_env = EpisodeWrapper(env, cfg.episode_length)
         self.actor = nets.Actor(self.action_size, cfg.hidden_sizes, cfg.activation, cfg.init_log_std)
         self.critic = nets.Critic(cfg.hidden_sizes, cfg.activation)
-        if cfg.optimizer == "adam":
-            self._opt = optax.scale_by_adam(eps=cfg.adam_eps)
-        else:
-            self._opt = optax.scale_by_rms(decay=0.99, eps=cfg.adam_eps)
+        self._opt = optimizer_transform(cfg)
         self._run_jit = jax.jit(self._run, static_argnums=1, donate_argnums=0)
         self._init_jit = jax.jit(self._init)
         self._train_jit = jax.jit(self._train)
@@ -427,7 +431,7 @@ class Trainer:
         values = self.critic.apply(params["critic"], nobs)
         return ppo_loss_terms(logp, mb["logp"], mb["adv"], values, mb["value"], mb["target"],
                               nets.gaussian_entropy(log_std), hp["clip_eps"], hp["vf_coef"], hp["ent_coef"],
-                              cfg.clip_value_loss, cfg.normalize_advantage)
+                              cfg.clip_value_loss, cfg.normalize_advantage, sb3=cfg.loss_convention == "sb3")
 
     def _iteration(self, ts: TrainState, _=None):
         cfg = self.cfg
@@ -457,8 +461,7 @@ class Trainer:
             params, opt_state, count = carry
             (_, aux), grads = grad_fn(params, ts.normalizer, mb, hp)
             gnorm = optax.global_norm(grads)
-            clip = jnp.where(hp["max_grad_norm"] > 0,
-                             jnp.minimum(1.0, hp["max_grad_norm"] / jnp.maximum(gnorm, 1e-12)), 1.0)
+            clip = clip_coefficient(gnorm, hp["max_grad_norm"], cfg.loss_convention)
             grads = jax.tree_util.tree_map(lambda g: g * clip, grads)
             updates, opt_state = self._opt.update(grads, opt_state, params)
             lr = hp["learning_rate"] * cfg.lr_factor
@@ -542,6 +545,32 @@ class Trainer:
         """init + cfg.num_iterations iterations as ONE compiled program; vmappable over (key,
         hparams) for sweeps. Returns (TrainState, metrics dict of (num_iterations,) arrays)."""
         return self._train_jit(raw_key(key), hparams)
+
+
+def optimizer_transform(cfg: PPOConfig) -> optax.GradientTransformation:
+    """The direction of `cfg.optimizer` (the trainer multiplies it by the learning rate and
+    subtracts it from the parameters):
+    "adam": Adam with eps `adam_eps`; "rmsprop": g / sqrt(nu + adam_eps), nu <- 0.99 nu + 0.01 g^2
+    (nu starts at 0); "rmsprop_torch": torch.optim.RMSprop's defaults (alpha 0.99, eps 1e-8 added
+    outside the square root, no momentum, not centred), g / (sqrt(nu) + 1e-8) with the same nu."""
+    if cfg.optimizer == "adam":
+        return optax.scale_by_adam(eps=cfg.adam_eps)
+    if cfg.optimizer == "rmsprop":
+        return optax.scale_by_rms(decay=0.99, eps=cfg.adam_eps)
+    if cfg.optimizer == "rmsprop_torch":
+        return optax.scale_by_rms(decay=0.99, eps=1e-8, initial_scale=0.0, eps_in_sqrt=False)
+    raise ValueError(f"PPOConfig: optimizer must be one of {OPTIMIZERS}, got {cfg.optimizer!r}")
+
+
+def clip_coefficient(grad_norm, max_grad_norm, convention: str = "default"):
+    """() factor applied to every gradient for a global-norm clip at `max_grad_norm` (<= 0: no
+    clip, factor 1). "default": min(1, max / max(norm, 1e-12)); "sb3": torch's
+    `clip_grad_norm_`, min(1, max / (norm + 1e-6))."""
+    if convention == "sb3":
+        coef = jnp.minimum(1.0, max_grad_norm / (grad_norm + 1e-6))
+    else:
+        coef = jnp.minimum(1.0, max_grad_norm / jnp.maximum(grad_norm, 1e-12))
+    return jnp.where(max_grad_norm > 0, coef, 1.0)
 
 
 def make_train(cfg: PPOConfig, env, devices: Sequence[Any] | None = None) -> Trainer:
