@@ -218,4 +218,5 @@ def test_shipped_configs_validate_and_match_the_packaged_copies(name):
     assert spec.env_name == "TMazeSearch"
     assert (root / "configs" / f"{name}.yaml").read_text() == C.packaged_config(name)
     if name == "slayo_ablation":
-        assert spec.sweep["seeds"] >= 8 and set(spec.sweep["settings"]) == {"r_exp", "r_yolo", "r_yolo+r_exp"}
+        assert spec.sweep["seeds"] >= 16
+        assert {n.split("@")[0] for n in spec.sweep["settings"]} == {"r_exp", "r_yolo", "r_yolo+r_exp"}

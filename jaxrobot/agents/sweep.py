@@ -9,6 +9,13 @@ the S·N runs are stacked on a leading axis and `jax.vmap` of the PPO iteration 
 once. Outputs in DIR: sweep_metrics.jsonl (one row per iteration and run), sweep_eval.json,
 curves_reward.png, curves_episode_length.png, final_eval.png and ablation.md (the table).
 
+Evaluation: every run's deterministic policy on `run.eval_episodes` fresh episodes (the same for all
+runs); its first `PAPER_EVAL_EPISODES` (20) episodes are also summarised on their own
+(`*_20` entries), as the paper's 20-episode evaluation with SB3's `evaluate_policy`.
+
+Setting names of the form "label@group" (e.g. "r_exp@0.95") are plotted with one panel per group
+(the curves of a group's labels side by side) and grouped bars in final_eval.png.
+
 Confidence intervals: 95 % percentile bootstrap over the N seed-level values of each setting
 (10,000 resamples, fixed seed), so they describe the spread between training runs, not between
 evaluation episodes (each seed's value is itself a mean over thousands of episodes).
@@ -32,7 +39,19 @@ from .logging import MetricsLog, ProgressBar, jsonable, metric_rows, progress_ca
 from .ppo import make_train
 from .ppo.evaluate import episodes
 
-__all__ = ["sweep_run", "bootstrap_ci"]
+__all__ = ["sweep_run", "bootstrap_ci", "setting_groups", "PAPER_EVAL_EPISODES"]
+
+PAPER_EVAL_EPISODES = 20  # SLAYO-RL's evaluation: "evaluate the agents trained during twenty episodes"
+
+
+def setting_groups(names) -> dict:
+    """{group: [(name, label), ...]} in order of first appearance: "label@group" names are split at
+    their last "@"; names without one form the single group "" with label = name."""
+    out: dict = {}
+    for n in names:
+        label, group = (n.rsplit("@", 1) + [""])[:2] if "@" in n else (n, "")
+        out.setdefault(group, []).append((n, label))
+    return out
 
 
 def bootstrap_ci(values, level: float = 0.95, resamples: int = 10_000, seed: int = 0):
@@ -132,6 +151,10 @@ def sweep_run(spec, out: str, resume: bool = False, log=print, progress_fn=None)
     ep = jax.device_get(ev_fn(state, jax.random.PRNGKey(run["eval_seed"])))
     per_run = {"success_rate": ep["success"].mean(1), "mean_return": ep["return"].mean(1),
                "mean_episode_length": ep["length"].mean(1)}
+    n20 = min(n_ep, PAPER_EVAL_EPISODES)
+    per_run.update({f"success_rate_{PAPER_EVAL_EPISODES}": ep["success"][:, :n20].mean(1),
+                    f"mean_return_{PAPER_EVAL_EPISODES}": ep["return"][:, :n20].mean(1),
+                    f"mean_episode_length_{PAPER_EVAL_EPISODES}": ep["length"][:, :n20].mean(1)})
     for k, v in ep["sum"].items():
         per_run[f"sum_{k}"] = v.mean(1)
     result = {"settings": names, "seeds": n_seeds, "eval_episodes_per_run": n_ep,
@@ -188,46 +211,80 @@ def _plots(rows, result, names, n_seeds, out):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    groups = setting_groups(names)
+    labels = list(dict.fromkeys(lab for g in groups.values() for _, lab in g))
+    colour = {lab: f"C{i % 10}" for i, lab in enumerate(labels)}
     for key, fname, lab in (("mean_return", "curves_reward.png", "episode return"),
                             ("mean_episode_length", "curves_episode_length.png", "episode length (steps)")):
-        fig, ax = plt.subplots(figsize=(6.4, 4))
-        for n, (x, arr) in _curve(rows, names, n_seeds, key).items():
-            s = _smooth(arr)
-            with np.errstate(all="ignore"):
-                m = np.nanmean(s, 0)
-                se = np.nanstd(s, 0) / np.sqrt(np.maximum(np.sum(np.isfinite(s), 0), 1))
-            ax.plot(x, m, label=n)
-            ax.fill_between(x, m - 1.96 * se, m + 1.96 * se, alpha=0.2)
-        ax.set_xlabel("env steps per run")
-        ax.set_ylabel(lab)
-        ax.grid(alpha=0.3)
-        ax.legend()
+        curves = _curve(rows, names, n_seeds, key)
+        fig, axes = plt.subplots(1, len(groups), figsize=(6.4 * len(groups) if len(groups) > 1 else 6.4, 4),
+                                 squeeze=False, sharey=True)
+        for ax, (g, members) in zip(axes[0], groups.items()):
+            for n, label in members:
+                x, arr = curves[n]
+                s = _smooth(arr)
+                with np.errstate(all="ignore"):
+                    m = np.nanmean(s, 0)
+                    se = np.nanstd(s, 0) / np.sqrt(np.maximum(np.sum(np.isfinite(s), 0), 1))
+                ax.plot(x, m, label=label, color=colour[label])
+                ax.fill_between(x, m - 1.96 * se, m + 1.96 * se, alpha=0.2, color=colour[label])
+            ax.set_xlabel("env steps per run")
+            if g:
+                ax.set_title(f"gamma = {g}" if _is_number(g) else g)
+            ax.grid(alpha=0.3)
+            ax.legend()
+        axes[0][0].set_ylabel(lab)
+        fig.suptitle(f"mean over {n_seeds} seeds, band: 95 % (1.96 standard errors)", fontsize=9)
         fig.tight_layout()
         fig.savefig(os.path.join(out, fname), dpi=110)
         plt.close(fig)
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.8))
-    for ax, key, lab in zip(axes, ("mean_return", "success_rate", "mean_episode_length"),
-                            ("mean return", "success rate", "episode length (steps)")):
-        s = result["summary"]
-        m = np.array([s[n][key]["mean"] for n in names])
-        lo = np.array([s[n][key]["ci_low"] for n in names])
-        hi = np.array([s[n][key]["ci_high"] for n in names])
-        ax.bar(names, m, yerr=np.stack([m - lo, hi - m]), capsize=5, color=["C0", "C1", "C2", "C3"][:len(names)])
+    n_ep = result["eval_episodes_per_run"]
+    panels = [(f"mean_return_{PAPER_EVAL_EPISODES}", f"mean return ({min(n_ep, PAPER_EVAL_EPISODES)} episodes)"),
+              ("mean_return", f"mean return ({n_ep} episodes)"), ("success_rate", f"success rate ({n_ep} episodes)"),
+              ("mean_episode_length", "episode length (steps)")]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.8))
+    s = result["summary"]
+    width = 0.8 / max(len(labels), 1)
+    for ax, (key, lab) in zip(axes, panels):
+        for li, label in enumerate(labels):
+            xs, m, lo, hi = [], [], [], []
+            for gi, members in enumerate(groups.values()):
+                for n, lb in members:
+                    if lb == label:
+                        xs.append(gi + (li - (len(labels) - 1) / 2) * width)
+                        m.append(s[n][key]["mean"])
+                        lo.append(s[n][key]["ci_low"])
+                        hi.append(s[n][key]["ci_high"])
+            m, lo, hi = np.array(m), np.array(lo), np.array(hi)
+            ax.bar(xs, m, width, yerr=np.stack([m - lo, hi - m]), capsize=4, color=colour[label], label=label)
+        ax.set_xticks(range(len(groups)))
+        ax.set_xticklabels([f"gamma {g}" if _is_number(g) else g for g in groups])
         ax.set_ylabel(lab)
         ax.grid(alpha=0.3, axis="y")
-    fig.suptitle(f"final evaluation: {result['eval_episodes_per_run']} fresh episodes per run, "
-                 f"{n_seeds} seeds, 95 % bootstrap CI over seeds")
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"final evaluation (deterministic policy, fresh episodes), {n_seeds} seeds, "
+                 f"95 % bootstrap CI over seeds")
     fig.tight_layout()
     fig.savefig(os.path.join(out, "final_eval.png"), dpi=110)
     plt.close(fig)
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def _table(result, names, out, spec):
     s = result["summary"]
-    lines = ["| setting | success rate | mean return | episode length (steps) |", "|---|---|---|---|"]
+    k20 = f"mean_return_{PAPER_EVAL_EPISODES}"
+    lines = [f"| setting | success rate | mean return | mean return ({min(result['eval_episodes_per_run'], PAPER_EVAL_EPISODES)} "
+             "episodes) | episode length (steps) |", "|---|---|---|---|---|"]
     for n in names:
         cells = [f"{s[n][k]['mean']:.3f} [{s[n][k]['ci_low']:.3f}, {s[n][k]['ci_high']:.3f}]"
-                 for k in ("success_rate", "mean_return")]
+                 for k in ("success_rate", "mean_return", k20)]
         k = "mean_episode_length"
         cells.append(f"{s[n][k]['mean']:.1f} [{s[n][k]['ci_low']:.1f}, {s[n][k]['ci_high']:.1f}]")
         lines.append(f"| {n} | " + " | ".join(cells) + " |")

@@ -23,7 +23,9 @@ The default matters for learning: a fresh Gaussian policy under "signed" random-
 the target in about a quarter of them (docs/slayo.md).
 
 Reward (`jaxrobot.rewards`, weights in the dynamic `SlayoWeights` pytree `state.pipeline_state.params`):
-  exp · R_exp (Eq. 1-2, exploration map of the mapping lidar) + yolo · R_yolo (Eq. 3-4, from the
+  exp · R_exp (Eq. 1-2, exploration map of the mapping lidar at the true pose; with
+  `exp_source="slam"` of the SLAM scan placed at the SLAM estimate; `exp_map_size` > 0 makes it a
+  square map of that side in metres around the world, so MapSize = (exp_map_size / map_resolution)^2) + yolo · R_yolo (Eq. 3-4, from the
   detector box) + hit · [body touches the target] − step. Each weighted term is logged separately
   in `state.metrics` (r_exp, r_yolo, r_hit, r_step), with success, collision, coverage (fraction
   of the map's cells observed), target_distance and pose_error (metres, estimate vs truth).
@@ -54,6 +56,7 @@ from . import specs
 from .base import JaxRobotEnv, State, raw_key
 
 POSE_SOURCES = ("slam", "odometry", "true")
+EXP_SOURCES = ("mapping", "slam")
 LINEAR_ACTIONS = ("forward", "signed")
 DETECTORS = ("geometric", "render")
 # label: 1 where the target is, else 0; saliency: Curious George's spectral-residual map in [0, 1]
@@ -87,6 +90,8 @@ class TMazeSearchConfig:
     map_max_range: float = 4.0  # metres
     map_resolution: float = 0.1  # metres per cell of the SLAM / exploration maps
     exp_increment: int = 64  # exploration-map increment per observation (saturates at 255)
+    exp_source: str = "mapping"  # exploration map fed by: "mapping" (mapping lidar at the true pose) | "slam"
+    exp_map_size: float = 0.0  # metres: side of a square exploration map around the world (0: the world's extent)
     pose_source: str = "odometry"  # "slam" | "odometry" | "true" (the CPU default; see docs/slayo.md)
     slam_beams: int = 32  # SLAM lidar (its own scan; the exploration map uses the mapping lidar)
     slam_fov: float = 6.283185307179586  # radians (full turn)
@@ -144,6 +149,14 @@ class TMazeSearchConfig:
                              "(a sub-step could jump through a thin wall); raise substeps")
         if self.map_method not in ("auto", "dense", "exact"):
             raise ValueError(f"TMazeSearch: map_method must be 'auto', 'dense' or 'exact', got {self.map_method!r}")
+        if self.exp_source not in EXP_SOURCES:
+            raise ValueError(f"TMazeSearch: exp_source must be one of {EXP_SOURCES}, got {self.exp_source!r}")
+        if self.exp_source == "slam" and self.pose_source != "slam":
+            raise ValueError("TMazeSearch: exp_source='slam' (the exploration map at the SLAM pose) needs "
+                             f"pose_source='slam', got pose_source={self.pose_source!r}")
+        if self.exp_map_size < 0:
+            raise ValueError(f"TMazeSearch: exp_map_size must be >= 0 metres (0: the world's extent), "
+                             f"got {self.exp_map_size}")
         if self.pose_source not in POSE_SOURCES:
             raise ValueError(f"TMazeSearch: pose_source must be one of {POSE_SOURCES}, got {self.pose_source!r}")
         if self.linear_action not in LINEAR_ACTIONS:
@@ -190,6 +203,17 @@ class TMazeSearch(JaxRobotEnv):
         self.slam_angles = ex.mapping_angles(c.slam_beams, c.slam_fov)
         wx, wy = self.bank.worlds.extent
         self.map_shape = (int(math.ceil(wy / c.map_resolution - 1e-6)), int(math.ceil(wx / c.map_resolution - 1e-6)))
+        if c.exp_map_size > 0:  # a square map of exp_map_size metres with the world at its centre
+            if c.exp_map_size < max(float(wx), float(wy)):
+                raise ValueError(f"TMazeSearch: exp_map_size={c.exp_map_size} m is smaller than the world "
+                                 f"({float(wx):.2f} x {float(wy):.2f} m)")
+            n = int(math.ceil(c.exp_map_size / c.map_resolution - 1e-6))
+            self.exp_shape = (n, n)
+            self.exp_offset = jnp.array([(n * c.map_resolution - float(wx)) / 2,
+                                         (n * c.map_resolution - float(wy)) / 2, 0.0], jnp.float32)
+        else:
+            self.exp_shape = self.map_shape
+            self.exp_offset = jnp.zeros((3,), jnp.float32)
         self.camera = Camera(width=c.camera_width, height=c.camera_height, hfov=c.camera_hfov, z=c.camera_z,
                              pitch=c.camera_pitch, max_depth=c.camera_max_depth)
         self.params = rb.RobotParams(radius=c.robot_radius, max_speed=c.max_speed, max_turn=c.max_turn, dt=c.dt,
@@ -360,10 +384,11 @@ class TMazeSearch(JaxRobotEnv):
         return jnp.min(jnp.where(world.obj_valid & world.obj_target, d, jnp.inf))
 
     def _slam_update(self, slam: sl.SlamState, prev_odom, odom, world, true_pose):
-        """SLAM step: odometry prediction, scan-to-map matching (gated), map update at the estimate."""
+        """SLAM step: odometry prediction, scan-to-map matching (gated), map update at the estimate.
+        Returns (SlamState, odometry pose of this update, the SLAM scan (slam_beams,) metres or None)."""
         c = self.config
         if c.pose_source != "slam":
-            return slam, prev_odom
+            return slam, prev_odom, None
         pred = sl.compose(slam.pose, sl.odometry_delta(prev_odom, odom))
         ranges = self._slam_scan(world, true_pose)  # the sensor is where the robot really is
         if sum(c.slam_iters) > 0:
@@ -374,7 +399,18 @@ class TMazeSearch(JaxRobotEnv):
         else:
             pose = pred
         grid = mp.update(slam.grid, pose, ranges, self.slam_angles, c.map_max_range, mode="hard", method=c.map_method)
-        return sl.SlamState(grid=grid, pose=pose, steps=slam.steps + 1), odom
+        return sl.SlamState(grid=grid, pose=pose, steps=slam.steps + 1), odom, ranges
+
+    def _explore(self, explore: ex.ExplorationState, world, true_pose, slam: sl.SlamState, slam_ranges):
+        """Exploration-map update (R_exp, Eq. 1-2): the mapping lidar's scan at the true pose
+        ("mapping"), or the SLAM scan placed at the SLAM estimate ("slam"), in the exploration map's
+        frame (the world shifted by `exp_offset`). Returns (state, R_exp () float32)."""
+        c = self.config
+        if c.exp_source == "slam":
+            return ex.update(explore, slam.pose + self.exp_offset, slam_ranges, self.slam_angles, c.map_max_range,
+                             method=c.map_method)
+        return ex.update(explore, true_pose + self.exp_offset, self._map_scan(world, true_pose), self.map_angles,
+                         c.map_max_range, method=c.map_method)
 
     # ------------------------------------------------------------------ reset / step
     def reset(self, rng, params: rw.SlayoWeights | None = None) -> State:
@@ -387,14 +423,15 @@ class TMazeSearch(JaxRobotEnv):
         wid, pose = self.bank.sample(k_world)
         world = self.bank.world(wid)
         robot = rb.init_robot(pose)
-        map_ranges = self._map_scan(world, pose)
         slam = sl.slam_init(self.map_shape, c.map_resolution, pose)
+        slam_ranges = None
         if c.pose_source == "slam":
-            slam = slam.replace(grid=mp.update(slam.grid, pose, self._slam_scan(world, pose), self.slam_angles,
+            slam_ranges = self._slam_scan(world, pose)
+            slam = slam.replace(grid=mp.update(slam.grid, pose, slam_ranges, self.slam_angles,
                                                c.map_max_range, mode="hard", method=c.map_method),
                                 steps=slam.steps + 1)
-        explore = ex.init(self.map_shape, c.map_resolution, step=c.exp_increment)
-        explore, _ = ex.update(explore, pose, map_ranges, self.map_angles, c.map_max_range, method=c.map_method)
+        explore = ex.init(self.exp_shape, c.map_resolution, step=c.exp_increment)
+        explore, _ = self._explore(explore, world, pose, slam, slam_ranges)
         frame = self._frame(world, pose)
         box = self._detect(world, pose, k_det, frame)
         ps = TMazeState(robot=robot, world_id=wid, key=key, t=jnp.zeros((), jnp.int32),
@@ -417,10 +454,8 @@ class TMazeSearch(JaxRobotEnv):
         pose = robot.pose
         t = ps.t + 1
         ranges = self._scan(world, pose, k_scan)
-        map_ranges = self._map_scan(world, pose)
-        slam, prev_odom = self._slam_update(ps.slam, ps.prev_odom, robot.odom_pose, world, pose)
-        explore, exp_inc = ex.update(ps.explore, pose, map_ranges, self.map_angles, c.map_max_range,
-                                     method=c.map_method)
+        slam, prev_odom, slam_ranges = self._slam_update(ps.slam, ps.prev_odom, robot.odom_pose, world, pose)
+        explore, exp_inc = self._explore(ps.explore, world, pose, slam, slam_ranges)
         frame = self._frame(world, pose)
         box = self._detect(world, pose, k_det, frame)
         gap = self._target_gap(world, pose[:2])
