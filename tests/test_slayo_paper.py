@@ -99,6 +99,7 @@ def _r_yolo_along_approach(env, ds):
     return np.array(out)
 
 
+@pytest.mark.slow
 def test_paper_camera_moves_the_box_to_the_bottom_centre():
     """Fig. 3(c): with the paper config's camera, R_yolo grows monotonically as the robot closes in
     (from < 5e-5 at 3 m to > 8e-4 at contact); with the old camera (0.3 m, pitch -0.1) it barely
