@@ -138,6 +138,7 @@ run:
   tensorboard: false
   progress: true
   stop_after_chunks: 0
+  compile_cache: ""           # no persistent compilation cache
 sweep:
   seeds: 16
   settings:

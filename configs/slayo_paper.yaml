@@ -134,3 +134,4 @@ run:
   tensorboard: true
   progress: true
   stop_after_chunks: 0
+  compile_cache: ""           # no persistent compilation cache
