@@ -123,6 +123,7 @@ def _percept(pose, pan, prob, t=0.0, rgb=None, depth=None):
                      rgb=jnp.zeros((48, 64, 3), jnp.uint8) if rgb is None else rgb, busy=jnp.int32(0), res=0.1)
 
 
+@pytest.mark.slow
 def test_act_triggers_view_at_viewpoint_and_votes_the_right_bin():
     prob = np.where(_open_free(), 0.2, 0.9).astype(np.float32)
     cfg = A.AttentionConfig(coverage=A.cov.CoverageConfig(nav=F.FrontierConfig(factor=1, radius=0.0)))

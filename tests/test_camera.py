@@ -196,6 +196,7 @@ def test_random_scenes_match_reference(seed):
             assert (labs == -1).any()  # out-of-range pixels exist and match the reference
 
 
+@pytest.mark.slow
 def test_labels_cover_floor_cells_objects_and_nothing():
     rng, occ, hts, cols, objs = scene(11, n_obj=6)
     objs["xy"][:] = [[0.6, 1.0], [1.0, 1.0], [1.4, 1.0], [0.8, 1.4], [1.2, 1.4], [1.0, 0.6]]
@@ -312,6 +313,7 @@ def test_pose_outside_grid_or_inside_a_cell_reads_zero_solid():
     np.testing.assert_array_equal(np.asarray(fr.label), 1)
 
 
+@pytest.mark.slow
 def test_vmap_over_robots_and_worlds():
     rng0, occ0, hts0, cols0, objs0 = scene(7)
     rng1, occ1, hts1, cols1, objs1 = scene(8)
@@ -331,6 +333,7 @@ def test_vmap_over_robots_and_worlds():
             check_against_ref(row(fr, (wi, ri)), occ, hts, objs, cam, ps[ri])
 
 
+@pytest.mark.slow
 def test_runtime_yaw_matches_static_yaw_and_heading():
     rng, occ, hts, cols, objs = scene(3)
     world = make_world(occ, hts, cols, objs)
@@ -406,6 +409,7 @@ def test_rgb_colours_and_shading():
     assert near > far
 
 
+@pytest.mark.slow
 def test_noise_options():
     rng, occ, hts, cols, objs = scene(4)
     world = make_world(occ, hts, cols, objs)

@@ -76,6 +76,7 @@ def test_render_writes_gif_png_and_summary(tmp_path, spy, capsys):
     assert lines[1] == f"wrote {out} (6 frames) and {png}"
 
 
+@pytest.mark.slow
 def test_render_set_and_config_file(tmp_path, spy, capsys):
     cfg = tmp_path / "r.yaml"
     cfg.write_text("env: TMazeSearch\nsteps: 3\nseed: 7\nscale: 30\nfps: 5\n"

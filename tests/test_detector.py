@@ -78,6 +78,7 @@ def test_detect_single_object_straight_ahead():
     np.testing.assert_array_equal(np.asarray(detect_geometric(world, pose, cam, 0)), 0.0)  # floor is no object
 
 
+@pytest.mark.slow
 def test_occluded_object_is_not_detected():
     occ = np.zeros((H, W), bool)
     occ[15:25, 20:22] = True  # a 2.5 m wall between the camera and the object

@@ -128,6 +128,7 @@ def test_exploration_single_update_property(x, y, th, step):
     assert float(rex) == pytest.approx(got.sum() / 255 / 400, abs=1e-7)
 
 
+@pytest.mark.slow
 def test_sort_and_scatter_dedup_agree_exactly(tmaze):
     """The CPU ('sort') and GPU ('scatter') formulations give bit-identical maps, sums and R_exp."""
     world, start = tmaze

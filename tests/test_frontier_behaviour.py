@@ -85,6 +85,7 @@ def test_choose_frontier_shortest_path_not_straight_line():
     assert dA < dB  # the test's premise
 
 
+@pytest.mark.slow
 def test_choose_frontier_hysteresis_keeps_current():
     p = _two_frontier_map()
     pose = jnp.array([1.55, 0.95, 0.0])

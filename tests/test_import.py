@@ -1,5 +1,6 @@
 """`import jaxrobot` is quiet and light: nothing on stdout or stderr, and neither Brax nor MuJoCo is
 imported until an env or trainer that needs them is used (their import costs seconds and prints)."""
+import pytest
 import subprocess
 import sys
 
@@ -15,6 +16,7 @@ def test_import_jaxrobot_prints_nothing_and_imports_no_heavy_extra():
     assert out.stderr.strip() == "[]", f"stderr or heavy imports at `import jaxrobot`: {out.stderr!r}"
 
 
+@pytest.mark.slow
 def test_envs_run_without_brax_and_brax_wrappers_still_accept_them():
     code = ("import sys, jax, jax.numpy as jnp, jaxrobot as jr; "
             "e = jr.make('TMazeSearch'); s = e.step(e.reset(jax.random.PRNGKey(0)), jnp.zeros(2)); "

@@ -193,6 +193,7 @@ def test_reservoir_slots_equal_algorithm_r(memory, size, batches, seed):
     np.testing.assert_array_equal(mem, want)
 
 
+@pytest.mark.slow
 def test_reservoir_keeps_a_uniform_sample_of_the_whole_run():
     """2000 samples (50 frames x 40) into a memory of 100: every sample is kept with probability
     100 / 2000 = 0.05, the first frames as often as the last (a ring buffer keeps the last 100)."""
@@ -240,6 +241,7 @@ def test_learner_reservoir_memory_and_running_stats():
     assert int(s.updates) == 5
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("depth", [1, 3])
 def test_ferns_count_every_sample_since_the_start(depth):
     """Ferns: the tests' thresholds are values of labelled samples of the first `warmup` frames and

@@ -66,6 +66,7 @@ def dense_vs_exact(layout, seeds, heights):
     return worst
 
 
+@pytest.mark.slow
 def test_dense_matches_exact_on_random_scene():
     """At most 1 % of the touched cells differ in sign between the dense and the exact update
     (measured: none)."""
@@ -218,6 +219,7 @@ def gradient_vs_fd(n, seed):
     return g, agree, smooth
 
 
+@pytest.mark.slow
 def test_wall_score_gradient_small_room():
     """A 2 m square room with a pillar, 32 beams: the wall-score gradient (scan taken at the pose) is
     finite, non-zero, and agrees with central differences to 20 % on most poses (fast check; the

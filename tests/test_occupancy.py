@@ -117,6 +117,7 @@ def test_contract_single_scan_office(office, mode):
         assert np.all(prob[unseen] == 0.5)
 
 
+@pytest.mark.slow
 def test_multi_scan_matches_floor_plan(office):
     """Maps from 4 poses: observed cells agree with the floor plan (walls and objects rasterised);
     wall hits read occupied, crossed free cells free, unobserved cells 0.5."""
