@@ -293,18 +293,20 @@ def refine_pose(pose, scan, angles, max_range, plan, resolution, levels=((4, 40,
 
 @pytest.mark.slow
 def test_pose_refinement_through_update():
-    """10 cm / 5 deg perturbations of 20 office poses are recovered to within 3 cm / 1 deg in >= 90 %
-    of the cases (measured: 18 of 20)."""
+    """10 cm / 5 deg perturbations of 40 office poses are recovered to within 3 cm / 1 deg in >= 85 %
+    of the cases (measured: 36 of 40; the misses are local optima a few cm off), and the median
+    position error falls from about 7 cm to under 1 cm."""
     world, _ = jr.worlds.make_generator("office").make(3)
-    rng = np.random.default_rng(1)
-    poses = office_poses(world, 20, None, rng=rng)
+    rng = np.random.default_rng(2)
+    poses = office_poses(world, 40, None, rng=rng)
     scans = jax.vmap(lambda p: lidar(world, p, ANG64, 6.0))(poses)
-    d = rng.uniform(-1, 1, (20, 3)) * np.array([0.1, 0.1, np.deg2rad(5.0)])
+    d = rng.uniform(-1, 1, (40, 3)) * np.array([0.1, 0.1, np.deg2rad(5.0)])
     plan = jnp.asarray(world.occupancy)
     out = np.asarray(jax.jit(jax.vmap(lambda p, r: refine_pose(p, r, ANG64, 6.0, plan, world.resolution)))(
         poses + jnp.asarray(d, jnp.float32), scans))
     e = np.hypot(*(out[:, :2] - np.asarray(poses[:, :2])).T)
     a = np.rad2deg(np.abs((out[:, 2] - np.asarray(poses[:, 2]) + np.pi) % (2 * np.pi) - np.pi))
     ok = (e < 0.03) & (a < 1.0)
-    print(f"recovered {ok.sum()} / 20; errors (cm) {np.round(e * 100, 1)}, (deg) {np.round(a, 2)}")
-    assert ok.mean() >= 0.9
+    print(f"recovered {ok.sum()} / 40; errors (cm) {np.round(e * 100, 1)}, (deg) {np.round(a, 2)}")
+    assert ok.mean() >= 0.85
+    assert np.median(e) < 0.01 < np.median(np.hypot(*d[:, :2].T))

@@ -197,7 +197,7 @@ def test_autoreset_matches_lead_wrapper_and_keeps_final_obs(TR):
     env = TR.env
     w = VmapWrapper(AutoResetWrapper(EpisodeWrapper(env, SMALL.episode_length)))  # the dense reference
     s = w.reset(jax.random.split(jax.random.PRNGKey(3), 8))
-    step = jax.jit(TR._step_batch)
+    step = jax.jit(TR.step_batch)
     wstep = jax.jit(w.step)
     inner = jax.jit(jax.vmap(TR.episode_env.step))
     a = jnp.full((8, 2), 0.3)

@@ -599,7 +599,9 @@ class ObjectSearch(JaxRobotEnv):
         pitch = a[5] * c.fovea_max_tilt
         zi = jnp.clip(jnp.round((a[6] + 1.0) / 2.0 * (nz - 1)), 0, nz - 1).astype(jnp.int32)
         hfov = self.fovea_hfovs[zi]
-        fr = render(world, pose, self.fovea_camera, yaw=yaw, pitch=pitch, hfov=hfov)
+        cam = self.fovea_camera
+        assert cam is not None  # built whenever c.fovea
+        fr = render(world, pose, cam, yaw=yaw, pitch=pitch, hfov=hfov)
         return fr.label, fr.depth, ps.params.replace(hfov=hfov), pose[2] + yaw
 
     def _outcome(self, ps: ObjectSearchState, rec, trigger, active, tmask, smask, params):

@@ -54,6 +54,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -178,7 +179,7 @@ def recognition_sweep(env, rec: dict, world_ids, grid: dict) -> dict:
     (the reset frame, empty, at s = 0). Returns {"correct": (G, runs), "false_positives": (G, runs)}
     float64 expectations (see the module docstring)."""
     cls = np.asarray(rec["classifications"])  # (S, R)
-    trig = np.diff(np.concatenate([np.zeros((1,) + cls.shape[1:]), cls]), axis=0) > 0
+    trig_np = np.diff(np.concatenate([np.zeros((1,) + cls.shape[1:]), cls]), axis=0) > 0
     shift = lambda x: np.concatenate([np.zeros_like(x[:1]), x[:-1]])  # noqa: E731
     n, d, a = (jnp.asarray(shift(np.asarray(rec[k])), jnp.float32) for k in ("n", "d", "a"))  # (S, R, M)
     pose = jnp.asarray(shift(np.asarray(rec["pose"])), jnp.float32)
@@ -187,7 +188,7 @@ def recognition_sweep(env, rec: dict, world_ids, grid: dict) -> dict:
     vd, vv = env.obj_views[wid], env.obj_views_valid[wid]
     tm = jnp.stack([env.obj_class[wid] == t for t in range(3)], 1)  # (R, T, M)
     sm = jnp.stack([env.obj_like[wid] == t for t in range(3)], 1)
-    trig = jnp.asarray(trig)
+    trig = jnp.asarray(trig_np)
     base = env.default_params()
 
     def one_point(vals):
@@ -224,7 +225,7 @@ def _sweep_summary(cfg: "InformedSearchConfig", env, recs: dict, vps: dict) -> d
     exp = {name: recognition_sweep(env, recs[name], ids, grid) for name in ("informed", "uninformed")}
     points = []
     for g in range(len(grid["p_max"])):
-        row = {k: float(grid[k][g]) for k in grid}
+        row: dict[str, Any] = {k: float(grid[k][g]) for k in grid}
         for name in ("informed", "uninformed"):
             vp = vps[name]
             row[f"{name}_correct"] = float(exp[name]["correct"][g].mean())

@@ -334,9 +334,9 @@ def edgeboxes(rgb, k: int = 100, alpha: float = 0.65, beta: float = 0.75, min_sc
     eb = cv2.ximgproc.createEdgeBoxes(alpha=float(alpha), beta=float(beta), minScore=float(min_score),
                                       maxBoxes=int(k), minBoxArea=area)
     res = eb.getBoundingBoxes(e, o)
-    bx, sc = (res if isinstance(res, tuple) else (res, None))
-    bx = np.asarray(bx, np.int64).reshape(-1, 4)
-    sc = np.ones(len(bx), np.float32) if sc is None else np.asarray(sc, np.float32).reshape(-1)
+    raw_b, raw_s = (res if isinstance(res, tuple) else (res, None))
+    bx = np.asarray(raw_b, np.int64).reshape(-1, 4)
+    sc = np.ones(len(bx), np.float32) if raw_s is None else np.asarray(raw_s, np.float32).reshape(-1)
     keep = np.isfinite(sc) & (sc >= min_score) & (bx[:, 2] > 0) & (bx[:, 3] > 0) & (bx[:, 2] * bx[:, 3] >= area)
     bx, sc = bx[keep][:k], sc[keep][:k]  # (degenerate boxes of the image corner come with score inf)
     out_b = np.zeros((k, 4), np.int32)

@@ -165,7 +165,7 @@ def classify(label, depth, object_ids, target_mask, similar_mask, cfg: Recogniti
         raise ValueError(f"classify: target_mask and similar_mask must be (T, {m}), got "
                          f"{target_mask.shape} and {similar_mask.shape}")
     n, d, a = object_stats(label, depth, object_ids, cfg.hfov)
-    v = 1.0
+    v: jax.Array | float = 1.0
     if views is not None:
         cam_xy, obj_xy, vdirs, vvalid = views
         dxy = jnp.asarray(cam_xy, jnp.float32)[None, :2] - jnp.asarray(obj_xy, jnp.float32)

@@ -152,14 +152,14 @@ def _view_bounds(cam: Camera, pitch=None, hfov=None):
         alpha = math.atan2(ta, gmin) if gmin > 1e-6 else math.pi
         rng = cam.max_depth * math.hypot(gmax, ta)
         return alpha + 1e-4, rng * (1 + 1e-5) + 1e-4
-    pitch = jnp.asarray(cam.pitch if pitch is None else pitch, jnp.float32)
-    ta = jnp.tan(jnp.asarray(cam.hfov if hfov is None else hfov, jnp.float32) / 2)
-    tb = ta * (cam.height / cam.width)
-    cp, sp = jnp.cos(pitch), jnp.abs(jnp.sin(pitch))
-    gmin, gmax = cp - tb * sp, cp + tb * sp
-    alpha = jnp.where(gmin > 1e-6, jnp.arctan2(ta, jnp.maximum(gmin, 1e-6)), jnp.pi)
-    rng = cam.max_depth * jnp.hypot(gmax, ta)
-    return alpha + 1e-4, rng * (1 + 1e-5) + 1e-4
+    pitch_a = jnp.asarray(cam.pitch if pitch is None else pitch, jnp.float32)
+    ta_a = jnp.tan(jnp.asarray(cam.hfov if hfov is None else hfov, jnp.float32) / 2)
+    tb_a = ta_a * (cam.height / cam.width)
+    cp_a, sp_a = jnp.cos(pitch_a), jnp.abs(jnp.sin(pitch_a))
+    gmin_a, gmax_a = cp_a - tb_a * sp_a, cp_a + tb_a * sp_a
+    alpha_a = jnp.where(gmin_a > 1e-6, jnp.arctan2(ta_a, jnp.maximum(gmin_a, 1e-6)), jnp.pi)
+    rng_a = cam.max_depth * jnp.hypot(gmax_a, ta_a)
+    return alpha_a + 1e-4, rng_a * (1 + 1e-5) + 1e-4
 
 
 # ------------------------------------------------------------------------------------------------
