@@ -8,18 +8,31 @@ duration_s: 3600.0
 eval_every: 60.0
 window_s: 500.0
 seed: 0
-world_seed: 0
-regions: grid
-cell_size: 2.0
-num_orientations: 4
-distance: euclidean
-frames_per_region: 50
-bank_poses: spread
+sim:                    # the simulation (jaxrobot.tasks.rliac.RliacSimConfig)
+  world_seed: 0
+  regions: grid
+  cell_size: 2.0
+  num_orientations: 4
+  distance: euclidean
+  frames_per_region: 50
+  bank_poses: spread
+  camera_width: 64
+  camera_height: 48
+  seg_remove_supports: false
+  ground_truth: interest
+  tau: 10
+  rmax_samples: 3
+  learner: ferns
+  trees: 32
+  tree_depth: 12
+  balance: true
+  memory_kind: reservoir
+  memory: 65536
+  random_features: 256
+  samples_per_learn: 512
+  steps_per_learn: 16
+  batch_size: 256
 eval_frames: 64
-camera_width: 64
-camera_height: 48
-seg_remove_supports: false
-ground_truth: interest
 planner: qlearning
 gamma: 0.1
 time_aware: false
@@ -28,16 +41,4 @@ horizon_s: 3600.0
 max_steps: 64
 epsilon: 0.1
 epsilon_move: region
-tau: 10
-rmax_samples: 3
-learner: ferns
-trees: 32
-tree_depth: 12
-balance: true
-memory_kind: reservoir
-memory: 65536
-random_features: 256
-samples_per_learn: 512
-steps_per_learn: 16
-batch_size: 256
 edge_method: edgeboxes

@@ -66,8 +66,8 @@ def test_number_spellings_work_everywhere(spelling, tmp_path):
     cfg = apply_overrides(default_config("TMazeSearch"), {"step_penalty": spelling}, "TMazeSearch")
     assert cfg.step_penalty == want and isinstance(cfg.step_penalty, float)
     # jaxrobot experiment
-    rc = _common.parse_config(RliacConfig, None, [f"lr={spelling}"])
-    assert rc.lr == want
+    rc = _common.parse_config(RliacConfig, None, [f"sim.lr={spelling}"])
+    assert rc.sim.lr == want
     # jaxrobot render
     r = J.build(cli.RenderConfig, {"fps": J.parse_yaml(spelling)}, "render config")
     assert r.fps == want
@@ -80,7 +80,7 @@ def test_set_env_step_penalty_is_accepted():
 
 
 def test_integral_numbers_for_int_fields():
-    assert _common.parse_config(RliacConfig, None, ["runs=1e1", "memory=2_048"]).runs == 10
+    assert _common.parse_config(RliacConfig, None, ["runs=1e1", "sim.memory=2_048"]).runs == 10
     assert C.load(None, ["ppo.num_envs=1.6e1"]).ppo.num_envs == 16
     with pytest.raises(J.ConfigError, match=r"RliacConfig\.runs must be an integer, got 1\.5"):
         _common.parse_config(RliacConfig, None, ["runs=1.5"])
@@ -233,12 +233,14 @@ def test_recorded_train_config_round_trips(name, tmp_path):
 
 @pytest.mark.parametrize("cls", [RliacConfig, RliacPPOConfig, InformedSearchConfig, CuriousGeorgeConfig])
 def test_experiment_out_dir_records_the_resolved_config(cls, tmp_path):
-    sets = {RliacConfig: ["runs=2", "lr=5e-3"], RliacPPOConfig: ["run_dirs=[runs/a, runs/b]", "runs=3"],
+    sets = {RliacConfig: ["runs=2", "sim.lr=5e-3"], RliacPPOConfig: ["run_dirs=[runs/a, runs/b]", "runs=3"],
             InformedSearchConfig: ["env_set=[step_penalty=1e-3]", "runs=3"], CuriousGeorgeConfig: ["time_budget=10"]}
     cfg = _common.parse_config(cls, None, sets[cls])
     out = _common.out_dir(str(tmp_path / "x"), "x", cfg)
     recorded = J.load_yaml(os.path.join(out, "config.yaml"))
     assert set(recorded) == {f.name for f in dataclasses.fields(cls)}
+    if cls is RliacConfig:  # the embedded simulation config: every field, as a mapping
+        assert set(recorded["sim"]) == {f.name for f in dataclasses.fields(cfg.sim)} and recorded["sim"]["lr"] == 5e-3
     assert _common.parse_config(cls, os.path.join(out, "config.yaml"), []) == cfg
 
 

@@ -11,11 +11,14 @@ import numpy as np
 import pytest
 
 from jaxrobot.agents.config import ConfigError
+from jaxrobot.config import UnknownKeyError, build
 from jaxrobot.experiments import rliac as X
+from jaxrobot.experiments._common import parse_config
 
-TINY = ["runs=2", "duration_s=240", "eval_every=40", "regions=rooms", "num_orientations=2", "frames_per_region=3",
-        "eval_frames=6", "camera_width=32", "camera_height=24", "eval_min_object_px=8", "random_features=64",
-        "memory=1024", "samples_per_learn=128", "steps_per_learn=8", "batch_size=64", "lr=0.03"]
+TINY = ["runs=2", "duration_s=240", "eval_every=40", "sim.regions=rooms", "sim.num_orientations=2",
+        "sim.frames_per_region=3", "eval_frames=6", "sim.camera_width=32", "sim.camera_height=24",
+        "eval_min_object_px=8", "sim.random_features=64", "sim.memory=1024", "sim.samples_per_learn=128",
+        "sim.steps_per_learn=8", "sim.batch_size=64", "sim.lr=0.03"]
 STRATS = ("RND", "IAC", "RND+learn", "RL-IAC")
 
 
@@ -48,6 +51,11 @@ def test_contract_keys_and_shapes(result):
         assert np.allclose(tot * runs, np.round(tot * runs), atol=1e-6) and np.isclose(tot[-1], 1.0)
     for png in ("error.png", "area_share.png", "regions.png"):
         assert os.path.getsize(os.path.join(out, png)) > 1000
+    # the fully resolved config, the embedded simulation config included, in results.json and config.yaml
+    cfg = parse_config(X.RliacConfig, None, TINY)
+    assert build(X.RliacConfig, res["meta"]["config"], "meta") == cfg
+    assert parse_config(X.RliacConfig, os.path.join(out, "config.yaml"), []) == cfg
+    assert res["meta"]["config"]["sim"]["lr"] == 0.03 and len(res["meta"]["config"]["sim"]) == 35
 
 
 @pytest.mark.slow
@@ -108,17 +116,29 @@ def test_config_errors(tmp_path):
     with pytest.raises(ConfigError, match="planner"):
         X.main(None, str(tmp_path / "b"), ["planner=astar"])
     with pytest.raises(ConfigError, match="history"):
-        X.main(None, str(tmp_path / "c"), ["history=4"])
+        X.main(None, str(tmp_path / "c"), ["sim.history=4"])
+
+
+def test_flat_sim_keys_are_unknown(tmp_path):
+    """The simulation's settings live only under `sim`: a flat key (the old spelling) is an unknown
+    key whose error lists the known ones, at the top level and inside `sim` alike."""
+    with pytest.raises(UnknownKeyError, match=r"unknown key\(s\) \['lr'\] in RliacConfig; known keys: .*'runs'.*'sim'"):
+        X.main(None, str(tmp_path / "a"), ["lr=0.03"])
+    f = tmp_path / "flat.yaml"
+    f.write_text("runs: 2\ncamera_width: 32\n")
+    with pytest.raises(UnknownKeyError, match=r"\['camera_width'\] in RliacConfig; known keys"):
+        X.main(str(f), str(tmp_path / "b"), [])
+    with pytest.raises(UnknownKeyError, match=r"\['runs'\] in RliacConfig\.sim; known keys: .*'camera_width'.*'lr'"):
+        X.main(None, str(tmp_path / "c"), ["sim.runs=2"])
+    assert not any((tmp_path / d).exists() for d in "abc")  # nothing written for a rejected config
 
 
 def test_gpu_config_loads():
-    from jaxrobot.experiments._common import parse_config
-
     path = os.path.join(os.path.dirname(X.__file__), "..", "..", "configs", "rliac_gpu.yaml")
     cfg = parse_config(X.RliacConfig, path, [])
     assert cfg.runs >= 32 and cfg.planner == "qlearning" and cfg.episodes == 1000
-    assert cfg.frames_per_region >= 50 and cfg.bank_poses == "spread"  # >= 50 frames per region, spread
-    assert cfg.memory_kind == "reservoir" and cfg.learner == "ferns" and cfg.edge_method == "edgeboxes"
-    assert cfg.epsilon_move == "region" and not cfg.seg_remove_supports and cfg.ground_truth == "interest"
+    assert cfg.sim.frames_per_region >= 50 and cfg.sim.bank_poses == "spread"  # >= 50 frames per region, spread
+    assert cfg.sim.memory_kind == "reservoir" and cfg.sim.learner == "ferns" and cfg.edge_method == "edgeboxes"
+    assert cfg.epsilon_move == "region" and not cfg.sim.seg_remove_supports and cfg.sim.ground_truth == "interest"
     cpu = X.RliacConfig()
-    assert 0 < cpu.frames_per_region < cfg.frames_per_region and cpu.runs >= 10  # smaller bank on the CPU
+    assert 0 < cpu.sim.frames_per_region < cfg.sim.frames_per_region and cpu.runs >= 10  # smaller bank on the CPU

@@ -185,7 +185,7 @@ def test_policy_simulation_bookkeeping(env):
     from jaxrobot.experiments import rliac as X
     from jaxrobot.experiments.rliac_ppo import make_policy_simulation
 
-    rcfg = X.RliacConfig.from_sim(env.config.sim, duration_s=40.0, eval_every=10.0)
+    rcfg = X.RliacConfig(sim=env.config.sim, duration_s=40.0, eval_every=10.0)
     lab = np.asarray(env.bank["label"][:, 0])  # the bank frames as evaluation set (16 x 12 frames)
     ev = {"rgb": np.asarray(env.bank["rgb"][:, 0]), "label": lab, "interest": np.asarray(env.bank["interest"][:, 0])}
     untrained = float(np.mean((lab >= 2).reshape(len(lab), -1).any(1)))

@@ -19,13 +19,17 @@ def test_experiment_reexports_the_simulation():
     assert AgentsConfigError is ConfigError
 
 
-def test_sim_fields_are_the_experiments_and_round_trip():
+def test_experiment_config_embeds_the_sim_and_round_trips():
+    from jaxrobot.experiments._common import parse_config
+
+    sim_fields = {f.name for f in dataclasses.fields(T.RliacSimConfig)}
     exp_fields = {f.name for f in dataclasses.fields(X.RliacConfig)}
-    assert set(T.SIM_FIELDS) <= exp_fields and len(T.SIM_FIELDS) == 35
+    assert "sim" in exp_fields and not sim_fields & exp_fields and len(sim_fields) == 35  # embedded, not repeated
     sim = T.RliacSimConfig(regions="rooms", camera_width=16, lr=0.5)
-    cfg = X.RliacConfig.from_sim(sim, runs=3)
-    assert cfg.sim() == sim and cfg.runs == 3 and cfg.camera_width == 16
-    assert X.RliacConfig().sim() == T.RliacSimConfig()  # the same defaults
+    cfg = X.RliacConfig(sim=sim, runs=3)
+    assert cfg.sim == sim and cfg.runs == 3 and cfg.sim.camera_width == 16
+    assert parse_config(X.RliacConfig, None, ["runs=3", "sim.regions=rooms", "sim.camera_width=16", "sim.lr=0.5"]) == cfg
+    assert X.RliacConfig().sim == T.RliacSimConfig()  # the same defaults
 
 
 def test_env_config_nests_the_sim_and_applies_mappings_over_its_defaults():
@@ -50,5 +54,5 @@ def test_sim_validation_names_the_field(field, value, message):
     bad = dataclasses.replace(T.RliacSimConfig(), **{field: value})
     with pytest.raises(ConfigError, match=f"sim.{message}"):
         bad.validate("sim")
-    with pytest.raises(ConfigError, match=f"RliacConfig.{message}"):
-        X.RliacConfig.from_sim(bad).validate()
+    with pytest.raises(ConfigError, match=rf"RliacConfig\.sim\.{message}"):
+        X.RliacConfig(sim=bad).validate()

@@ -11,7 +11,7 @@ simulated seconds the *overall error rate* is measured: 1 - F1 against the rende
 object masks, averaged over a fixed evaluation set of frames from every area (rendered once, each
 showing at least `eval_min_object_px` object pixels).
 
-Frames: with `frames_per_region` > 0 (default) every region gets that many frames rendered and
+Frames: with `sim.frames_per_region` > 0 (default) every region gets that many frames rendered and
 segmented once at random poses of the region, and a learn action draws one of them at random: the
 paper's own protocol (its frames came from a recorded dataset with SLAM poses). With 0, each learn
 action renders and segments a fresh frame at a random pose (costly on a CPU: the depth segmentation
@@ -53,7 +53,7 @@ from ..perception.features import rgb_features
 from ..planning import rliac as P
 from ..planning.regions import LEARN
 from ..planning.rliac import STRATEGIES, PlannerConfig
-from ..tasks.rliac import (SIM_FIELDS, Act, RliacSimConfig, build_bank, build_world, camera_of, check_sim, frame_key,
+from ..tasks.rliac import (Act, RliacSimConfig, build_bank, build_world, camera_of, frame_key,
                            interest_boxes, learner_config, make_act, pose_sampler, progress_of, render_frames,
                            seg_config)
 from ._common import mean_ci, out_dir, parse_config, write_json
@@ -69,36 +69,21 @@ __all__ = ["GROUND_TRUTHS", "RliacConfig", "RliacSimConfig", "Act", "build_world
 
 @dataclasses.dataclass(frozen=True)
 class RliacConfig:
-    """Settings of `jaxrobot experiment rliac` (defaults: 2-core CPU, a few minutes)."""
+    """Settings of `jaxrobot experiment rliac` (defaults: 2-core CPU, a few minutes): the runs, the
+    evaluation set, the planner and the box proposals at the top level; the simulation's world,
+    regions, camera, frame bank, meta-learner and learner embedded as `sim` (`RliacSimConfig`)."""
 
     runs: int = 10  # robots (independent runs) per strategy (the paper: 10)
     duration_s: float = 1500.0  # simulated seconds per run
     eval_every: float = 50.0  # seconds between overall-error evaluations
     window_s: float = 500.0  # sliding window of the area shares, seconds
     seed: int = 0
-    world_seed: int = 0
-    # regions / navigation graph
-    regions: str = "grid"  # grid | rooms
-    cell_size: float = 2.0  # metres (grid)
-    num_orientations: int = 2
-    distance: str = "euclidean"  # euclidean | wavefront
-    speed: float = 0.3  # m/s
-    turn_speed: float = 0.5  # rad/s
-    learn_time: float = 1.0  # s
-    # frames
-    frames_per_region: int = 8  # 0: render and segment live at every learn action
-    bank_poses: str = "spread"  # spread (farthest-point positions, stratified headings) | random
+    # the simulation: world, regions / navigation graph, camera, frame bank, segmentation and ground
+    # truth, meta-learner, learner (`--set sim.lr=0.03`, a `sim:` mapping in a config file)
+    sim: RliacSimConfig = dataclasses.field(default_factory=RliacSimConfig)
+    # evaluation set
     eval_frames: int = 24
     eval_min_object_px: int = 30
-    camera_width: int = 64
-    camera_height: int = 48
-    camera_hfov: float = 1.0  # radians (Kinect: 57 deg)
-    camera_z: float = 1.0  # metres (the paper's Kinect at 1 m)
-    camera_pitch: float = -0.35  # radians, tilted down
-    camera_max_depth: float = 6.0
-    # segmentation and ground truth
-    seg_remove_supports: bool = False  # False: the paper's rule, floor and walls removed only
-    ground_truth: str = "interest"  # interest (objects + furniture of 10-150 cm) | objects
     # planner (RL-IAC)
     planner: str = "vi"  # vi | qlearning
     gamma: float = 0.1
@@ -110,25 +95,6 @@ class RliacConfig:
     epsilon: float = 0.1
     epsilon_move: str = "region"  # region (the paper: a random region) | adjacent (one random move)
     vi_iters: int = 40
-    # meta-learner
-    tau: int = 10
-    rmax_samples: int = 3
-    rmax_value: float = 1.0
-    smooth: int = 0
-    history: int = 16
-    # learner
-    learner: str = "ferns"  # ferns (random-fern ensemble, the paper's tree family) | logistic | mlp
-    trees: int = 32  # ferns
-    tree_depth: int = 12  # ferns: 2^12 leaves each
-    balance: bool = True  # draw a frame's samples half salient / half not salient
-    random_features: int = 128  # logistic
-    memory_kind: str = "reservoir"  # reservoir (uniform over the whole run) | ring (the newest samples)
-    memory: int = 16384  # samples; ~64 frames' worth, a uniform sample of every frame learnt
-    samples_per_learn: int = 256
-    steps_per_learn: int = 8
-    batch_size: int = 128
-    lr: float = 0.01
-    threshold: float = 0.5
     # box proposals (Fig. 3)
     proposals: bool = True
     proposals_k: int = 100  # proposals per frame
@@ -138,18 +104,11 @@ class RliacConfig:
     edge_method: str = "edgeboxes"  # edgeboxes (opencv-contrib, on our maps) | substitute (JAX sliding boxes)
     proposals_min_gt_px: int = 10  # an object needs this many pixels in a frame to be a ground-truth box
 
-    @classmethod
-    def from_sim(cls, sim: RliacSimConfig, **extra) -> "RliacConfig":
-        """The experiment's config with the simulation settings of `sim` (plus `extra` fields)."""
-        return cls(**dataclasses.asdict(sim), **extra)
-
-    def sim(self) -> RliacSimConfig:
-        """The simulation settings (world, regions, camera, frames, meta-learner, learner) of this config."""
-        return RliacSimConfig(**{k: getattr(self, k) for k in SIM_FIELDS})
-
     def validate(self):
         """Raise ConfigError naming the first impossible value."""
-        check_sim(self, "RliacConfig")
+        if not isinstance(self.sim, RliacSimConfig):
+            raise ConfigError(f"RliacConfig.sim must be a RliacSimConfig, got {self.sim!r}")
+        self.sim.validate("RliacConfig.sim")
         for name in ("runs", "eval_frames", "episodes", "max_steps", "vi_iters", "proposals_k", "proposals_min_gt_px"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"RliacConfig.{name} must be >= 1, got {getattr(self, name)}")
@@ -198,27 +157,28 @@ def planner_config(cfg: RliacConfig) -> PlannerConfig:
 
 def build_frames(cfg: RliacConfig, world, regions):
     """Host: the frame bank of `build_bank` and the evaluation set of `build_eval`."""
-    return build_bank(cfg, world, regions), build_eval(cfg, world, regions)
+    return build_bank(cfg.sim, world, regions), build_eval(cfg, world, regions)
 
 
 def build_eval(cfg: RliacConfig, world, regions):
     """Host: the evaluation set {rgb, seg, label, interest, area, seg_boxes, seg_box_valid} of
     `eval_frames` frames drawn round-robin over the areas at random region poses showing at least
-    `eval_min_object_px` pixels of the ground truth (`ground_truth`: objects of interest, or
+    `eval_min_object_px` pixels of the ground truth (`sim.ground_truth`: objects of interest, or
     objects; SegBoxes as [x0, y0, x1, y1] pixels, for the box proposals)."""
-    cam = camera_of(cfg)
-    key = frame_key(cfg)
+    sim = cfg.sim
+    cam = camera_of(sim)
+    key = frame_key(sim)
     n = regions.num_regions
     draw = pose_sampler(regions)
     # evaluation set: candidates in every region, keep those showing objects, round-robin over areas
     cand_per_region = max(4, int(math.ceil(8 * cfg.eval_frames / n)))
     rr = jnp.repeat(jnp.arange(n, dtype=jnp.int32), cand_per_region)
     poses = draw(rr, jax.random.split(jax.random.fold_in(key, 2), n * cand_per_region))
-    rgb, seg, lab, sboxes, svalid, gt = render_frames(world, cam, poses, seg=seg_config(cfg))
+    rgb, seg, lab, sboxes, svalid, gt = render_frames(world, cam, poses, seg=seg_config(sim))
     area = np.asarray(regions.area)[np.asarray(rr)]
-    obj = ((gt if cfg.ground_truth == "interest" else lab) >= 2).reshape(len(lab), -1).sum(1)
+    obj = ((gt if sim.ground_truth == "interest" else lab) >= 2).reshape(len(lab), -1).sum(1)
     ok = obj >= cfg.eval_min_object_px
-    rng = np.random.default_rng(cfg.world_seed)
+    rng = np.random.default_rng(sim.world_seed)
     pools = [list(rng.permutation(np.flatnonzero(ok & (area == a)))) for a in range(len(regions.area_names))]
     pick: list[int] = []
     while len(pick) < cfg.eval_frames and any(pools):
@@ -237,19 +197,19 @@ def make_simulation(cfg: RliacConfig, world, regions, bank, ev):
     """A jitted `sim(key) -> (errors (K + 1, S, runs, 2) float32 against GROUND_TRUTHS, counts (S, runs, bins, areas) int32,
     learns (S, runs), moves (S, runs), learners)` for the S = 4 strategies; K = duration_s //
     eval_every; learners: the final `LearnerState`s stacked over S x runs (strategy-major)."""
-    lc, pc = learner_config(cfg), planner_config(cfg)
+    lc, pc = learner_config(cfg.sim), planner_config(cfg)
     n_areas = len(regions.area_names)
     k_eval = int(cfg.duration_s // cfg.eval_every)
     n_bins = k_eval + 1
-    act = make_act(cfg, world, regions, bank)
+    act = make_act(cfg.sim, world, regions, bank)
     verr = make_overall_error(cfg, ev)
 
     def progress(meta):
-        return progress_of(cfg, meta)
+        return progress_of(cfg.sim, meta)
 
     def init(strategy, key):
         k1, k2, k3 = jax.random.split(key, 3)
-        meta = meta_init(regions.max_regions, cfg.history)
+        meta = meta_init(regions.max_regions, cfg.sim.history)
         region = jax.random.randint(k1, (), 0, regions.num_regions, dtype=jnp.int32)
         return _Robot(strategy=strategy, region=region, clock=jnp.float32(0.0), key=k3,
                       strat=P.strategy_init(regions, strategy, progress(meta), k2, pc),
@@ -304,11 +264,11 @@ def make_overall_error(cfg: RliacConfig, ev):
     """`verr(learners) -> (B, 2) float32`: the overall error rate (1 - F1, mean over the evaluation
     frames `ev`) of a batch of B `LearnerState`s against the two ground truths of GROUND_TRUTHS:
     the objects of interest (`ev["interest"] >= 2`) and the objects alone (label >= 2)."""
-    lc = learner_config(cfg)
+    lc = learner_config(cfg.sim)
     ev_feats = rgb_features(jnp.asarray(ev["rgb"]), space=lc.space)
     ev_label = jnp.asarray(ev["label"])
     targets = (jnp.asarray(ev["interest"]) >= 2, ev_label >= 2)
-    one = lambda ls: jnp.stack([overall_error(lc, ls, ev_feats, ev_label, cfg.threshold, target=t)  # noqa: E731
+    one = lambda ls: jnp.stack([overall_error(lc, ls, ev_feats, ev_label, cfg.sim.threshold, target=t)  # noqa: E731
                                 for t in targets])
     # one learner at a time: a batch of learners on every evaluation pixel would not fit in memory
     return lambda learners: lax.map(one, learners)
@@ -416,7 +376,8 @@ def plot_regions(path, world, regions):
 def run(cfg: RliacConfig, out: str | None = None, verbose: bool = True) -> dict:
     """Run the experiment; returns the results dict (and writes DIR/results.json + figures when `out`)."""
     t0 = time.time()
-    world, regions = build_world(cfg)
+    sim_cfg = cfg.sim
+    world, regions = build_world(sim_cfg)
     bank, ev = build_frames(cfg, world, regions)
     t1 = time.time()
     sim = make_simulation(cfg, world, regions, bank, ev)
@@ -427,11 +388,11 @@ def run(cfg: RliacConfig, out: str | None = None, verbose: bool = True) -> dict:
     times = (np.arange(k) * cfg.eval_every).tolist()
     wb = max(int(round(cfg.window_s / cfg.eval_every)), 1)
     res = {}
-    main = GROUND_TRUTHS.index(cfg.ground_truth)
+    main = GROUND_TRUTHS.index(sim_cfg.ground_truth)
     for s, name in enumerate(STRATEGIES):
         sh = area_shares(counts[s], wb)
         shr = area_shares(counts[s], wb, per_run=True)
-        res[name] = {"time_s": times, "ground_truth": cfg.ground_truth,
+        res[name] = {"time_s": times, "ground_truth": sim_cfg.ground_truth,
                      "area_share": {a: sh[:, j].tolist() for j, a in enumerate(regions.area_names)},
                      "area_share_runs": {a: shr[:, :, j].tolist() for j, a in enumerate(regions.area_names)},
                      "learn_actions_mean": float(np.mean(learns[s])), "move_actions_mean": float(np.mean(moves[s]))}
@@ -444,9 +405,10 @@ def run(cfg: RliacConfig, out: str | None = None, verbose: bool = True) -> dict:
                               f"error{sfx}_runs_final": e[-1].tolist(), f"error{sfx}_runs": e.T.tolist()})
     extra = {}
     if cfg.proposals:
-        n_gt = world.num_objects + (len(interest_boxes(seg_config(cfg))) if cfg.ground_truth == "interest" else 0)
-        ev_gt = {**ev, "label": ev["interest"]} if cfg.ground_truth == "interest" else ev
-        extra["proposals"] = run_proposals(learner_config(cfg), ev_gt, learners, list(STRATEGIES), n_gt,
+        interest = sim_cfg.ground_truth == "interest"
+        n_gt = world.num_objects + (len(interest_boxes(seg_config(sim_cfg))) if interest else 0)
+        ev_gt = {**ev, "label": ev["interest"]} if interest else ev
+        extra["proposals"] = run_proposals(learner_config(sim_cfg), ev_gt, learners, list(STRATEGIES), n_gt,
                                            k=cfg.proposals_k, iou=cfg.proposals_iou, seg_threshold=cfg.seg_threshold,
                                            edge_threshold=cfg.edge_threshold, min_gt_px=cfg.proposals_min_gt_px,
                                            edge_method=cfg.edge_method)

@@ -129,14 +129,13 @@ def run(cfg: RliacPPOConfig, out: str | None = None, verbose: bool = True) -> di
     budget = env0.config.budget_s
     if cfg.eval_every > budget:
         raise ConfigError(f"RliacPPOConfig.eval_every ({cfg.eval_every}) must be <= the env's budget_s ({budget})")
-    rcfg = X.RliacConfig.from_sim(env0.config.sim, runs=cfg.runs, duration_s=budget, eval_every=cfg.eval_every,
-                                   seed=cfg.seed,
-                                   eval_frames=cfg.eval_frames, eval_min_object_px=cfg.eval_min_object_px,
-                                   proposals=False)
+    rcfg = X.RliacConfig(sim=env0.config.sim, runs=cfg.runs, duration_s=budget, eval_every=cfg.eval_every,
+                         seed=cfg.seed, eval_frames=cfg.eval_frames, eval_min_object_px=cfg.eval_min_object_px,
+                         proposals=False)
     rcfg.validate()
     ev = X.build_eval(rcfg, env0.office, env0.regions)
     verr_both = X.make_overall_error(rcfg, ev)
-    g = X.GROUND_TRUTHS.index(rcfg.ground_truth)
+    g = X.GROUND_TRUTHS.index(rcfg.sim.ground_truth)
     verr = lambda ls: verr_both(ls)[:, g]  # noqa: E731  (the configured ground truth)
     k = int(budget // cfg.eval_every) + 1
     times = (np.arange(k) * cfg.eval_every).tolist()

@@ -25,8 +25,8 @@ Fidelity to the paper (each a config field; the paper's reading is the default):
   (`spread_poses`: farthest-point positions, stratified headings), as the paper's frames covered
   every position of its recorded sequence.
 
-Every function takes any config object with `RliacSimConfig`'s fields (the experiment's
-`RliacConfig` has them all).
+Every function takes a `RliacSimConfig` (or any object with its fields): the experiment's
+`RliacConfig` and the env's `SaliencyExplorationConfig` both embed one as their `sim` field.
 """
 from __future__ import annotations
 
@@ -48,7 +48,7 @@ from ..planning.regions import LEARN, office_regions, sample_pose
 from ..sensors.camera import Camera, render
 from ..worlds.generators import Office
 
-__all__ = ["RliacSimConfig", "SIM_FIELDS", "Act", "camera_of", "seg_config", "learner_config", "build_world",
+__all__ = ["RliacSimConfig", "Act", "camera_of", "seg_config", "learner_config", "build_world",
            "interest_boxes", "interest_ids", "render_frames", "frame_key", "pose_sampler", "spread_poses", "build_bank",
            "progress_of", "make_act"]
 
@@ -102,9 +102,6 @@ class RliacSimConfig:
     def validate(self, where: str = "RliacSimConfig"):
         """Raise ConfigError naming the first impossible value (`where` prefixes the field name)."""
         check_sim(self, where)
-
-
-SIM_FIELDS = tuple(f.name for f in dataclasses.fields(RliacSimConfig))
 
 
 def check_sim(cfg, where: str) -> None:
