@@ -1,5 +1,6 @@
-"""Sensors: exact batched lidar and depth camera."""
+"""Sensors: exact batched lidar and depth camera; a lidar through MJX's `mjx.ray` (`mjx_ray`)."""
 from .lidar import lidar, slayo_angles, uniform_angles
 from .camera import Camera, Frame, render, visible_counts
+from .mjx_ray import lidar_mjx
 
-__all__ = ["lidar", "slayo_angles", "uniform_angles", "Camera", "Frame", "render", "visible_counts"]
+__all__ = ["lidar", "slayo_angles", "uniform_angles", "Camera", "Frame", "render", "visible_counts", "lidar_mjx"]

@@ -1,4 +1,5 @@
-"""World generators: `t_maze` (SLAYO-RL), `office` (RL-IAC), `apartment` (informed search), `rooms`.
+"""World generators: `t_maze` (SLAYO-RL), `office` (RL-IAC), `apartment` (informed search), `rooms`,
+`mjcf` (a MuJoCo scene file, docs/mjcf.md).
 
 Each is a frozen dataclass (its fields are the options) registered by name; see `bank.py` for how a
 generator becomes a bank of worlds drawn inside `jit`. Layouts are documented in docs/worlds.md.
@@ -11,6 +12,7 @@ import numpy as np
 
 from .bank import Generator, free_starts, register_generator
 from .grid import add_objects, from_grid
+from .mjcf import from_mjcf
 from .types import DEFAULT_WALL_COLOR, DEFAULT_WALL_HEIGHT
 
 TARGET_COLOR = (220, 30, 30)
@@ -702,3 +704,62 @@ class Rooms(Generator):
                 raise RuntimeError(f"rooms: could not place a {kind} object (seed {seed})")
         world = objs.apply(p.world(self.max_boxes))
         return world, free_starts(world, cr, 32, rng)
+
+
+@register_generator
+@dataclasses.dataclass(frozen=True)
+class MjcfScene(Generator):
+    """A MuJoCo MJCF scene (`path`, an .xml file) as a world, read by `jaxrobot.worlds.mjcf.from_mjcf`.
+
+    Every world of the bank is the same scene; the seed draws its start poses: cell centres of the
+    robot's free space with at least `robot_radius + start_margin` metres to every solid cell, the
+    grid's edge and every object (`free_starts`), optionally inside `start_region` (x0, y0, x1, y1)
+    World metres, with uniform random headings. resolution: metres per cell (0: the scene's metadata,
+    else 0.05). others: "reject" (default) or "ignore" for the geoms a World cannot express (see
+    `from_mjcf`; a bank holds Worlds only, so "return" is not an option here). targets: names of
+    cylinder geoms marked `obj_target` (default: those `to_mjcf` recorded, else none; tasks that look
+    for a target, such as `TMazeSearch`, need one). max_boxes / max_objects: slot counts (0: exactly
+    what the scene needs).
+    """
+
+    path: str = ""
+    resolution: float = 0.0
+    others: str = "reject"
+    targets: tuple = ()
+    start_margin: float = 0.05
+    start_region: tuple = ()
+    max_boxes: int = 0
+    max_objects: int = 0
+
+    name = "mjcf"
+
+    def scene(self):
+        """The scene's World (slots padded to max_boxes / max_objects where > 0)."""
+        if not self.path:
+            raise ValueError("mjcf: world option `path` (an MJCF .xml file) is required")
+        if self.others not in ("reject", "ignore"):
+            raise ValueError(f"mjcf: others must be 'reject' or 'ignore' for a world bank, got {self.others!r}")
+        if self.start_region and len(self.start_region) != 4:
+            raise ValueError(f"mjcf: start_region must be (x0, y0, x1, y1) metres, got {self.start_region}")
+        return from_mjcf(self.path, resolution=self.resolution or None, others=self.others,
+                         max_boxes=self.max_boxes or None, max_objects=self.max_objects or None,
+                         targets=tuple(self.targets) or None)
+
+    def build(self, rng, seed):
+        """The scene's World and start poses (S, 3) (x, y, theta) in its free space."""
+        world = self.scene()
+        cr = self.robot_radius + self.start_margin
+        starts = free_starts(world, cr, 32, rng, region=tuple(self.start_region) or None)
+        if len(starts) == 0:
+            where = f" inside start_region {tuple(self.start_region)}" if self.start_region else ""
+            raise ValueError(f"mjcf: no free start pose with {cr:.3g} m clearance{where} in scene {self.path}")
+        return world, starts
+
+    def make(self, seed: int):
+        """Host: the World (slots fixed by the scene when max_boxes / max_objects are 0) and start poses."""
+        if self.max_boxes and self.max_objects:
+            return super().make(seed)
+        world = self.scene()
+        full = dataclasses.replace(self, max_boxes=self.max_boxes or world.num_boxes,
+                                   max_objects=self.max_objects or world.num_objects)
+        return Generator.make(full, seed)

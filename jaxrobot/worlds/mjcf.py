@@ -1,21 +1,27 @@
-"""Export a `World` to MuJoCo MJCF XML (host function), e.g. to cast the same scene with `mujoco.mj_ray`
-or MJX's `mjx.ray`, or to look at it in MuJoCo's viewer.
+"""MuJoCo MJCF in and out (host functions): `to_mjcf` writes a `World` as MJCF XML, e.g. to cast the
+same scene with `mujoco.mj_ray` or MJX's `mjx.ray`, or to look at it in MuJoCo's viewer; `from_mjcf`
+reads a MuJoCo scene (written by `to_mjcf`, by hand or by another tool) back into a `World`.
 
 Geom groups of the exported model (pass `LIDAR_GEOMGROUP` as `geomgroup` to `mj_ray` / `mjx.ray` to
 see what `jaxrobot.sensors.lidar` sees):
 
 - group 0 (`GROUP_STATIC`): one box per valid merged box of the world and the four boundary walls;
 - group 1 (`GROUP_FLOOR`): the floor plane;
-- group 2 (`GROUP_DUMMY`): the dummy free body's sphere (MJX needs a model with >= 1 degree of freedom);
+- group 2 (`GROUP_DUMMY`): the dummy free body's sphere;
 - group 3 (`GROUP_OBJECTS`): one vertical cylinder per valid object.
 
-Note that `mjx.ray` (mujoco-mjx 3.17.0) has no ray-cylinder test: it silently ignores the
-objects. CPU MuJoCo's `mj_ray` does intersect cylinders.
+Note that `mjx.ray` (mujoco-mjx 4.1) has no ray-cylinder test: it silently ignores the objects.
+CPU MuJoCo's `mj_ray` does intersect cylinders. docs/mjcf.md lists what each ray back end supports.
 """
 from __future__ import annotations
 
+import dataclasses
+import os
+from typing import Any
+
 import numpy as np
 
+from .grid import add_objects, from_grid, pad_world
 from .types import DEFAULT_WALL_HEIGHT, World
 
 GROUP_STATIC = 0
@@ -24,6 +30,14 @@ GROUP_DUMMY = 2
 GROUP_OBJECTS = 3
 # geomgroup mask (6 flags) of the geoms that block the lidar: boxes, boundary walls and objects
 LIDAR_GEOMGROUP = (1, 0, 0, 1, 0, 0)
+# names of the <custom> entries `to_mjcf` writes and `from_mjcf` reads
+META_RESOLUTION = "jaxrobot_resolution"  # numeric (1,): metres per cell
+META_SHAPE = "jaxrobot_shape"  # numeric (2,): grid (H, W) in cells; the grid spans [0, W res] x [0, H res]
+META_SLOTS = "jaxrobot_slots"  # numeric (2,): box and object slot counts (padding included)
+META_SKIP = "jaxrobot_skip"  # text: space-separated names of geoms that are no part of the World
+META_TARGETS = "jaxrobot_targets"  # text: space-separated names of the target objects' geoms
+WALL_NAMES = ("wall_west", "wall_east", "wall_south", "wall_north")
+DEFAULT_RESOLUTION = 0.05  # metres per cell of a scene without jaxrobot metadata
 
 
 def _f(v) -> str:
@@ -53,11 +67,14 @@ def to_mjcf(world: World, floor: bool = True, *, boundary_thickness: float = 1.0
       object, at least 2.5 m, plus 1 m); the west and east walls also cover the corners;
     - `floor=True` adds a floor plane ("floor") at z = 0 covering the grid and the walls;
     - a dummy body ("dummy") with a free joint and a 1 cm sphere that collides with nothing, outside
-      the south-west corner: MJX needs at least one degree of freedom (`mjx.ray` fails otherwise).
+      the south-west corner (mujoco-mjx 3.x's `mjx.ray` failed on a model without a degree of freedom);
+    - a `<custom>` element with what `from_mjcf` needs to give the same World back (`META_*` names):
+      the resolution, the grid shape (H, W), the box and object slot counts, the names of the geoms
+      that are no part of the World (walls, dummy) and the names of the target objects.
 
     Geoms are in the groups listed in this module's docstring: use `geomgroup=LIDAR_GEOMGROUP` for
     rays that skip the floor and the dummy. Every geom references one white material "jaxrobot" (its
-    explicit rgba takes precedence), because `mjx.ray` fails on a model without any material. Boxes
+    explicit rgba takes precedence), because `mjx.ray` (4.1 too) fails on a model without any material. Boxes
     and cylinders keep MuJoCo's default contype/conaffinity, so the scene can also be simulated.
     """
     occ = np.asarray(world.occupancy)
@@ -96,7 +113,16 @@ def to_mjcf(world: World, floor: bool = True, *, boundary_thickness: float = 1.0
              '  <asset>',
              '    <material name="jaxrobot" rgba="1 1 1 1"/>',
              '  </asset>',
-             '  <worldbody>']
+             '  <custom>',
+             f'    <numeric name="{META_RESOLUTION}" data="{world.resolution!r}"/>',
+             f'    <numeric name="{META_SHAPE}" size="2" data="{occ.shape[0]} {occ.shape[1]}"/>',
+             f'    <numeric name="{META_SLOTS}" size="2" data="{boxes.shape[0]} {oxy.shape[0]}"/>',
+             f'    <text name="{META_SKIP}" data="{" ".join(WALL_NAMES + ("dummy",))}"/>']
+    tnames = [f"obj{k}" for k in np.flatnonzero(ov & np.asarray(world.obj_target, bool))]
+    if tnames:
+        lines.append(f'    <text name="{META_TARGETS}" data="{" ".join(tnames)}"/>')
+    lines += ['  </custom>',
+              '  <worldbody>']
     if floor:
         lines.append(f'    <geom name="floor" type="plane" group="{GROUP_FLOOR}" pos="{_f(wx / 2)} {_f(wy / 2)} 0" '
                      f'size="{_f(wx / 2 + t)} {_f(wy / 2 + t)} 0.1" rgba="0.6 0.6 0.6 1" material="jaxrobot"/>')
@@ -135,3 +161,291 @@ def num_geoms(world: World, floor: bool = True) -> dict:
     ok = bv & (boxes[:, 2] > boxes[:, 0]) & (boxes[:, 3] > boxes[:, 1]) & (bh > 0)
     return {"box": int(ok.sum()), "cylinder": int(np.asarray(world.obj_valid, bool).sum()), "wall": 4,
             "plane": int(bool(floor)), "sphere": 1}
+
+
+# ---------------------------------------------------------------------------------------------------- import
+
+OTHERS_MODES = ("reject", "return", "ignore")
+_TOL = 1e-6  # metres / direction cosines: slack of the axis-alignment and floor-plane tests
+FLOOR_TOL = 1e-3  # metres: a box whose bottom is at most this far above z = 0 stands on the floor
+_DEFAULT_RGBA = (0.5, 0.5, 0.5, 1.0)  # MuJoCo's geom rgba default: a geom with a material then shows the material's
+
+
+@dataclasses.dataclass(frozen=True)
+class MjcfOthers:
+    """The geoms of a MuJoCo scene that `from_mjcf(..., others="return")` could not express as World boxes
+    or upright cylinders (spheres, capsules, ellipsoids, meshes, height fields, tilted boxes, ...).
+
+    model / data: the scene's `mujoco.MjModel` and its `mujoco.MjData` after `mj_forward` (pass
+    `mjx.put_model(model)` and `mjx.put_data(model, data)` to `jaxrobot.sensors.mjx_ray.lidar_mjx`).
+    geom_ids: (K,) int geom indices, in scene order; names / types / reasons: (K,) strings (name or
+    "geom <id>", MuJoCo type name, why it is not a World primitive). origin: (2,) metres, the MuJoCo
+    (x, y) of the World's (0, 0): a World pose (x, y, theta) is the MuJoCo pose (x + origin[0],
+    y + origin[1], theta). geomgroup: (6,) 0/1 flags of the geom groups that hold these geoms.
+    """
+
+    model: Any
+    data: Any
+    geom_ids: np.ndarray
+    names: tuple[str, ...]
+    types: tuple[str, ...]
+    reasons: tuple[str, ...]
+    origin: np.ndarray
+    geomgroup: tuple[int, ...]
+
+    def __len__(self) -> int:
+        return len(self.geom_ids)
+
+
+def _load_model(xml_or_path):
+    """(MjModel, source description) of an XML string or a file path; clear errors naming the file."""
+    import mujoco
+
+    if isinstance(xml_or_path, (str, os.PathLike)) and not (isinstance(xml_or_path, str) and "<" in xml_or_path):
+        path = os.fspath(xml_or_path)
+        if not os.path.isfile(path):
+            raise FileNotFoundError(f"from_mjcf: MJCF file not found: {path}")
+        try:
+            return mujoco.MjModel.from_xml_path(path), f"file {path}"
+        except Exception as e:  # mujoco raises ValueError with the parser's message
+            raise ValueError(f"from_mjcf: could not load the MJCF file {path}: {e}") from e
+    if not isinstance(xml_or_path, str):
+        raise TypeError(f"from_mjcf: expected an MJCF XML string or a file path, got {type(xml_or_path).__name__}")
+    try:
+        return mujoco.MjModel.from_xml_string(xml_or_path), "XML string"
+    except Exception as e:
+        raise ValueError(f"from_mjcf: could not load the MJCF XML string: {e}") from e
+
+
+def _custom(m, name: str, kind: str):
+    """The data of a <custom> numeric (np.ndarray) or text (str) entry, or None when absent."""
+    import mujoco
+
+    obj = mujoco.mjtObj.mjOBJ_NUMERIC if kind == "numeric" else mujoco.mjtObj.mjOBJ_TEXT
+    i = mujoco.mj_name2id(m, obj, name)
+    if i < 0:
+        return None
+    if kind == "numeric":
+        a, n = int(m.numeric_adr[i]), int(m.numeric_size[i])
+        return np.asarray(m.numeric_data[a:a + n], np.float64).copy()
+    a, n = int(m.text_adr[i]), int(m.text_size[i])
+    return bytes(m.text_data[a:a + n]).split(b"\0", 1)[0].decode()
+
+
+def _geom_rgb(m, g: int) -> np.ndarray:
+    """(3,) uint8 colour of geom g: its rgba, or its material's when the rgba is MuJoCo's default."""
+    rgba = np.asarray(m.geom_rgba[g], np.float64)
+    mat = int(m.geom_matid[g])
+    if mat >= 0 and np.allclose(rgba, _DEFAULT_RGBA, atol=1e-7):
+        rgba = np.asarray(m.mat_rgba[mat], np.float64)
+    return np.round(np.clip(rgba[:3], 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+def _classify(m, d, g: int):
+    """What geom g of the posed scene is: ("floor" | "drop", None), ("box", (x0, y0, x1, y1, top)),
+    ("cylinder", (x, y, radius, base, height)) or ("other", reason)."""
+    import mujoco
+
+    t = int(m.geom_type[g])
+    pos = np.asarray(d.geom_xpos[g], np.float64)
+    rot = np.asarray(d.geom_xmat[g], np.float64).reshape(3, 3)
+    size = np.asarray(m.geom_size[g], np.float64)
+    G = mujoco.mjtGeom
+    if t == G.mjGEOM_PLANE:
+        if rot[2, 2] > 1 - _TOL and abs(pos[2]) <= _TOL:
+            return "floor", None
+        return "other", "a plane that is not the floor (normal +z at z = 0)"
+    if t == G.mjGEOM_BOX:
+        a = np.abs(rot)
+        if not (np.all((a < _TOL) | (a > 1 - _TOL)) and np.allclose(a.sum(0), 1, atol=_TOL)
+                and np.allclose(a.sum(1), 1, atol=_TOL)):
+            return "other", "a box whose axes are not the world's (rotated other than by multiples of 90 deg)"
+        half = np.round(a) @ size
+        lo, hi = pos - half, pos + half
+        if hi[2] <= _TOL:
+            return "drop", None
+        if lo[2] > FLOOR_TOL:
+            return "other", f"a box floating above the floor (bottom at z = {lo[2]:.4g} m)"
+        return "box", (lo[0], lo[1], hi[0], hi[1], hi[2])
+    if t == G.mjGEOM_CYLINDER:
+        if abs(rot[2, 2]) < 1 - _TOL:
+            return "other", "a cylinder whose axis is not vertical"
+        r, hz = size[0], size[1]
+        top = pos[2] + hz
+        if top <= _TOL:
+            return "drop", None
+        base = max(pos[2] - hz, 0.0)
+        return "cylinder", (pos[0], pos[1], r, base, top - base)
+    return "other", "a geom type with no World primitive"
+
+
+def _xy_bounds(kind, val, m, d, g):
+    """(x0, y0, x1, y1) MuJoCo-frame footprint of a kept geom, or None (planes)."""
+    if kind == "box":
+        return val[:4]
+    if kind == "cylinder":
+        x, y, r = val[:3]
+        return (x - r, y - r, x + r, y + r)
+    rb = float(m.geom_rbound[g])
+    if rb <= 0:
+        return None
+    x, y = np.asarray(d.geom_xpos[g], np.float64)[:2]
+    return (x - rb, y - rb, x + rb, y + rb)
+
+
+def from_mjcf(xml_or_path, *, resolution: float | None = None, others: str = "reject",
+              max_boxes: int | None = None, max_objects: int | None = None, targets=None):
+    """A `World` from a MuJoCo MJCF scene (host function): an XML string or the path of an MJCF file.
+
+    The scene is compiled by MuJoCo (`MjModel.from_xml_path` / `from_xml_string`: nested bodies,
+    defaults and includes work) and posed by `mj_forward` at its initial configuration (`qpos0`); each
+    geom is then taken at its world-frame pose (metres, z up, the floor at z = 0):
+
+    - a plane with normal +z at z = 0 is the floor (ignored); geoms entirely below z = 0 are dropped;
+    - a box whose axes are the world's (any rotation by multiples of 90 deg) and whose bottom is at or
+      below the floor (within `FLOOR_TOL` = 1 mm) becomes solid cells up to its top z (`heights`) with
+      its colour. Each box is snapped to the grid: its x / y edges are rounded to the nearest cell
+      boundary, and a box thinner than one cell keeps the cell under its centre. Where boxes overlap,
+      the taller wins. The World's merged boxes are then built from those cells by `from_grid`, so
+      boxes and occupancy agree;
+    - an upright cylinder (axis along z, bottom at or above the floor, or clipped at it) becomes an
+      object (xy, radius, height, base, colour); object k is the k-th such geom in scene order;
+    - colours come from the geom's rgba, or its material's when the rgba is MuJoCo's default;
+    - anything else (spheres, capsules, ellipsoids, meshes, height fields, SDFs, tilted boxes,
+      non-upright cylinders, boxes floating above the floor, other planes): `others="reject"` raises
+      a ValueError naming each geom; `others="return"` returns `(world, MjcfOthers)` describing them
+      (for `jaxrobot.sensors.mjx_ray.lidar_mjx`); `others="ignore"` drops them.
+
+    Frame and extent. A scene written by `to_mjcf` carries metadata (`META_*`): the World keeps its
+    coordinates, resolution, grid shape, slot counts and target flags, and the boundary walls and the
+    dummy are left out, so `from_mjcf(to_mjcf(world))` has the same boxes, objects, extent and lidar
+    scans. Any other scene: the World's origin (0, 0) is the south-west corner of the bounding box of
+    the kept geoms' footprints (boxes, cylinder discs and, unless ignored, the others' bounding
+    spheres), i.e. World xy = MuJoCo xy - origin (the origin is `MjcfOthers.origin`); the grid covers
+    that bounding box, rounded up to whole cells. Outside the grid is solid for the lidar, so a scene
+    without walls is closed by its bounding box.
+
+    resolution: metres per cell (default: the metadata's, else 0.05). max_boxes / max_objects: pad the
+    World's box / object arrays to these sizes, so that worlds of one shape stack (error when the scene
+    needs more); default: the metadata's slot counts, else exactly what the scene needs (at least 1
+    box). targets: optional names of cylinder geoms to mark `obj_target` (default: the metadata's,
+    else none). Bad paths, unreadable XML, unknown target names and bad options raise errors naming
+    the file, geom or option.
+    """
+    import mujoco
+
+    if others not in OTHERS_MODES:
+        raise ValueError(f"from_mjcf: others must be one of {OTHERS_MODES}, got {others!r}")
+    m, source = _load_model(xml_or_path)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+
+    meta_res = _custom(m, META_RESOLUTION, "numeric")
+    meta_shape = _custom(m, META_SHAPE, "numeric")
+    meta_slots = _custom(m, META_SLOTS, "numeric")
+    skip = set((_custom(m, META_SKIP, "text") or "").split())
+    if resolution is None:
+        resolution = float(meta_res[0]) if meta_res is not None and meta_res.size else DEFAULT_RESOLUTION
+    res = float(resolution)
+    if not np.isfinite(res) or res <= 0:
+        raise ValueError(f"from_mjcf: resolution must be a positive number of metres, got {resolution}")
+
+    boxes, cyls, oth = [], [], []  # (geom id, value)
+    for g in range(m.ngeom):
+        name = m.geom(g).name
+        if name and name in skip:
+            continue
+        kind, val = _classify(m, d, g)
+        if kind == "box":
+            boxes.append((g, val))
+        elif kind == "cylinder":
+            cyls.append((g, val))
+        elif kind == "other":
+            oth.append((g, val))
+
+    def label(g):
+        name = m.geom(g).name
+        return f"'{name}'" if name else f"geom {g}"
+
+    def type_name(g):
+        return mujoco.mjtGeom(int(m.geom_type[g])).name.removeprefix("mjGEOM_").lower()
+
+    if oth and others == "reject":
+        listed = "; ".join(f"{label(g)} ({type_name(g)}: {why})" for g, why in oth[:8])
+        more = f" and {len(oth) - 8} more" if len(oth) > 8 else ""
+        raise ValueError(f"from_mjcf: {source}: {len(oth)} geom(s) cannot be expressed as World boxes or upright "
+                         f"cylinders: {listed}{more}. Pass others='return' to get them back (for mjx.ray, "
+                         "jaxrobot.sensors.mjx_ray.lidar_mjx) or others='ignore' to drop them")
+    if others == "ignore":
+        oth = []
+
+    if meta_shape is not None and meta_shape.size == 2:
+        origin = np.zeros(2)
+        hh, ww = int(meta_shape[0]), int(meta_shape[1])
+        if meta_res is not None and meta_res.size:
+            wx, wy = ww * float(meta_res[0]), hh * float(meta_res[0])
+        else:
+            wx, wy = ww * res, hh * res
+    else:
+        fp = [b for kind, items in (("box", boxes), ("cylinder", cyls), ("other", oth))
+              for b in (_xy_bounds(kind, v, m, d, g) for g, v in items) if b is not None]
+        if not fp:
+            raise ValueError(f"from_mjcf: {source} has no box, cylinder or other geom to build a world from "
+                             "(only a floor, or nothing)")
+        fp_arr = np.asarray(fp, np.float64)
+        origin = fp_arr[:, :2].min(0)
+        wx, wy = fp_arr[:, 2].max() - origin[0], fp_arr[:, 3].max() - origin[1]
+    w = max(1, int(np.ceil(wx / res - 1e-6)))
+    h = max(1, int(np.ceil(wy / res - 1e-6)))
+
+    occ = np.zeros((h, w), bool)
+    hts = np.zeros((h, w), np.float32)
+    cols = np.zeros((h, w, 3), np.uint8)
+    for g, (x0, y0, x1, y1, top) in boxes:
+        sl = []
+        for lo, hi, n, o in ((y0, y1, h, origin[1]), (x0, x1, w, origin[0])):
+            a, b = int(np.round((lo - o) / res)), int(np.round((hi - o) / res))
+            if b <= a:  # thinner than a cell: the cell under its centre
+                a = int(np.floor(((lo + hi) / 2 - o) / res))
+                b = a + 1
+            sl.append(slice(min(max(a, 0), n), min(max(b, 0), n)))
+        top32 = np.float32(top)
+        win = hts[sl[0], sl[1]] < top32  # the taller box wins; ties: the earlier one
+        occ[sl[0], sl[1]] |= win
+        hts[sl[0], sl[1]] = np.where(win, top32, hts[sl[0], sl[1]])
+        cols[sl[0], sl[1]] = np.where(win[..., None], _geom_rgb(m, g), cols[sl[0], sl[1]])
+
+    if max_boxes is None and meta_slots is not None and meta_slots.size == 2:
+        max_boxes = int(meta_slots[0])
+    if max_objects is None and meta_slots is not None and meta_slots.size == 2:
+        max_objects = int(meta_slots[1])
+    world = from_grid(occ, res, heights=hts, colors=cols)
+    nb = int(np.asarray(world.box_valid).sum())
+    if max_boxes is not None and nb > max_boxes:
+        raise ValueError(f"from_mjcf: {source} needs {nb} boxes at resolution {res} m but max_boxes={max_boxes}")
+    world = pad_world(world, max_boxes=max_boxes)
+
+    if targets is None:
+        targets = (_custom(m, META_TARGETS, "text") or "").split()
+    targets = [targets] if isinstance(targets, str) else list(targets)
+    cyl_names = [m.geom(g).name for g, _ in cyls]
+    bad = sorted(set(targets) - set(cyl_names))
+    if bad:
+        raise ValueError(f"from_mjcf: targets {bad} are not upright cylinder geoms of {source}; "
+                         f"its cylinders: {[n for n in cyl_names if n]}")
+    if max_objects is not None and len(cyls) > max_objects:
+        raise ValueError(f"from_mjcf: {source} has {len(cyls)} objects but max_objects={max_objects}")
+    if cyls:
+        v = np.asarray([val for _, val in cyls], np.float64)
+        world = add_objects(world, xy=v[:, :2] - origin, radius=v[:, 2], height=v[:, 4],
+                            color=np.stack([_geom_rgb(m, g) for g, _ in cyls]), base=v[:, 3],
+                            is_target=[n in targets for n in cyl_names])
+    world = pad_world(world, max_objects=max(len(cyls), max_objects or 0))
+    if others != "return":
+        return world
+    ids = np.asarray([g for g, _ in oth], np.int64)
+    groups = {int(np.clip(m.geom_group[g], 0, 5)) for g in ids}
+    return world, MjcfOthers(model=m, data=d, geom_ids=ids, names=tuple(m.geom(int(g)).name or f"geom {g}" for g in ids),
+                             types=tuple(type_name(int(g)) for g in ids), reasons=tuple(why for _, why in oth),
+                             origin=np.asarray(origin, np.float64),
+                             geomgroup=tuple(int(k in groups) for k in range(6)))

@@ -1,0 +1,345 @@
+"""`jaxrobot.worlds.from_mjcf`, the `mjcf` generator and `jaxrobot.sensors.mjx_ray.lidar_mjx`.
+
+References: the World a scene was exported from (`to_mjcf` round trip: exact boxes / objects / extent,
+lidar scans within 1 mm over random worlds), CPU MuJoCo's `mj_ray` on the same scene (hand-written
+scenes, the MJX back end, both back ends combined)."""
+import os
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+mujoco = pytest.importorskip("mujoco")
+
+import jaxrobot as jr  # noqa: E402
+from _hyp import examples  # noqa: E402
+from jaxrobot.worlds.clearance import clearance  # noqa: E402
+from jaxrobot.worlds.mjcf import from_mjcf, to_mjcf  # noqa: E402
+
+RES = 0.05
+ARRAYS = ("boxes", "box_height", "box_color", "box_valid", "obj_xy", "obj_radius", "obj_height", "obj_base",
+          "obj_color", "obj_target", "obj_valid", "occupancy", "heights")
+
+
+def _same_world(a, b):
+    assert a.resolution == b.resolution and a.extent == b.extent
+    for f in ARRAYS:
+        x, y = np.asarray(getattr(a, f)), np.asarray(getattr(b, f))
+        assert x.shape == y.shape, f
+        np.testing.assert_array_equal(x, y, err_msg=f)
+    # colours of solid cells (free cells carry no colour in MJCF)
+    occ = np.asarray(a.occupancy)
+    np.testing.assert_array_equal(np.asarray(a.colors)[occ], np.asarray(b.colors)[occ])
+
+
+def _mj_scan(m, d, pnt_xy, theta, angles, z, rmax, group=None):
+    gid = np.zeros(1, np.int32)
+    g = None if group is None else np.array(group, np.uint8)
+    out = []
+    for a in np.asarray(angles, np.float64):
+        th = float(theta) + a
+        r = mujoco.mj_ray(m, d, np.array([pnt_xy[0], pnt_xy[1], z], np.float64),
+                          np.array([np.cos(th), np.sin(th), 0.0]), g, 1, -1, gid)
+        out.append(rmax if r < 0 else min(r, rmax))
+    return np.array(out)
+
+
+def test_round_trip_is_exact_and_errors_name_the_problem(tmp_path):
+    """to_mjcf -> from_mjcf gives the same World (boxes, objects, targets, slots, extent); bad input raises."""
+    world, _ = jr.worlds.make_generator("t_maze").make(1)
+    world = jr.worlds.add_objects(world, xy=[[0.7, 0.4], [9.5, 9.5]], radius=[0.1, 0.2], height=[0.3, 0.4],
+                                  color=[[1, 2, 3], [250, 128, 7]], base=[0.5, 0.0])
+    world = jr.worlds.pad_world(world, max_boxes=12, max_objects=5)
+    xml = to_mjcf(world)
+    _same_world(world, from_mjcf(xml))
+    path = tmp_path / "scene.xml"
+    path.write_text(xml)
+    _same_world(world, from_mjcf(path))
+    _same_world(world, from_mjcf(str(path), others="return")[0])
+
+    with pytest.raises(FileNotFoundError, match="nowhere.xml"):
+        from_mjcf(tmp_path / "nowhere.xml")
+    bad = tmp_path / "broken.xml"
+    bad.write_text("<mujoco><worldbody><geom type='box'")
+    with pytest.raises(ValueError, match="broken.xml"):
+        from_mjcf(bad)
+    with pytest.raises(ValueError, match="others"):
+        from_mjcf(xml, others="keep")
+    with pytest.raises(ValueError, match="max_boxes"):
+        from_mjcf(xml, max_boxes=1)
+    with pytest.raises(ValueError, match="nosuch"):
+        from_mjcf(xml, targets=["nosuch"])
+    scene = ("<mujoco><worldbody><geom type='plane' size='5 5 .1'/><geom name='ball' type='sphere' pos='1 1 .3' "
+             "size='.2'/><body pos='2 0 0' euler='0 0 0.3'><geom type='box' pos='0 0 .5' size='.2 .2 .5'/></body>"
+             "</worldbody></mujoco>")
+    with pytest.raises(ValueError, match=r"'ball' \(sphere.*geom 2 \(box.*others='return'"):
+        from_mjcf(scene)
+
+
+HAND = """<mujoco model="hand">
+  <compiler angle="degree"/>
+  <default><geom rgba="0.2 0.4 0.6 1"/><default class="tall"><geom type="box" size="0.1 1 1.25"/></default></default>
+  <asset><material name="red" rgba="1 0 0 1"/></asset>
+  <worldbody>
+    <geom name="floor" type="plane" size="10 10 0.1"/>
+    <include file="walls.xml"/>
+    <body name="shelf" pos="1 1 0">
+      <body pos="0.5 0 0" euler="0 0 90">
+        <geom name="shelf_box" type="box" pos="0 0 0.4" size="0.5 0.1 0.4"/>
+      </body>
+    </body>
+    <geom name="low" type="box" pos="-1 -1 0.1" size="0.3 0.2 0.1" rgba="0.5 0.5 0.5 1" material="red"/>
+    <geom name="post" type="cylinder" pos="-1.5 1.5 0.5" size="0.15 0.5" rgba="0 1 0 1"/>
+    <geom name="lamp" type="cylinder" pos="1.2 -1.2 1.0" size="0.1 0.2" euler="180 0 0"/>
+  </worldbody>
+</mujoco>
+"""
+WALLS = """<mujoco>
+  <geom name="w_w" class="tall" pos="-2.9 0 1.25" size="0.1 3 1.25"/>
+  <geom name="w_e" class="tall" pos="2.9 0 1.25" size="0.1 3 1.25"/>
+  <geom name="w_s" class="tall" pos="0 -2.9 1.25" size="2.8 0.1 1.25"/>
+  <geom name="w_n" class="tall" pos="0 2.9 1.25" size="2.8 0.1 1.25"/>
+</mujoco>
+"""
+
+
+def _hand_scene(tmp_path, extra=""):
+    (tmp_path / "walls.xml").write_text(WALLS)
+    p = tmp_path / "hand.xml"
+    p.write_text(HAND.replace("  </worldbody>", extra + "  </worldbody>"))
+    return p
+
+
+@pytest.mark.slow
+def test_hand_written_scene_loads_and_matches_mj_ray(tmp_path):
+    """Includes, defaults, nested rotated bodies, materials: the World's lidar equals mj_ray on the scene."""
+    p = _hand_scene(tmp_path)
+    world, others = from_mjcf(p, others="return")
+    assert len(others) == 0
+    np.testing.assert_allclose(others.origin, [-3.0, -3.0])  # the walls' bounding box
+    assert world.extent == pytest.approx((6.0, 6.0)) and world.resolution == 0.05
+    assert int(np.asarray(world.obj_valid).sum()) == 2  # post, then the upside-down lamp (still upright)
+    np.testing.assert_allclose(np.asarray(world.obj_xy), [[1.5, 4.5], [4.2, 1.8]], atol=1e-6)
+    np.testing.assert_allclose(np.asarray(world.obj_base), [0.0, 0.8], atol=1e-6)
+    np.testing.assert_array_equal(np.asarray(world.obj_color), [[0, 255, 0], [51, 102, 153]])
+    occ = np.asarray(world.occupancy)
+    hts = np.asarray(world.heights)
+    i, j = int((1.0 + 3) / RES), int((1.5 + 3) / RES)  # the shelf turned by 90 deg: x 1.4-1.6, y 0.5-1.5
+    assert occ[i, j] and hts[i, j] == pytest.approx(0.8)
+    assert not occ[int((1.0 + 3) / RES), int((1.8 + 3) / RES)]
+    i, j = int((-1.0 + 3) / RES), int((-1.0 + 3) / RES)
+    np.testing.assert_array_equal(np.asarray(world.colors)[i, j], [255, 0, 0])  # material colour
+    np.testing.assert_array_equal(np.asarray(world.colors)[0, 0], [51, 102, 153])  # default class colour
+    m = mujoco.MjModel.from_xml_path(str(p))
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    angles = np.asarray(jr.sensors.uniform_angles(90))
+    for x, y, th in [(0.0, 0.0, 0.3), (-2.0, 2.0, -1.0), (2.2, -2.2, 2.0), (-0.5, -1.8, 0.0)]:
+        for z, hgt in ((0.15, 0.15), (0.9, 0.9), (1.1, 1.1)):
+            ours = np.asarray(jr.sensors.lidar(world, np.array([x + 3, y + 3, th], np.float32), angles, 8.0,
+                                               height=hgt))
+            ref = _mj_scan(m, d, (x, y), th, angles, z, 8.0)
+            np.testing.assert_allclose(ours, ref, atol=1e-3, err_msg=f"pose {(x, y, th)} z {z}")
+
+
+@pytest.mark.slow
+def test_others_reject_return_ignore(tmp_path):
+    extra = ("    <geom name='ball' type='sphere' pos='0 1 0.3' size='0.2'/>\n"
+             "    <geom name='pipe' type='capsule' pos='-1 0 0.3' size='0.1 0.4' euler='90 0 0'/>\n"
+             "    <geom name='tilted' type='box' pos='0 -1 0.3' size='0.2 0.2 0.3' euler='0 0 30'/>\n"
+             "    <geom name='log' type='cylinder' pos='1 -2 0.2' size='0.1 0.5' euler='90 0 0'/>\n"
+             "    <geom name='table_top' type='box' pos='-2 -2 0.7' size='0.3 0.3 0.02'/>\n"
+             "    <geom type='ellipsoid' pos='2 2 0.5' size='0.1 0.2 0.3'/>\n")
+    p = _hand_scene(tmp_path, extra)
+    with pytest.raises(ValueError) as e:
+        from_mjcf(p)
+    msg = str(e.value)
+    for part in ("hand.xml", "'ball' (sphere", "'pipe' (capsule", "'tilted' (box", "'log' (cylinder",
+                 "'table_top' (box: a box floating", "ellipsoid", "others='return'"):
+        assert part in msg, part
+    world, others = from_mjcf(p, others="return")
+    assert others.names[:5] == ("ball", "pipe", "tilted", "log", "table_top")
+    assert others.types == ("sphere", "capsule", "box", "cylinder", "box", "ellipsoid")
+    assert others.names[5].startswith("geom ")
+    np.testing.assert_array_equal(others.geom_ids, [mujoco.mj_name2id(others.model, mujoco.mjtObj.mjOBJ_GEOM, n)
+                                                    for n in others.names[:5]] + [others.geom_ids[5]])
+    assert others.geomgroup == (1, 0, 0, 0, 0, 0)
+    ignored = from_mjcf(p, others="ignore")
+    _same_world(world, ignored)
+    (tmp_path / "plain").mkdir()
+    plain = from_mjcf(_hand_scene(tmp_path / "plain"))  # the others widen no bounding box here
+    _same_world(plain, ignored)
+
+
+@pytest.mark.slow
+def test_padding_and_stacking(tmp_path):
+    p = _hand_scene(tmp_path)
+    w0 = from_mjcf(p)
+    nb = int(np.asarray(w0.box_valid).sum())
+    assert w0.num_boxes == nb and w0.num_objects == 2  # exactly what the scene needs
+    a = from_mjcf(p, max_boxes=nb + 5, max_objects=4)
+    b = from_mjcf(to_mjcf(w0), max_boxes=nb + 5, max_objects=4)
+    stacked = jr.worlds.stack_worlds([a, b])
+    assert stacked.boxes.shape == (2, nb + 5, 4) and stacked.obj_xy.shape == (2, 4, 2)
+    with pytest.raises(ValueError, match="max_objects"):
+        from_mjcf(p, max_objects=1)
+    # a coarser grid from the same file
+    c = from_mjcf(p, resolution=0.1)
+    assert c.shape == (60, 60) and c.extent == pytest.approx((6.0, 6.0))
+
+
+def _random_world(draw_seed: int, kind: str):
+    rng = np.random.default_rng(draw_seed)
+    if kind in ("t_maze", "rooms"):
+        world, _ = jr.worlds.make_generator(kind).make(draw_seed)
+        return world
+    h, w = int(rng.integers(3, 40)), int(rng.integers(3, 40))
+    occ = rng.random((h, w)) < rng.uniform(0.05, 0.5)
+    hts = np.where(occ, rng.choice([0.2, 0.5, 1.0, 2.5], size=(h, w)), 0.0)
+    cols = rng.choice(np.array([[200, 200, 200], [10, 20, 30], [255, 0, 128]]), size=(h, w))
+    res = float(rng.choice([0.05, 0.1, 0.25]))
+    world = jr.worlds.from_grid(occ, res, heights=hts, colors=cols)
+    k = int(rng.integers(0, 5))
+    if k:
+        wx, wy = world.extent
+        world = jr.worlds.add_objects(
+            world, xy=rng.uniform(-0.2, 1.1, (k, 2)) * [wx, wy], radius=rng.uniform(0.02, 0.4, k),
+            height=rng.uniform(0.05, 1.5, k), color=rng.integers(0, 256, (k, 3)), base=rng.choice([0.0, 0.3], k),
+            is_target=rng.random(k) < 0.5)
+    return jr.worlds.pad_world(world, max_boxes=world.num_boxes + int(rng.integers(0, 3)),
+                               max_objects=world.num_objects + int(rng.integers(0, 2)))
+
+
+@pytest.mark.slow
+@settings(max_examples=examples(24), deadline=None)
+@given(seed=st.integers(0, 10_000), kind=st.sampled_from(["grid", "grid", "t_maze", "rooms"]),
+       z=st.sampled_from([None, 0.1, 0.4, 2.0]))
+def test_round_trip_gives_the_same_scans(seed, kind, z):
+    """For random worlds (random grids with objects, generator worlds) from_mjcf(to_mjcf(world)) scans
+    within 1 mm of the world at random poses (and is in fact the same World)."""
+    world = _random_world(seed, kind)
+    back = from_mjcf(to_mjcf(world))
+    _same_world(world, back)
+    rng = np.random.default_rng(seed + 1)
+    wx, wy = world.extent
+    poses = np.stack([rng.uniform(0, wx, 16), rng.uniform(0, wy, 16), rng.uniform(-np.pi, np.pi, 16)], -1)
+    angles = jr.sensors.uniform_angles(48)
+    a = np.asarray(jr.sensors.lidar(world, poses.astype(np.float32), angles, 10.0, height=z))
+    b = np.asarray(jr.sensors.lidar(back, poses.astype(np.float32), angles, 10.0, height=z))
+    np.testing.assert_allclose(a, b, atol=1e-3)
+
+
+MJX_SCENE = """<mujoco>
+  <asset><mesh name="tet" vertex="0 0 0  0.6 0 0  0 0.6 0  0 0 0.8"/></asset>
+  <worldbody>
+    <geom name="floor" type="plane" size="6 6 0.1"/>
+    <geom name="ball" type="sphere" pos="2 0.25 0.3" size="0.3"/>
+    <geom name="pipe" type="capsule" pos="-2 0 0.3" size="0.2 0.6" euler="0 1.57 0.4"/>
+    <geom name="egg" type="ellipsoid" pos="0.2 -2 0.3" size="0.2 0.5 0.4" euler="0 0 0.5"/>
+    <geom name="crate" type="box" pos="1.6 1.6 0.3" size="0.2 0.5 0.4" euler="0.2 0.1 0.5"/>
+    <geom name="tet" type="mesh" mesh="tet" pos="-1.5 1.8 0"/>
+    <geom name="post" type="cylinder" pos="0 2 0.3" size="0.3 0.3" group="3"/>
+    <body name="bot" pos="0 0 0.3"><freejoint/><geom name="bot" type="sphere" size="0.1" rgba="1 1 1 1"/></body>
+  </worldbody>
+</mujoco>"""
+
+
+@pytest.mark.slow
+def test_lidar_mjx_matches_mj_ray_jit_and_vmap():
+    """lidar_mjx (mjx.ray) against CPU mj_ray: spheres, capsules, ellipsoids, a tilted box and a mesh;
+    jitted, over a batch of poses and under vmap; the robot's own body excluded; cylinders refused."""
+    import jax
+    from mujoco import mjx
+
+    from jaxrobot.sensors.mjx_ray import lidar_mjx
+
+    m = mujoco.MjModel.from_xml_string(MJX_SCENE)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    mx, dx = mjx.put_model(m), mjx.put_data(m, d)
+    group = (1, 0, 0, 0, 0, 0)  # everything but the cylinder
+    bot = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "bot")
+    angles = np.asarray(jr.sensors.uniform_angles(64))
+    poses = np.array([[0.0, 0.0, 0.0], [0.5, 0.4, 1.0], [-0.8, -0.6, -2.0], [1.0, -1.0, 2.5]], np.float32)
+    f = jax.jit(lambda p: lidar_mjx(mx, dx, p, angles, 5.0, z=0.3, geomgroup=group, bodyexclude=bot))
+    ours = np.asarray(f(poses))
+    assert ours.shape == (4, 64)
+    hits = 0
+    for i, p in enumerate(poses):
+        gid = np.zeros(1, np.int32)
+        ref = []
+        for a in angles:
+            th = float(p[2] + a)
+            r = mujoco.mj_ray(m, d, np.array([p[0], p[1], 0.3]), np.array([np.cos(th), np.sin(th), 0.0]),
+                              np.array(group, np.uint8), 1, bot, gid)
+            ref.append(5.0 if r < 0 else min(r, 5.0))
+        ref = np.array(ref)
+        hits += int((ref < 5.0).sum())
+        np.testing.assert_allclose(ours[i], ref, atol=1e-3, err_msg=f"pose {p}")
+    assert hits > 20
+    vm = np.asarray(jax.jit(jax.vmap(lambda p: lidar_mjx(mx, dx, p, angles, 5.0, z=0.3, geomgroup=group,
+                                                         bodyexclude=bot)))(poses))
+    np.testing.assert_allclose(vm, ours, atol=1e-6)
+    with pytest.raises(ValueError, match=r"'post' \(geom 6\): cylinder"):
+        lidar_mjx(mx, dx, poses, angles, 5.0, z=0.3)
+    with pytest.raises(ValueError, match="geomgroup"):
+        lidar_mjx(mx, dx, poses, angles, 5.0, geomgroup=(1, 0))
+
+
+@pytest.mark.slow
+def test_world_lidar_and_mjx_ray_together_equal_mj_ray(tmp_path):
+    """from_mjcf(others="return"): min(lidar(world), lidar_mjx(others)) equals mj_ray on the whole scene."""
+    from mujoco import mjx
+
+    from jaxrobot.sensors.mjx_ray import lidar_mjx
+
+    extra = ("    <geom name='ball' type='sphere' pos='0 1 0.3' size='0.2'/>\n"
+             "    <geom name='pipe' type='capsule' pos='-1 0 0.3' size='0.1 0.4' euler='90 0 0'/>\n"
+             "    <geom name='tilted' type='box' pos='0 -1 0.3' size='0.2 0.2 0.3' euler='0 0 30'/>\n")
+    p = _hand_scene(tmp_path, extra)
+    world, others = from_mjcf(p, others="return")
+    mx, dx = mjx.put_model(others.model), mjx.put_data(others.model, others.data)
+    angles = np.asarray(jr.sensors.uniform_angles(72))
+    poses = np.array([[3.0, 3.0, 0.0], [2.2, 4.6, -1.0], [1.2, 2.0, 0.5]], np.float32)  # World frame
+    z = 0.3
+    ours = np.minimum(np.asarray(jr.sensors.lidar(world, poses, angles, 8.0, height=z)),
+                      np.asarray(lidar_mjx(mx, dx, poses, angles, 8.0, z=z, origin=others.origin,
+                                           unsupported="ignore")))
+    for i, q in enumerate(poses):
+        ref = _mj_scan(others.model, others.data, q[:2] + others.origin, q[2], angles, z, 8.0)
+        np.testing.assert_allclose(ours[i], ref, atol=1e-3, err_msg=f"pose {q}")
+
+
+@pytest.mark.slow
+def test_mjcf_generator_and_tmaze_search_on_a_scene(tmp_path):
+    """make_generator("mjcf", path=...) draws start poses with the robot's clearance; TMazeSearch takes
+    `world: mjcf` with `world_options: {path: ...}` (a target named by `targets`) and runs a step."""
+    import jax
+    import jax.numpy as jnp
+
+    p = _hand_scene(tmp_path)
+    gen = jr.worlds.make_generator("mjcf", path=str(p), targets=("post",), robot_radius=0.2)
+    bank = gen.bank(3, seed=5)
+    assert bank.starts.shape == (3, 32, 3)
+    for k in range(3):
+        world = bank.world(k)
+        assert bool(world.obj_target[0]) and not bool(world.obj_target[1])
+        c = np.asarray(clearance(world, bank.starts[k, :, :2]))
+        assert np.all(c >= 0.2)
+    assert not np.array_equal(np.asarray(bank.starts[0]), np.asarray(bank.starts[1]))
+    with pytest.raises(FileNotFoundError, match="missing.xml"):
+        jr.worlds.make_generator("mjcf", path=str(tmp_path / "missing.xml")).bank(1)
+    with pytest.raises(ValueError, match="path"):
+        jr.worlds.make_generator("mjcf").bank(1)
+    with pytest.raises(ValueError, match="no free start pose"):
+        jr.worlds.make_generator("mjcf", path=str(p), robot_radius=3.0).bank(1)
+    # an exported world is a scene too: the target flags travel in the file
+    src, _ = jr.worlds.make_generator("t_maze").make(0)
+    q = tmp_path / "tmaze.xml"
+    q.write_text(to_mjcf(src))
+    env = jr.envs.make("TMazeSearch", world="mjcf", world_options={"path": str(q)}, bank_size=2)
+    assert env.bank.worlds.obj_target.shape == (2, 1) and bool(env.bank.worlds.obj_target[0, 0])
+    state = env.reset(jax.random.PRNGKey(0))
+    state = env.step(state, jnp.zeros(2))
+    assert state.obs.shape == (22,) and np.all(np.isfinite(np.asarray(state.obs)))
+    assert os.path.exists(q)
