@@ -257,6 +257,8 @@ def main(argv=None):
     ap.add_argument("--reps", type=int, default=7, help="timed calls per measurement (median; >= 7 advised)")
     ap.add_argument("--scan-steps", type=int, default=100, help="env steps inside one lax.scan")
     ap.add_argument("--env", default="TMazeSearch", help="environment name for jr.make")
+    ap.add_argument("--backends", nargs="+", default=["kinematic"], choices=["kinematic", "mjx"],
+                    help="robot backends of the env, benchmarked side by side (e.g. --backends kinematic mjx)")
     ap.add_argument("--skip", nargs="*", default=[], choices=["ours", "arg", "mjx", "xla", "env", "agreement"],
                     help="groups of measurements to leave out")
     ap.add_argument("--scenes", nargs="*", help="scenes of ours to run (default all)")
@@ -479,16 +481,28 @@ def main(argv=None):
 
     # ---------------------------------------------------------------- env
     if "env" not in skip:
-        env = None
-        if not hasattr(jr, "make"):
-            log("skip env: jaxrobot has no `make` yet")
-        else:
+        for backend in args.backends:
+            env = None
+            label = args.env if backend == "kinematic" else f"{args.env}@{backend}"
             try:
-                env = jr.make(args.env)
+                env = jr.make(args.env, backend=backend)
             except Exception as e:  # noqa: BLE001
-                log(f"skip env: jr.make({args.env!r}) failed: {type(e).__name__}: {e}")
-        if env is not None:
-            bench_env(env, args.env, env_sizes, reps, scan_steps, add, fail, log, interleave=not args.no_interleave)
+                log(f"skip env: jr.make({args.env!r}, backend={backend!r}) failed: {type(e).__name__}: {e}")
+            if env is not None:
+                bench_env(env, label, env_sizes, reps, scan_steps, add, fail, log, interleave=not args.no_interleave)
+        if len(args.backends) > 1:
+            print("\n# backend cost: env steps/s of each backend / the first's (scan rollout)", flush=True)
+            base = args.env if args.backends[0] == "kinematic" else f"{args.env}@{args.backends[0]}"
+            rate = {(r["env"], r["B"]): r["steps_per_s"] for r in records
+                    if r.get("kind") == "env" and r["name"].endswith(f"/scan{scan_steps}")}
+            for backend in args.backends[1:]:
+                lab = f"{args.env}@{backend}"
+                for b in env_sizes:
+                    if (lab, b) in rate and (base, b) in rate:
+                        ratio = rate[(lab, b)] / rate[(base, b)]
+                        print(f"{b:6d} {lab} / {base}: {ratio:.3f} ({rate[(lab, b)]:.3e} vs "
+                              f"{rate[(base, b)]:.3e} steps/s)", flush=True)
+                        meta.setdefault("backend_ratio", []).append(dict(B=b, backend=lab, base=base, ratio=ratio))
 
     # ---------------------------------------------------------------- summary
     print("\n# speed-ups (rays/s ratio at the median times; at the fastest calls)", flush=True)

@@ -11,7 +11,7 @@ from .worlds.clearance import clearance, clearance_xy
 from .worlds.types import World
 
 __all__ = ["RobotParams", "RobotState", "wrap_angle", "init_robot", "clearance", "cast_disc", "sanitize_action",
-           "step_robot"]
+           "step_robot", "moved_to"]
 
 
 @struct.dataclass
@@ -127,7 +127,16 @@ def step_robot(world: World, state: RobotState, action, params: RobotParams, key
         x, y, hit = _move(world, x, y, v * h * jnp.cos(th_mid), v * h * jnp.sin(th_mid), params.radius)
         th = wrap_angle(th + w * h)
         collided = collided | hit
-    pose = jnp.stack([x, y, th])
+    return moved_to(state, jnp.stack([x, y, th]), collided, params, key)
+
+
+def moved_to(state: RobotState, pose, collided, params: RobotParams, key=None) -> RobotState:
+    """The robot after one control period `params.dt` seconds that took it from `state.pose` to
+    `pose` (3,) (x, y metres, theta radians), whatever moved it (kinematics or physics): the
+    achieved velocity (forward m/s, turn rad/s) and the odometry, which integrates the achieved
+    increment corrupted by the odometry noise (`key` needed when a noise level is non-zero).
+    collided: () bool, the move was blocked."""
+    pose = jnp.asarray(pose, jnp.float32)
     # achieved increment in the robot frame at the mid heading: forward, lateral (slides), turn
     disp = pose[:2] - state.pose[:2]
     dist = jnp.sqrt(jnp.sum(disp * disp) + 1e-20)
@@ -151,4 +160,4 @@ def step_robot(world: World, state: RobotState, action, params: RobotParams, key
     th_m = o[2] + 0.5 * dphi
     cm, sm = jnp.cos(th_m), jnp.sin(th_m)
     odom = jnp.stack([o[0] + ds * cm - dl * sm, o[1] + ds * sm + dl * cm, wrap_angle(o[2] + dphi)])
-    return RobotState(pose=pose, velocity=velocity, odom_pose=odom, collided=collided)
+    return RobotState(pose=pose, velocity=velocity, odom_pose=odom, collided=jnp.asarray(collided, bool))

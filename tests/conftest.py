@@ -99,14 +99,17 @@ CONTRACT_CONFIGS = {
 @pytest.fixture(scope="session")
 def contract_env():
     """`contract_env(name)`: the registered env `name` at its small `CONTRACT_CONFIGS` config (unbatched,
-    unwrapped), built once per session on first use."""
+    unwrapped), built once per session on first use; "<name>@<backend>" builds it on that robot
+    backend (e.g. "TMazeSearch@mjx")."""
     import jaxrobot as jr
 
     cache = {}
 
     def get(name):
         if name not in cache:
-            cache[name] = jr.make(name, **CONTRACT_CONFIGS.get(name, {}))
+            base, _, backend = name.partition("@")
+            extra = {"backend": backend} if backend else {}
+            cache[name] = jr.make(base, **CONTRACT_CONFIGS.get(base, {}), **extra)
         return cache[name]
 
     return get

@@ -75,7 +75,7 @@ def test_env_is_passed_to_brax_as_it_is(monkeypatch):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", jr.envs.registered())
+@pytest.mark.parametrize("name", jr.envs.registered() + ["TMazeSearch@mjx", "ObjectSearch@mjx"])
 def test_brax_ppo_trains_on_every_env(name, contract_env):
     env = contract_env(name)
     make_policy, params, metrics = brax_ppo.train(

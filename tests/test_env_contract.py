@@ -31,6 +31,10 @@ ENVS = jr.envs.registered()
 # frame bank over the office world) run their contract cases in the slow tier.
 SLOW_ENVS = {"SaliencyExploration"}
 CASES = [pytest.param(n, marks=pytest.mark.slow) if n in SLOW_ENVS else n for n in ENVS]
+# the same envs on the MJX rigid-body backend ("<name>@mjx"; `contract_env` builds them with
+# backend="mjx"): slow tier, since tracing and compiling an MJX step takes 10-70 s on the 2-core CPU
+MJX_ENVS = ("TMazeSearch", "ObjectSearch")
+BACKEND_CASES = CASES + [pytest.param(f"{n}@mjx", marks=pytest.mark.slow) for n in MJX_ENVS]
 KEY = jax.random.PRNGKey(0)
 KEY_SDS = jax.ShapeDtypeStruct((2,), jnp.uint32)
 
@@ -97,7 +101,7 @@ def test_spec_sample_and_zeros_conform(lo, width, seed, open_side):
 
 
 # ------------------------------------------------------------------ fast tier: traced, not compiled
-@pytest.mark.parametrize("name", CASES)
+@pytest.mark.parametrize("name", BACKEND_CASES)
 def test_specs_describe_reset_and_step(name, contract_env):
     env = contract_env(name)
     s0 = jax.eval_shape(env.reset, KEY)
@@ -123,7 +127,7 @@ def test_specs_describe_reset_and_step(name, contract_env):
     specs.validate(env.action_spec, specs.sample(env.action_spec, KEY))
 
 
-@pytest.mark.parametrize("name", CASES)
+@pytest.mark.parametrize("name", BACKEND_CASES)
 def test_metric_keys_are_stable_and_outer_keys_kept(name, contract_env):
     env = contract_env(name)
     s0 = jax.eval_shape(env.reset, KEY)
@@ -135,7 +139,7 @@ def test_metric_keys_are_stable_and_outer_keys_kept(name, contract_env):
     assert set(jax.eval_shape(env.step, extra, _act(env)).metrics) == set(s0.metrics) | {"reward"}
 
 
-@pytest.mark.parametrize("name", CASES)
+@pytest.mark.parametrize("name", BACKEND_CASES)
 def test_wrong_shaped_action_is_a_named_trace_time_error(name, contract_env):
     env = contract_env(name)
     n = env.action_size
@@ -146,7 +150,7 @@ def test_wrong_shaped_action_is_a_named_trace_time_error(name, contract_env):
             continue
         with pytest.raises(ValueError, match=want) as e:
             jax.eval_shape(env.step, s0, jax.ShapeDtypeStruct(bad, jnp.float32))
-        assert f"got shape {bad}" in str(e.value) and name in str(e.value)
+        assert f"got shape {bad}" in str(e.value) and name.split("@")[0] in str(e.value)
     # a concrete array (the case that used to broadcast), a Python list, and under jit / vmap
     with pytest.raises(ValueError, match=want):
         jax.eval_shape(env.step, s0, jnp.array([1.0]))
@@ -161,7 +165,7 @@ def test_wrong_shaped_action_is_a_named_trace_time_error(name, contract_env):
     jax.eval_shape(jax.vmap(env.step), sb, _act(env, (3,)))
 
 
-@pytest.mark.parametrize("name", CASES)
+@pytest.mark.parametrize("name", BACKEND_CASES)
 def test_step_traces_once_fed_by_reset_or_step(name, contract_env):
     """One compiled `step` (and one vmapped step) serves states from reset and from step: the second
     and third calls hit the trace cache (no retrace for a weak type or a structure change)."""
@@ -186,11 +190,11 @@ def test_step_traces_once_fed_by_reset_or_step(name, contract_env):
         sb = jax.eval_shape(vstep, sb, _act(env, (4,)))
 
 
-@pytest.mark.parametrize("name", CASES)
+@pytest.mark.parametrize("name", BACKEND_CASES)
 def test_params_world_and_viewer_hooks(name, contract_env):
     env = contract_env(name)
     p = env.default_params()
-    assert fields_of(p) == jr.envs.param_names(name)
+    assert fields_of(p) == jr.envs.param_names(name.split("@")[0])
     for leaf in jax.tree_util.tree_leaves(p):
         assert jnp.shape(leaf) == () and jnp.asarray(leaf).dtype == jnp.float32
     s0 = jax.eval_shape(env.reset, KEY)
@@ -215,7 +219,7 @@ def test_params_world_and_viewer_hooks(name, contract_env):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", CASES)
+@pytest.mark.parametrize("name", BACKEND_CASES)
 def test_brax_training_wrappers_stack(name, contract_env):
     from brax.envs.wrappers import training
 
@@ -277,7 +281,7 @@ def _hostile(env, steps, batch, key):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", CASES)
+@pytest.mark.parametrize("name", BACKEND_CASES)
 def test_compiled_rollout_honours_specs_deterministic_and_survives_hostile_actions(name, contract_env):
     env = contract_env(name)
     steps, batch = 4, 4

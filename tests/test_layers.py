@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent / "jaxrobot"
 LAYERS = {
     "_*": 0, "config": 0,
     "worlds": 1,
-    "robot": 2, "sensors": 2,
+    "robot": 2, "physics": 2, "sensors": 2,
     "perception": 3, "mapping": 3, "planning": 3, "curiosity": 3, "viz": 3,
     "rewards": 4,
     "tasks": 5,

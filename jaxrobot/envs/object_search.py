@@ -81,6 +81,7 @@ from jax import lax
 
 from .. import robot as rb
 from .._geometry import world_to_cell
+from ..physics import MjxScene, PhysicsConfig, check_backend
 from ..mapping import coverage as cv
 from ..mapping import occupancy as mp
 from ..mapping import semantic as sm
@@ -209,8 +210,11 @@ class ObjectSearchConfig:
     w_fp: float = 0.5
     step_penalty: float = 0.0
     episode_length: int = 480  # steps (120 s at dt 0.25)
+    backend: str = "kinematic"  # robot motion: "kinematic" (exact swept disc) | "mjx" (MuJoCo MJX rigid bodies)
+    physics: PhysicsConfig = PhysicsConfig()  # the mjx backend's physical parameters (docs/mjx.md)
 
     def __post_init__(self):
+        check_backend("ObjectSearch", self.backend, self.dt, self.physics)
         for name in ("robot_radius", "max_speed", "max_turn", "max_pan_rate", "dt", "lidar_max_range",
                      "map_resolution", "camera_hfov", "camera_z", "camera_max_depth", "colour_spread",
                      "seam_object_size", "seam_min_pixels", "coverage_range", "classify_time", "crop_spacing",
@@ -306,6 +310,7 @@ class ObjectSearchState:
     evidence: jax.Array  # (T, M) float32 fused log-odds of "object m is class t" (fusion)
     declared: jax.Array  # (T, M) bool hypotheses declared (fusion)
     view_label: jax.Array  # (hv, wv) int32 label image of the frame the last classification used
+    physics: Any = None  # the mjx backend's `mjx.Data` (its `time` advances by dt per step); None when kinematic
 
 
 class ObjectSearch(JaxRobotEnv):
@@ -360,6 +365,7 @@ class ObjectSearch(JaxRobotEnv):
         self.cov_angles = uniform_angles(c.coverage_rays, c.camera_hfov)
         self.robot_params = rb.RobotParams(radius=c.robot_radius, max_speed=c.max_speed, max_turn=c.max_turn,
                                            dt=c.dt, substeps=c.substeps)
+        self.physics = MjxScene(self.bank.worlds, c.robot_radius, c.physics) if c.backend == "mjx" else None
         self.models = jnp.stack([colour_model(jnp.asarray(col, jnp.float32), c.colour_spread)
                                  for col in c.target_colours])
         # the foveal camera: its Camera holds the widest zoom; yaw, pitch and hfov come at run time
@@ -464,8 +470,11 @@ class ObjectSearch(JaxRobotEnv):
         return self.lidar_angles, ps.ranges
 
     def world(self, ps: ObjectSearchState) -> World:
-        """The World of an episode (unbatched state)."""
-        return self.bank.world(ps.world_id)
+        """The World of an episode (unbatched state), with the objects where the physics has them."""
+        w = self.bank.world(ps.world_id)
+        if self.physics is None:
+            return w
+        return self.physics.world(w, ps.physics, ps.world_id)
 
     def masks(self, ps: ObjectSearchState):
         """(object_ids (M,) int32 labels, target_mask (T, M) bool, similar_mask (T, M) bool) of the episode."""
@@ -582,7 +591,8 @@ class ObjectSearch(JaxRobotEnv):
             last_view=jnp.full((3,), 1e6, jnp.float32), last_present=jnp.zeros((NUM_TARGETS,), bool), params=params,
             current=jnp.zeros((), jnp.int32), evidence=jnp.zeros((NUM_TARGETS, world.num_objects), jnp.float32),
             declared=jnp.zeros((NUM_TARGETS, world.num_objects), bool),
-            view_label=jnp.full((c.fovea_height, c.fovea_width) if c.fovea else hw, -1, jnp.int32))
+            view_label=jnp.full((c.fovea_height, c.fovea_width) if c.fovea else hw, -1, jnp.int32),
+            physics=None if self.physics is None else self.physics.init(wid, pose, world.obj_xy))
         zero = jnp.zeros((), jnp.float32)
         return State(pipeline_state=ps, obs=self._obs(ps), reward=zero, done=zero,
                      metrics=self._metrics(ps, zero, zero, zero), info={"t": ps.step})
@@ -635,7 +645,7 @@ class ObjectSearch(JaxRobotEnv):
         ps: ObjectSearchState = state.pipeline_state
         a = rb.sanitize_action(jnp.reshape(jnp.asarray(action, jnp.float32), (c.action_size,)))
         key, k_cls = jax.random.split(ps.key)
-        world = self.bank.world(ps.world_id)
+        world = self.world(ps)
         free = ps.busy == 0
         trigger = free & (a[3] > 0)
         still = ~free | trigger
@@ -662,7 +672,12 @@ class ObjectSearch(JaxRobotEnv):
         busy = jnp.where(trigger, c.classify_steps - 1, jnp.maximum(ps.busy - 1, 0)).astype(jnp.int32)
         # motion
         drive = jnp.where(still, 0.0, a[:2])
-        robot = rb.step_robot(world, ps.robot, drive, self.robot_params)
+        physics = ps.physics
+        if self.physics is None:
+            robot = rb.step_robot(world, ps.robot, drive, self.robot_params)
+        else:
+            robot, physics, world = self.physics.drive(physics, ps.world_id, world, ps.robot, drive,
+                                                       self.robot_params)
         pan = jnp.where(still, ps.pan, jnp.clip(ps.pan + a[2] * c.max_pan_rate * c.dt, -c.max_pan, c.max_pan))
         ranges, occ, cov, seam, frame, boxes, bvalid = self._sense(world, robot.pose, pan, ps.occupancy,
                                                                    ps.coverage, seam, self._active(current))
@@ -675,7 +690,7 @@ class ObjectSearch(JaxRobotEnv):
                         classifications=ps.classifications + trigger.astype(jnp.int32), last_view=last_view,
                         last_present=jnp.where(trigger, rec.present & active, ps.last_present),
                         current=current, evidence=evidence, declared=declared,
-                        view_label=jnp.where(trigger, vlabel, ps.view_label))
+                        view_label=jnp.where(trigger, vlabel, ps.view_label), physics=physics)
         reward = (c.w_correct * jnp.sum(new_ok) - c.w_fp * n_fp - c.step_penalty).astype(jnp.float32)
         success = jnp.all(identified).astype(jnp.float32)
         metrics = {**state.metrics, **self._metrics(ps, success, robot.collided.astype(jnp.float32),

@@ -43,6 +43,7 @@ from flax import struct
 
 from .. import rewards as rw
 from .. import robot as rb
+from ..physics import MjxScene, PhysicsConfig, check_backend
 from ..mapping import exploration as ex
 from ..mapping import occupancy as mp
 from ..mapping import slam as sl
@@ -119,8 +120,11 @@ class TMazeSearchConfig:
     hit_reward: float = 10.0
     step_penalty: float = 0.001
     episode_length: int = 300  # steps (30 s), used by `jaxrobot.envs.wrap` and the trainer
+    backend: str = "kinematic"  # robot motion: "kinematic" (exact swept disc) | "mjx" (MuJoCo MJX rigid bodies)
+    physics: PhysicsConfig = PhysicsConfig()  # the mjx backend's physical parameters (docs/mjx.md)
 
     def __post_init__(self):
+        check_backend("TMazeSearch", self.backend, self.dt, self.physics)
         for name in ("robot_radius", "max_speed", "max_turn", "dt", "lidar_max_range", "map_fov",
                      "map_max_range", "map_resolution", "slam_gate", "camera_hfov", "camera_z", "camera_max_depth"):
             if not getattr(self, name) > 0:
@@ -187,6 +191,7 @@ class TMazeState:
     prev_odom: jax.Array  # (3,) odometry pose at the last SLAM update
     explore: ex.ExplorationState  # SLAYO exploration map (Hm, Wm) uint8 and its running Map_exp
     params: rw.SlayoWeights  # dynamic reward weights (vmappable for sweeps)
+    physics: Any = None  # the mjx backend's `mjx.Data` (its `time` advances by dt per step); None when kinematic
 
 
 class TMazeSearch(JaxRobotEnv):
@@ -220,6 +225,7 @@ class TMazeSearch(JaxRobotEnv):
                                      odom_noise_v=c.odom_noise_v, odom_noise_w=c.odom_noise_w,
                                      odom_noise_drift=c.odom_noise_drift, substeps=c.substeps)
         self._odom_noisy = bool(c.odom_noise_v or c.odom_noise_w or c.odom_noise_drift)
+        self.physics = MjxScene(self.bank.worlds, c.robot_radius, c.physics) if c.backend == "mjx" else None
 
     # ------------------------------------------------------------------ interface
     @property
@@ -289,7 +295,10 @@ class TMazeSearch(JaxRobotEnv):
 
     def world(self, pipeline_state: TMazeState) -> World:
         """The World of an episode (unbatched state)."""
-        return self.bank.world(pipeline_state.world_id)
+        w = self.bank.world(pipeline_state.world_id)
+        if self.physics is None:
+            return w
+        return self.physics.world(w, pipeline_state.physics, pipeline_state.world_id)
 
     def viewer_beams(self, pipeline_state: TMazeState) -> tuple[jax.Array, jax.Array]:
         """The 13-beam observation lidar: (angles (13,) radians, last ranges (13,) metres)."""
@@ -423,6 +432,7 @@ class TMazeSearch(JaxRobotEnv):
         wid, pose = self.bank.sample(k_world)
         world = self.bank.world(wid)
         robot = rb.init_robot(pose)
+        physics = None if self.physics is None else self.physics.init(wid, pose, world.obj_xy)
         slam = sl.slam_init(self.map_shape, c.map_resolution, pose)
         slam_ranges = None
         if c.pose_source == "slam":
@@ -436,7 +446,7 @@ class TMazeSearch(JaxRobotEnv):
         box = self._detect(world, pose, k_det, frame)
         ps = TMazeState(robot=robot, world_id=wid, key=key, t=jnp.zeros((), jnp.int32),
                         ranges=self._scan(world, pose, k_scan), box=box, slam=slam, prev_odom=robot.odom_pose,
-                        explore=explore, params=params)
+                        explore=explore, params=params, physics=physics)
         zero = jnp.zeros((), jnp.float32)
         metrics = {"success": zero, "collision": zero, "r_exp": zero, "r_yolo": zero, "r_hit": zero,
                    "r_step": zero, "coverage": ex.coverage(explore), "target_distance": self._target_gap(world, pose[:2]),
@@ -448,9 +458,14 @@ class TMazeSearch(JaxRobotEnv):
         c = self.config
         ps: TMazeState = state.pipeline_state
         key, k_odom, k_scan, k_det = jax.random.split(ps.key, 4)
-        world = self.bank.world(ps.world_id)
-        robot = rb.step_robot(world, ps.robot, self.drive_command(action), self.params,
-                              key=k_odom if self._odom_noisy else None)
+        k_odom_or_none = k_odom if self._odom_noisy else None
+        physics = ps.physics
+        if self.physics is None:
+            world = self.bank.world(ps.world_id)
+            robot = rb.step_robot(world, ps.robot, self.drive_command(action), self.params, key=k_odom_or_none)
+        else:
+            robot, physics, world = self.physics.drive(physics, ps.world_id, self.world(ps), ps.robot,
+                                                       self.drive_command(action), self.params, key=k_odom_or_none)
         pose = robot.pose
         t = ps.t + 1
         ranges = self._scan(world, pose, k_scan)
@@ -465,7 +480,7 @@ class TMazeSearch(JaxRobotEnv):
                  "r_step": -w.step * jnp.ones((), jnp.float32)}
         reward = (terms["r_exp"] + terms["r_yolo"] + terms["r_hit"] + terms["r_step"]).astype(jnp.float32)
         ps = TMazeState(robot=robot, world_id=ps.world_id, key=key, t=t, ranges=ranges, box=box, slam=slam,
-                        prev_odom=prev_odom, explore=explore, params=ps.params)
+                        prev_odom=prev_odom, explore=explore, params=ps.params, physics=physics)
         metrics = {**state.metrics, "success": success, "collision": robot.collided.astype(jnp.float32),
                    **{k: v.astype(jnp.float32) for k, v in terms.items()}, "coverage": ex.coverage(explore),
                    "target_distance": gap, "pose_error": jnp.linalg.norm(self._pose_obs(ps)[:2] - pose[:2])}
