@@ -82,6 +82,9 @@ env:
   hit_reward: 10.0
   step_penalty: 0.001
   episode_length: 300        # steps (30 s); the paper gives no step limit
+  # robot motion: the kinematic backend (the exact swept disc; docs/mjx.md has the MJX rigid-body one)
+  backend: kinematic
+  physics: {}  # the MJX backend's parameters (defaults; unused on the kinematic backend)
 ppo:
   # "For training the agent, we used the PPO algorithm, implemented with the Stable Baselines 3
   # library" with "gamma = 0.095; learning_rate = 0.0003; batch_size = 2048; optimizer_class =

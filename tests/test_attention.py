@@ -56,6 +56,7 @@ def test_potential_object_registered_at_the_objects_cell():
     assert np.all(np.hypot(xy[:, 0] - 0.8, xy[:, 1] - 2.0) <= CFG.max_range + 1e-5)
 
 
+@pytest.mark.slow
 def test_no_object_no_registration_near_it():
     world = _scene(with_object=False)
     pose = jnp.array([0.8, 2.0, 0.0])

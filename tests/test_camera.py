@@ -232,6 +232,7 @@ def test_objects_on_furniture_bottom_cap_seen_from_below():
     assert on_cap.sum() > 10
 
 
+@pytest.mark.slow
 def test_culled_render_equals_full_render():
     rng, occ, hts, cols, objs = scene(5, n_obj=6)
     world = make_world(occ, hts, cols, objs)

@@ -104,6 +104,7 @@ def _state_near_target(env, gap, heading_offset=0.0, wid=1):
     return s.replace(pipeline_state=ps)
 
 
+@pytest.mark.slow
 def test_reaching_the_target_gives_success_done_and_hit_reward(tmaze_env, tmaze_step):
     s = _state_near_target(tmaze_env, gap=0.04)
     s1 = tmaze_step(s, jnp.array([1.0, 0.0]))  # 0.05 m forward: stops at contact
@@ -115,6 +116,7 @@ def test_reaching_the_target_gives_success_done_and_hit_reward(tmaze_env, tmaze_
     assert 0 <= gap <= tmaze_env.config.contact_tolerance  # touching, never overlapping
 
 
+@pytest.mark.slow
 def test_no_success_when_driving_away_or_far(tmaze_env, tmaze_step):
     s = _state_near_target(tmaze_env, gap=0.3)
     s1 = tmaze_step(s, jnp.array([1.0, 0.0]))  # 0.05 m: still 0.25 m away
@@ -126,6 +128,7 @@ def test_no_success_when_driving_away_or_far(tmaze_env, tmaze_step):
     assert float(s2.metrics["success"]) == 0.0
 
 
+@pytest.mark.slow
 def test_nonfinite_and_huge_actions_keep_everything_finite(tmaze_env, tmaze_step):
     s = tmaze_env.reset(jax.random.PRNGKey(4))
     step = tmaze_step
@@ -181,6 +184,7 @@ def test_episode_wrapper_truncates_and_auto_reset_draws_fresh_worlds(tmaze_env):
     assert float(s.done.max()) == 0.0 and np.all(np.asarray(s.info["t"]) == 1)
 
 
+@pytest.mark.slow
 def test_auto_reset_on_success_starts_a_new_episode(tmaze_env):
     env = jr.envs.AutoResetWrapper(tmaze_env)
     s = _state_near_target(tmaze_env, gap=0.04)

@@ -85,6 +85,7 @@ def test_observation_space_carries_the_spec_bounds(env):
     assert np.all(g.action_space.low == -1) and np.all(g.action_space.high == 1)
 
 
+@pytest.mark.slow
 def test_vector_env_final_obs_comes_from_the_one_jitted_step(env):
     """The finished episodes' last observation equals an independent EpisodeWrapper step from the same
     state, and episode-ending steps reuse the single compiled step (no second, unjitted path)."""

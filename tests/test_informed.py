@@ -114,6 +114,7 @@ def _nearest_obstacle_bearing_np(world, xy):
     return math.atan2(by - xy[1], bx - xy[0])
 
 
+@pytest.mark.slow
 def test_reactive_turns_to_nearest_obstacle(env):
     beh = _counted(make_reactive(env, ReactiveConfig(period=2.0)), "reactive")
     keys = jax.random.split(jax.random.PRNGKey(1), 2)

@@ -78,6 +78,7 @@ def test_step_physics_and_time(env, fns):
     assert float(s3.pipeline_state.pan) == pytest.approx(c.max_pan, abs=1e-6)
 
 
+@pytest.mark.slow
 def test_classification_timing_and_counts(env, fns):
     reset, step = fns
     c = env.config
@@ -116,6 +117,7 @@ def test_classification_timing_and_counts(env, fns):
     assert float(s.reward) == pytest.approx(-c.w_fp)
 
 
+@pytest.mark.slow
 def test_observation_layout(env, fns):
     reset, step = fns
     c = env.config
