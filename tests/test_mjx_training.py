@@ -1,4 +1,4 @@
-"""Our PPO (`jaxrobot.agents.ppo`) learns SLAYO-RL's T-maze search on the MJX rigid-body backend, on
+"""Our PPO (`jaxrobot.agents.ppo`) and Brax's (`brax_ppo.train`) learn SLAYO-RL's T-maze search on the MJX rigid-body backend, on
 the CPU (slow tier).
 
 The setting (`_env`), sized so that one test fits in a few minutes of a 2-core CPU with the MJX
@@ -70,3 +70,38 @@ def test_our_ppo_learns_tmaze_on_mjx():
     assert after["mean_return"] > before["mean_return"] + 6.0, (before, after)
     assert after["final_target_distance"] < 0.3 * before["final_target_distance"], (before, after)
     assert after["mean_episode_length"] < 0.8 * EPISODE_LENGTH, after
+
+
+@pytest.mark.slow
+def test_brax_ppo_learns_tmaze_on_mjx_with_a_frictionless_bumper():
+    """`brax_ppo.train` (Brax's PPO) on the small MJX T-maze with frictionless contacts
+    (`physics.friction=0`: the robot slides along walls as on the kinematic backend): 64 envs, 16 x 4
+    minibatches x 32 steps, 4 epochs, lr 1e-3, discount 0.99, 131,072 env steps; Brax's own
+    deterministic evaluation on 64 episodes.
+
+    Measured (2-core CPU shared with the slow tier): success 0.00 at the start -> 1.00 by 45k env
+    steps, still 1.00 at 90k and 135k (return 0.074 -> 10.19 -> 10.17), 12 min wall under that load.
+    With the default contact friction (0.5) the untrained policy pins itself against walls, and
+    Brax's PPO stays at 0.00 through 205k env steps, while ours (above) learns at that friction; on
+    the kinematic backend Brax's PPO reaches 1.00 by 39k steps."""
+    from jaxrobot.agents import brax_ppo
+
+    env = jr.make("TMazeSearch", backend="mjx", episode_length=EPISODE_LENGTH, physics={"friction": 0.0}, **WORLD)
+    evals = []
+
+    def progress(n, m):
+        evals.append((int(n), float(m["eval/episode_success"]), float(m["eval/episode_reward"])))
+
+    t0 = time.time()
+    make_policy, params, _ = brax_ppo.train(
+        environment=env, num_timesteps=131072, episode_length=EPISODE_LENGTH, num_envs=64, batch_size=16,
+        num_minibatches=4, unroll_length=32, num_updates_per_batch=4, num_evals=4, num_eval_envs=64,
+        normalize_observations=True, learning_rate=1e-3, discounting=0.99, gae_lambda=0.95, entropy_cost=0.0,
+        deterministic_eval=True, seed=0, progress_fn=progress)
+    print("\nbrax PPO on mjx (frictionless):", evals, f"wall {time.time() - t0:.0f} s")
+    first, last = evals[0], evals[-1]
+    assert first[1] <= 0.2, evals
+    assert last[1] >= 0.8 and last[2] > first[2] + 6.0, evals
+    policy = make_policy(params, deterministic=True)
+    action, _ = policy(env.reset(jax.random.PRNGKey(0)).obs, jax.random.PRNGKey(1))
+    assert action.shape == (2,) and np.all(np.abs(np.asarray(action)) <= 1)
