@@ -34,6 +34,7 @@ import numpy as np
 from . import robot as rb
 from ._geometry import wrap_angle
 from .worlds.clearance import clearance
+from .worlds.mjcf import boundary_walls
 from .worlds.types import World
 
 __all__ = ["PhysicsConfig", "MjxScene", "MOVABLE", "movable_mask", "BACKENDS", "PLANE_Z", "CONTACT_GAP", "mjcf_scene",
@@ -198,7 +199,6 @@ class MjxScene:
         if occ.ndim != 3:
             raise ValueError(f"MjxScene needs a stacked World (occupancy (N, H, W)), got shape {occ.shape}")
         self.config = config
-        self.robot_radius = float(robot_radius)
         n, k_max, m_max = occ.shape[0], worlds.num_boxes, worlds.num_objects
         self.num_walls = k_max + 4
         self.num_objects = m_max
@@ -215,11 +215,9 @@ class MjxScene:
         obj_ids = np.array([gid(f"object{k}") for k in range(m_max)] if self.has_bodies else [], np.int64)
         pos = np.repeat(np.asarray(self.mj_model.geom_pos, np.float64)[None], n, 0)
         size = np.repeat(np.asarray(self.mj_model.geom_size, np.float64)[None], n, 0)
-        wx, wy = worlds.extent
-        t = 1.0  # boundary wall thickness, metres
         boxes = np.asarray(worlds.boxes, np.float64)
         bvalid = np.asarray(worlds.box_valid, bool) & (boxes[..., 2] > boxes[..., 0]) & (boxes[..., 3] > boxes[..., 1])
-        walls = np.array([[-t, -t, 0.0, wy + t], [wx, -t, wx + t, wy + t], [0.0, -t, wx, 0.0], [0.0, wy, wx, wy + t]])
+        walls = boundary_walls(worlds.extent)
         for i in range(n):
             rects = np.concatenate([walls, boxes[i]])
             ok = np.concatenate([np.ones(4, bool), bvalid[i]])
@@ -248,7 +246,6 @@ class MjxScene:
         # parking spots of unused object bodies (qpos), metres
         self.park = jnp.asarray(np.stack([_FAR + 10.0 * np.arange(m_max), np.full(m_max, _FAR + 100.0)], -1),
                                 jnp.float32)
-        self.nq = int(self.mj_model.nq)
 
     # ------------------------------------------------------------------ model and state
     def world_model(self, world_id) -> Any:
@@ -298,11 +295,6 @@ class MjxScene:
         """(3,) float32 robot pose (x, y metres, theta radians in [-pi, pi))."""
         q = data.qpos
         return jnp.stack([q[0], q[1], wrap_angle(q[2])]).astype(jnp.float32)
-
-    @staticmethod
-    def velocity(data) -> jax.Array:
-        """(3,) float32 robot velocity in the world frame (m/s, m/s, rad/s)."""
-        return data.qvel[:3].astype(jnp.float32)
 
     def object_xy(self, data, world_id, obj_xy) -> jax.Array:
         """(M, 2) float32 object centres (metres): movable ones from `data`, the others `obj_xy`."""

@@ -149,7 +149,7 @@ def moved_to(state: RobotState, pose, collided, params: RobotParams, key=None) -
     # odometry integrates that increment, corrupted multiplicatively (exact when the noise is 0)
     noisy = [params.odom_noise_v, params.odom_noise_w, params.odom_noise_drift]
     if key is None and all(isinstance(v, (int, float)) for v in noisy) and any(v > 0 for v in noisy):
-        raise ValueError("step_robot: odometry noise is set but no `key` was given")
+        raise ValueError("step_robot / moved_to: odometry noise is set but no `key` was given")
     ds, dl, dphi = fwd, lat, dth
     if key is not None:
         e = jax.random.normal(key, (3,))

@@ -464,7 +464,7 @@ class TMazeSearch(JaxRobotEnv):
             world = self.bank.world(ps.world_id)
             robot = rb.step_robot(world, ps.robot, self.drive_command(action), self.params, key=k_odom_or_none)
         else:
-            robot, physics, world = self.physics.drive(physics, ps.world_id, self.world(ps), ps.robot,
+            robot, physics, world = self.physics.drive(physics, ps.world_id, self.bank.world(ps.world_id), ps.robot,
                                                        self.drive_command(action), self.params, key=k_odom_or_none)
         pose = robot.pose
         t = ps.t + 1

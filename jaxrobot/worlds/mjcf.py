@@ -37,6 +37,15 @@ META_SLOTS = "jaxrobot_slots"  # numeric (2,): box and object slot counts (paddi
 META_SKIP = "jaxrobot_skip"  # text: space-separated names of geoms that are no part of the World
 META_TARGETS = "jaxrobot_targets"  # text: space-separated names of the target objects' geoms
 WALL_NAMES = ("wall_west", "wall_east", "wall_south", "wall_north")
+
+
+def boundary_walls(extent, thickness: float = 1.0) -> np.ndarray:
+    """(4, 4) float64 rectangles [x0, y0, x1, y1] (metres) of the walls `thickness` thick just outside
+    a grid of `extent` (width, height) metres, in the order of `WALL_NAMES`; the west and east walls
+    also cover the corners. They stand for the grid's solid outside."""
+    wx, wy = (float(v) for v in extent)
+    t = float(thickness)
+    return np.array([[-t, -t, 0.0, wy + t], [wx, -t, wx + t, wy + t], [0.0, -t, wx, 0.0], [0.0, wy, wx, wy + t]])
 DEFAULT_RESOLUTION = 0.05  # metres per cell of a scene without jaxrobot metadata
 
 
@@ -128,10 +137,8 @@ def to_mjcf(world: World, floor: bool = True, *, boundary_thickness: float = 1.0
                      f'size="{_f(wx / 2 + t)} {_f(wy / 2 + t)} 0.1" rgba="0.6 0.6 0.6 1" material="jaxrobot"/>')
     wall_rgba = "0.5 0.5 0.5 1"
     lines += [
-        box_geom("wall_west", -t, -t, 0.0, wy + t, zb, wall_rgba, GROUP_STATIC),
-        box_geom("wall_east", wx, -t, wx + t, wy + t, zb, wall_rgba, GROUP_STATIC),
-        box_geom("wall_south", 0.0, -t, wx, 0.0, zb, wall_rgba, GROUP_STATIC),
-        box_geom("wall_north", 0.0, wy, wx, wy + t, zb, wall_rgba, GROUP_STATIC),
+        box_geom(name, x0, y0, x1, y1, zb, wall_rgba, GROUP_STATIC)
+        for name, (x0, y0, x1, y1) in zip(WALL_NAMES, boundary_walls(world.extent, t))
     ]
     for k in np.flatnonzero(bv):
         x0, y0, x1, y1 = boxes[k]
