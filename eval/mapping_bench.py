@@ -25,6 +25,7 @@ import time
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if REPO not in sys.path:
     sys.path.insert(0, REPO)
+sys.path.insert(0, os.path.join(REPO, "eval"))
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -32,6 +33,7 @@ import numpy as np  # noqa: E402
 
 from jaxrobot.mapping import occupancy as occ  # noqa: E402
 from jaxrobot.sensors.lidar import uniform_angles  # noqa: E402
+from record import emit  # noqa: E402
 
 H = W = 128
 RES = 0.05
@@ -74,6 +76,8 @@ def bench_updates(batches, mode, steps):
             dt = time.perf_counter() - t0
             print(f"update {method:5s} batch {b:7d}  {b * steps / dt:12.4g} updates/s  {dt / steps * 1e3:9.3f} ms per "
                   f"batched update  compile {tc:6.2f} s  {nbytes:7d} bytes/robot", flush=True)
+            emit("map update", dt / steps * 1e3, "ms per batched update", batch=b, variant=f"{method} {mode}",
+                 compile_s=tc, updates_per_s=b * steps / dt, bytes_per_robot=nbytes)
             del grids
 
 
@@ -111,6 +115,8 @@ def bench_env(batches, steps):
             dt = time.perf_counter() - t0
             print(f"env {name:10s} batch {b:7d}  {b * steps / dt:12.4g} env steps/s  ({steps}-step scan "
                   f"{dt * 1e3:9.1f} ms)  compile {tc:6.2f} s  {tree_bytes(state, b):7d} bytes/robot", flush=True)
+            emit("env steps/s", b * steps / dt, "env steps/s", batch=b, variant=f"TMazeSearch {name}", compile_s=tc,
+                 scan_steps=steps, bytes_per_robot=tree_bytes(state, b))
             del state, out
 
 

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
+import sys
 import time
 
 import jax
@@ -27,6 +29,9 @@ import jax.numpy as jnp
 
 from jaxrobot.agents import config as C
 from jaxrobot.agents.ppo import make_train
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from record import emit  # noqa: E402
 
 
 def _timed(fn, *args, reps: int = 3):
@@ -98,12 +103,19 @@ def main(argv=None):
               f"iter_s={it:.4f} rollout={cfg.rollout_length} minibatches={cfg.num_minibatches} "
               f"epochs={cfg.update_epochs} devices={len(tr.devices)} backend={jax.default_backend()} "
               f"env={spec.env_name} {spec.env_overrides or ''}", flush=True)
+        variant = f"{a.config or 'slayo_tmaze'} {' '.join(a.set)}".strip()
+        emit("PPO env steps/s", steps / dt, "env steps/s", batch=b, variant=variant, compile_s=max(first - dt, 0.0),
+             iter_s=it, rollout=cfg.rollout_length, minibatches=cfg.num_minibatches, epochs=cfg.update_epochs,
+             devices=len(tr.devices))
         if not a.no_breakdown:
             t_env, t_net, t_roll = breakdown(tr, state)
             upd = max(it - t_roll, 0.0)
             print(f"  breakdown per iteration: env={t_env:.4f}s ({100 * t_env / it:.0f}%) "
                   f"network={t_net:.4f}s ({100 * t_net / it:.0f}%) update={upd:.4f}s ({100 * upd / it:.0f}%) "
                   f"env-only steps/s={cfg.steps_per_iteration / t_env:.4g}", flush=True)
+            emit("PPO iteration split", it, "s per iteration", batch=b, variant=variant, env_s=t_env,
+                 network_s=t_net, update_s=upd, env_frac=t_env / it, network_frac=t_net / it, update_frac=upd / it,
+                 env_only_steps_per_s=cfg.steps_per_iteration / t_env)
         del state, m
         jnp.zeros(()).block_until_ready()
 

@@ -30,11 +30,16 @@ import os
 import statistics
 import time
 
+import sys
+
 import jax
 import numpy as np
 
 from jaxrobot.agents import config as C
 from jaxrobot.agents.ppo import evaluate, make_train
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "eval"))
+from record import emit  # noqa: E402
 
 
 def recipe(ppo, batch: int, name: str, minibatch: int):
@@ -117,6 +122,11 @@ def main(argv=None):
             runs.append(r)
             print(f"B={b:6d} seed={s} reached={r['reached']} wall={r['wall_s']:.1f}s "
                   f"init={r['init_s']:.1f}s compile={r['compile_s'] or 0:.1f}s env_steps={r['env_steps']:.3g}", flush=True)
+            emit("wall to target" if r["reached"] else "wall, target not reached", r["wall_s"], "s", batch=b,
+                 variant=f"seed {s} target {args.target} recipe {args.recipe}", compile_s=r["compile_s"],
+                 seed=s, reached=r["reached"], init_s=r["init_s"], env_steps=r["env_steps"],
+                 iterations=r["evals"][-1]["env_steps"] // max(r["ppo"]["num_envs"] * r["ppo"]["rollout_length"], 1)
+                 if r["evals"] else 0, final_success=r["evals"][-1]["success_rate"] if r["evals"] else None)
     print("\n| B | seeds reached | median wall to target (s) | median compile (s) | median env steps |")
     print("|---|---|---|---|---|")
     for b in args.batch:
