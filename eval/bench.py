@@ -53,6 +53,9 @@ import jax.numpy as jnp  # noqa: E402
 import jaxrobot as jr  # noqa: E402
 from jaxrobot.worlds.mjcf import LIDAR_GEOMGROUP, to_mjcf  # noqa: E402
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from record import emit  # noqa: E402
+
 NB = 64  # beams
 RMAX = 8.0  # metres
 Z_LIDAR = 0.25  # lidar height for mjx.ray, metres (as in the peer)
@@ -330,6 +333,8 @@ def main(argv=None):
         records.append(r)
         print(f"{b:6d} {name:<34} {rec['compile_s']:9.2f} {rec['median_s'] * 1e3:10.3f} {r[unit]:11.3e} "
               f"{r[unit + '_at_min']:11.3e}  {unit}", flush=True)
+        emit(kind, r[unit], unit.replace("_per_s", "/s").replace("_", " "), batch=b, variant=name,
+             compile_s=rec["compile_s"], median_ms=rec["median_s"] * 1e3, at_min=r[unit + "_at_min"])
         return r
 
     def fail(b, name, e):

@@ -11,6 +11,8 @@ import jaxrobot as jr
 from jaxrobot import _geometry as g  # noqa: E402
 import importlib
 L = importlib.import_module("jaxrobot.sensors.lidar")  # the module (the package re-exports the function)
+sys.path.insert(0, str(Path(__file__).parent))
+from record import emit  # noqa: E402
 
 def scenes():
     """The benchmark's scenes: the peer scene rasterised at 0.05 m (31 boxes) and `apartment`."""
@@ -70,6 +72,9 @@ def main():
                 print(f"{name:10s} B={B:6d} {vname:20s} compile {tc:5.2f}s fusions {nf:3d} per call "
                       f"{B*64/med:.3e} rays/s (min {B*64/mn:.3e})  in a {REP}-scan loop {B*64*REP/lmed:.3e} "
                       f"(min {B*64*REP/lmn:.3e})  max|diff| {np.abs(out-ref).max():.1e}", flush=True)
+                emit("lidar rays/s in a loop", B * 64 * REP / lmed, "rays/s", batch=B, variant=f"{name} {vname}",
+                     compile_s=tc, rays_per_s_per_call=B * 64 / med, fusions=nf, beams=64, max_range_m=8.0,
+                     max_abs_diff=float(np.abs(out - ref).max()))
     g.UNROLL_ALL, g.CHUNK = orig_unroll, orig_chunk
 
 if __name__ == "__main__":

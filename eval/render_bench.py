@@ -35,6 +35,7 @@ import jax.numpy as jnp  # noqa: E402
 
 import jaxrobot as jr  # noqa: E402
 from jaxrobot.sensors.camera import Camera, render  # noqa: E402
+from record import emit  # noqa: E402
 
 REPS = 16
 CAM = Camera(width=64, height=48, hfov=math.radians(60), z=1.0, pitch=math.radians(-15), max_depth=8.0)
@@ -74,6 +75,8 @@ def measure(name, fn, P, b, extra=""):
     dt = statistics.median(ts)
     print(f"B={b:6d} {name:<24} {b * REPS / dt:11.3e} frames/s  compile {tc:6.2f} s  "
           f"({dt * 1e3:8.2f} ms / {REPS} renders){extra}", flush=True)
+    emit("render frames/s", b * REPS / dt, "frames/s", batch=b, variant=f"{name} 64x48", compile_s=tc,
+         ms_per_program=dt * 1e3, renders_per_program=REPS)
 
 
 def main():
@@ -89,7 +92,7 @@ def main():
           flush=True)
     worlds, free_poses = scenes()
     peer = None
-    for d in ([args.peer_dir] if args.peer_dir else [os.path.join(REPO, "out", "peer"),
+    for d in ([args.peer_dir] if args.peer_dir else [os.path.join(REPO, ".peer"), os.path.join(REPO, "out", "peer"),
                                                       os.path.join(REPO, "..", "shared", "bench")]):
         if d and os.path.exists(os.path.join(d, "xla_render_baseline.py")):
             sys.path.insert(0, d)
