@@ -205,7 +205,7 @@ PARTS: tuple[Part, ...] = (
     Part("ppo", (Step(("{py}", "eval/ppo_bench.py", "16384", "65536", "--config", CFG, "--iters", "5"),
                       ("{py}", "eval/ppo_bench.py", "8", "--config", CFG, "--iters", "1", "--rollout", "4",
                        "--minibatches", "2", "--epochs", "1")),),
-         timeout_s=240, estimate_s=150, dry_estimate_s=40,
+         timeout_s=330, estimate_s=270, dry_estimate_s=40,
          figures="PPO env steps/s end to end on configs/slayo_gpu.yaml at B = 16,384 and 65,536, split into "
                  "env / network / update; compile s"),
     Part("gpu-config", tuple(_train_step(f"seed{s}", CFG, f"slayo_gpu seed {s}, empty compile cache", "--set",
@@ -573,6 +573,19 @@ def _fmt(v) -> str:
     return str(v).replace("|", "\\|")
 
 
+ROW_KEYS = {"figure", "variant", "batch", "value", "unit", "compile_s", "summary"}
+
+
+def _details(row: dict, limit: int = 6) -> str:
+    """A row's extra scalar fields (the first `limit`) as `key value` pairs; fractions as percents."""
+    out = []
+    for k, v in row.items():
+        if k in ROW_KEYS or isinstance(v, (dict, list)) or v is None:
+            continue
+        out.append(f"{k} {v:.0%}" if k.endswith("_frac") and isinstance(v, float) else f"{k} {_fmt(v)}")
+    return "; ".join(out[:limit]).replace("|", "\\|")
+
+
 def tables(ledger: str = LEDGER) -> str:
     """The GPU tables as markdown, from the ledger's files alone: per part its latest record's figures
     (card, date, commit and versions on every row), then the earlier records' files."""
@@ -596,14 +609,15 @@ def tables(ledger: str = LEDGER) -> str:
                      + (f" ({last.get('error')})" if last.get("error") else "")
                      + f", wall {_fmt(last.get('wall_s'))} s. Command: `{last.get('command')}`.")
         lines.append("")
-        lines.append("| figure | variant | B | value | unit | compile s | card | date | commit | versions |")
-        lines.append("|---|---|---|---|---|---|---|---|---|---|")
+        lines.append("| figure | variant | B | value | unit | compile s | details | card | date | commit | versions |")
+        lines.append("|---|---|---|---|---|---|---|---|---|---|---|")
         for row in last.get("figures") or []:
             lines.append(f"| {_fmt(row.get('figure'))} | {_fmt(row.get('variant'))} | {_fmt(row.get('batch'))} | "
                          f"{_fmt(row.get('value'))} | {_fmt(row.get('unit'))} | {_fmt(row.get('compile_s'))} | "
-                         f"{card_s} | {(last.get('date') or '')[:10]} | {(last.get('commit') or '—')[:7]} | {vers} |")
+                         f"{_details(row)} | {card_s} | {(last.get('date') or '')[:10]} | "
+                         f"{(last.get('commit') or '—')[:7]} | {vers} |")
         if not last.get("figures"):
-            lines.append("| (no figures) | | | | | | " + f"{card_s} | {(last.get('date') or '')[:10]} | "
+            lines.append("| (no figures) | | | | | | | " + f"{card_s} | {(last.get('date') or '')[:10]} | "
                          f"{(last.get('commit') or '—')[:7]} | {vers} |")
         if len(mine) > 1:
             lines += ["", "Earlier records: " + ", ".join(f"`{r['_file']}` ({r.get('status')})" for r in mine[:-1])]

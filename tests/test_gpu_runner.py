@@ -22,7 +22,7 @@ def _rec(part, date, commit_date=None, status="ok", figures=None, commit="abcdef
             "commit_date": commit_date, "date": date, "command": "python3 eval/gpu.py --budget 540",
             "figures": figures if figures is not None else
             [{"figure": "map update", "variant": "dense soft", "batch": 16384, "value": 12.1, "unit": "ms",
-              "compile_s": 3.5}], "wall_s": 10.0}
+              "compile_s": 3.5, "bytes_per_robot": 196608}], "wall_s": 10.0}
 
 
 def _write(d, name, rec):
@@ -107,8 +107,8 @@ def test_record_round_trip_and_generated_tables(tmp_path):
     text = open(docs).read()
     assert "HAND EDITED" not in text and "intro" in text and "tail text" in text
     row = [ln for ln in text.splitlines() if ln.startswith("| map update")]
-    assert row == ["| map update | dense soft | 16,384 | 12.1 | ms | 3.5 | NVIDIA H100 80GB HBM3 (81559 MiB) | "
-                   "2026-12-23 | abcdef1 | jax 0.11.2 |"]
+    assert row == ["| map update | dense soft | 16,384 | 12.1 | ms | 3.5 | bytes_per_robot 196,608 | "
+                   "NVIDIA H100 80GB HBM3 (81559 MiB) | 2026-12-23 | abcdef1 | jax 0.11.2 |"]
     assert "never recorded" in text  # every other part
     gpu.write_tables(led, docs)
     assert open(docs).read() == text  # idempotent: the tables are a function of the ledger's files
