@@ -124,16 +124,16 @@ def _scalars(d: dict, prefix: str = "", depth: int = 2) -> dict:
 
 
 def _experiment_collector(sub: str, name: str) -> Callable[[str, bool], list[dict]]:
-    """Rows from an experiment's results.json: its wall seconds, and its numeric summary (two levels
-    deep) kept in the row for the record."""
+    """Rows from an experiment's results.json: one per numeric entry of its summary (two levels deep,
+    e.g. `informed.correct_per_viewpoint_pooled`, `wall_s`), at most 60."""
     def collect(out: str, dry: bool) -> list[dict]:
         path = os.path.join(out, sub, "results.json")
         if not os.path.exists(path):
             raise FileNotFoundError(f"no results.json in {os.path.join(out, sub)}: the experiment did not finish")
         d = _read_json(path)
-        summary = {k: v for k, v in _scalars(d).items() if not k.startswith("config.")}
-        return [{"figure": "experiment wall", "variant": name, "batch": None, "value": d.get("wall_s"), "unit": "s",
-                 "compile_s": None, "summary": dict(list(summary.items())[:200])}]
+        summary = {k: v for k, v in _scalars(d).items() if not k.startswith(("config.", "meta.", "paper."))}
+        return [{"figure": k, "variant": name, "batch": None, "value": v, "unit": "s" if k.endswith("wall_s") else "",
+                 "compile_s": None} for k, v in list(summary.items())[:60]]
     return collect
 
 

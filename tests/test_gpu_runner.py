@@ -149,9 +149,9 @@ def test_committed_docs_tables_match_the_ledger():
 
 def test_dry_run_two_cheap_parts(tmp_path):
     out = tmp_path / "dry"
-    rc = gpu.main(["--dry-run", "--parts", "lidar", "informed-search", "--out", str(out)])
+    rc = gpu.main(["--dry-run", "--parts", "lidar", "render", "--out", str(out)])
     assert rc == 0
-    for name in ("lidar", "informed-search"):
+    for name in ("lidar", "render"):
         rec = json.load(open(out / f"{name}.json"))
         assert rec["status"] == "ok" and rec["dry_run"] is True, rec.get("error")
         for k in gpu.REQUIRED + ("commit", "wall_s", "batch_sizes"):
@@ -161,6 +161,8 @@ def test_dry_run_two_cheap_parts(tmp_path):
     lid = json.load(open(out / "lidar.json"))
     assert {f["figure"] for f in lid["figures"]} == {"lidar rays/s in a loop"} and lid["batch_sizes"] == [8]
     assert all(f["value"] > 0 and f["compile_s"] > 0 for f in lid["figures"])
+    ren = json.load(open(out / "render.json"))
+    assert {f["variant"] for f in ren["figures"]} >= {"ours/full/apartment 64x48", "ours/full/peer 64x48"}
     tables = open(out / "benchmarks.md").read()
     assert "#### `lidar`" in tables and "| lidar rays/s in a loop |" in tables
 
