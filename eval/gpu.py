@@ -79,7 +79,8 @@ class Part:
     estimate_s: float
     figures: str
     needs: tuple[str, ...] = ()
-    resumable: bool = False
+    resumable: bool = False  # its run folder `checkpoint_dir` (under {out}) is packed and can be continued
+    checkpoint_dir: str = ""
     dry_estimate_s: float = 30.0
 
 
@@ -138,25 +139,26 @@ def _experiment_collector(sub: str, name: str) -> Callable[[str, bool], list[dic
 
 
 def _sweep_collector(sub: str) -> Callable[[str, bool], list[dict]]:
-    """Rows from a sweep run directory (`jaxrobot train` with a `sweep:` section): per setting, the
-    mean success over seeds on fresh episodes."""
+    """Rows from a sweep run directory's sweep_eval.json (`jaxrobot train` with a `sweep:` section): per
+    setting, the mean success over its seeds on fresh episodes with its 95 % bootstrap interval."""
     def collect(out: str, dry: bool) -> list[dict]:
-        d = os.path.join(out, sub)
-        cands = [p for p in ("sweep.json", "eval.json", "results.json") if os.path.exists(os.path.join(d, p))]
-        if not cands:
-            raise FileNotFoundError(f"no sweep result in {d}: the sweep did not finish (resume it)")
-        res = _read_json(os.path.join(d, cands[0]))
+        path = os.path.join(out, sub, "sweep_eval.json")
+        if not os.path.exists(path):
+            raise FileNotFoundError(f"no sweep_eval.json in {os.path.join(out, sub)}: the sweep did not finish "
+                                    "(continue it with --resume)")
+        res = _read_json(path)
         rows = []
-        for name, s in (res.get("settings") or {}).items():
-            if isinstance(s, dict):
-                succ = s.get("success_rate", s.get("success_mean"))
-                rows.append({"figure": "sweep success", "variant": str(name), "batch": None, "value": succ,
-                             "unit": "fraction", "compile_s": res.get("compile_s"),
-                             **{k: v for k, v in _scalars(s, depth=1).items() if k != "success_rate"}})
-        if not rows:
-            rows.append({"figure": "sweep result", "variant": cands[0], "batch": None,
-                         "value": res.get("wall_s"), "unit": "s", "compile_s": res.get("compile_s"),
-                         "summary": dict(list(_scalars(res).items())[:200])})
+        for name, s in (res.get("summary") or {}).items():
+            for key in ("success_rate", "mean_episode_length", "success_rate_20"):
+                m = s.get(key) or {}
+                rows.append({"figure": f"sweep {key} (mean over seeds)", "variant": str(name), "batch": None,
+                             "value": m.get("mean"), "unit": "fraction" if "success" in key else "steps",
+                             "compile_s": None, "ci_low": m.get("ci_low"), "ci_high": m.get("ci_high"),
+                             "seeds": res.get("seeds"), "env_steps_per_run": res.get("env_steps_per_run")})
+        rows.append({"figure": "sweep wall", "variant": f"{len(res.get('settings') or [])} settings x "
+                     f"{res.get('seeds')} seeds", "batch": None, "value": res.get("wall_s"), "unit": "s",
+                     "compile_s": None, "env_steps_per_s": res.get("env_steps_per_s"),
+                     "env_steps_total": res.get("env_steps_total")})
         return rows
     return collect
 
@@ -198,7 +200,7 @@ PARTS: tuple[Part, ...] = (
              ("{py}", "eval/mapping_bench.py", "8", "--env-batch", "8", "--steps", "2", "--env-steps", "3")),
         Step(("{py}", "eval/mapping_bench.py", "1024", "16384", "--mode", "hard", "--no-env"),
              ("{py}", "eval/mapping_bench.py", "8", "--mode", "hard", "--no-env", "--steps", "2"))),
-        timeout_s=420, estimate_s=300, dry_estimate_s=60,
+        timeout_s=420, estimate_s=230, dry_estimate_s=60,
         figures="map update ms (dense / exact, soft / hard, B = 1,024 and 16,384; 64 beams, 6 m, 128 x 128); "
                 "TMazeSearch env steps/s with the SLAM pose (dense / exact) and the true pose at B = 1,024, 16,384 "
                 "and 65,536 in a 100-step scan; compile s; bytes of state per robot"),
@@ -250,8 +252,8 @@ PARTS: tuple[Part, ...] = (
                                   "--out", "{out}/ablation", "{resume}") + NOPROG,
                                  ("{py}", "-m", "jaxrobot.cli", "train", "--config", "configs/slayo_ablation_cpu.yaml",
                                   "--out", "{out}/ablation", "{resume}") + TINY_TRAIN
-                                 + ("--set", "sweep.seeds=1")),),
-         timeout_s=560, estimate_s=540, resumable=True, dry_estimate_s=60,
+                                 + ("--set", "sweep.seeds=1"), _sweep_collector("ablation")),),
+         timeout_s=560, estimate_s=540, resumable=True, checkpoint_dir="ablation", dry_estimate_s=60,
          figures="SLAYO-RL reward ablation (3 rewards x gamma 0.095 / 0.95 / 0.99 x 16 seeds): success per setting; "
                  "checkpoints under $OUT/gpu/slayo-ablation.ckpt.tar.gz to continue with --resume"),
     Part("rliac", (_experiment("rliac", "configs/rliac_gpu.yaml", "rliac", ("--set", "runs=1", "--set", "duration_s=20", "--set", "eval_every=10")),),
@@ -399,6 +401,7 @@ def run_part(part: Part, out: str, args, budget_left: float) -> dict:
     pdir = os.path.join(args.work, part.name)  # scratch (run folders, figures.jsonl): never returned
     shutil.rmtree(pdir, ignore_errors=True)
     os.makedirs(pdir, exist_ok=True)
+    os.makedirs(out, exist_ok=True)
     figs_path = os.path.join(pdir, "figures.jsonl")
     open(figs_path, "w").close()
     rec = {"schema": SCHEMA, "part": part.name, "status": "running", "error": None, "dry_run": bool(dry),
@@ -476,12 +479,12 @@ def run_part(part: Part, out: str, args, budget_left: float) -> dict:
         _write(path, rec)
         if srec["status"] == "timeout":
             break
-    if part.resumable:
-        ck = os.path.join(pdir, "ablation")
+    if part.resumable and part.checkpoint_dir:
+        ck = os.path.join(pdir, part.checkpoint_dir)
         if os.path.isdir(ck):
             tarball = os.path.join(out, f"{part.name}.ckpt.tar.gz")
             with tarfile.open(tarball, "w:gz") as tf:
-                tf.add(ck, arcname="ablation")
+                tf.add(ck, arcname=part.checkpoint_dir)
             rec["checkpoint"] = os.path.basename(tarball)
     rows = _load_rows(figs_path)
     comp = [r["compile_s"] for r in rows if isinstance(r.get("compile_s"), (int, float))]

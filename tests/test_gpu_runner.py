@@ -87,6 +87,24 @@ def test_failed_command_names_its_exit_and_next_part_runs(tmp_path):
     assert gpu.run_part(good, str(tmp_path), _args(tmp_path), budget_left=100)["status"] == "ok"
 
 
+def test_resume_continues_from_the_packed_checkpoint(tmp_path):
+    code = ("import os, sys; d = sys.argv[1]; r = '--resume' in sys.argv; os.makedirs(d, exist_ok=r); "
+            "p = os.path.join(d, 'n'); n = int(open(p).read()) if r else 0; open(p, 'w').write(str(n + 1)); "
+            "sys.path.insert(0, 'eval'); from record import emit; emit('chunks', n + 1, '')")
+    argv = ("{py}", "-c", code, "{out}/run", "{resume}")
+    part = gpu.Part("slayo-ablation", (gpu.Step(argv, argv),), timeout_s=30, estimate_s=1, figures="t",
+                    resumable=True, checkpoint_dir="run")
+    first = gpu.run_part(part, str(tmp_path / "call1"), _args(tmp_path), budget_left=100)
+    assert first["status"] == "ok" and first["checkpoint"] == "slayo-ablation.ckpt.tar.gz"
+    carried = tmp_path / "carried"
+    carried.mkdir()
+    os.replace(tmp_path / "call1" / "slayo-ablation.ckpt.tar.gz", carried / "slayo-ablation.ckpt.tar.gz")
+    second = gpu.run_part(part, str(tmp_path / "call2"), _args(tmp_path, resume=str(carried)), budget_left=100)
+    assert [f["value"] for f in second["figures"]] == [2]  # continued from the first call's state
+    fresh = gpu.run_part(part, str(tmp_path / "call3"), _args(tmp_path), budget_left=100)
+    assert [f["value"] for f in fresh["figures"]] == [1]
+
+
 def test_budget_starts_no_part_that_does_not_fit(tmp_path, capsys):
     rc = gpu.main(["--dry-run", "--budget", "1", "--parts", "mapping", "ppo", "--out", str(tmp_path / "o")])
     out = capsys.readouterr().out
