@@ -60,8 +60,9 @@ PY = sys.executable or "python3"
 @dataclasses.dataclass(frozen=True)
 class Step:
     """One command of a part: argv (placeholders `{out}`: the part's output folder, `{py}`: this
-    Python), the same for the CPU dry run, and an optional collector that reads the files the command
-    wrote and returns figure rows."""
+    Python, `{resume}`: "--resume" when continuing), the same for the CPU dry run (empty: a command
+    whose code path another one of the part already runs, left out of the dry run), and an optional
+    collector that reads the files the command wrote and returns figure rows."""
 
     argv: tuple[str, ...]
     dry: tuple[str, ...]
@@ -210,9 +211,11 @@ PARTS: tuple[Part, ...] = (
          timeout_s=330, estimate_s=270, dry_estimate_s=40,
          figures="PPO env steps/s end to end on configs/slayo_gpu.yaml at B = 16,384 and 65,536, split into "
                  "env / network / update; compile s"),
-    Part("gpu-config", tuple(_train_step(f"seed{s}", CFG, f"slayo_gpu seed {s}, empty compile cache", "--set",
-                                         f"run.seed={s}", "--set", f"run.compile_cache={{out}}/xla{s}")
-                             for s in (0, 1, 2))
+    Part("gpu-config", tuple(dataclasses.replace(st, dry=st.dry if i == 0 else ())  # the dry run: seed 0 only
+                             for i, st in enumerate(
+                                 _train_step(f"seed{s}", CFG, f"slayo_gpu seed {s}, empty compile cache", "--set",
+                                             f"run.seed={s}", "--set", f"run.compile_cache={{out}}/xla{s}")
+                                 for s in (0, 1, 2)))
          + (_train_step("seed0_warm", CFG, "slayo_gpu seed 0, warm compile cache", "--set", "run.seed=0",
                         "--set", "run.compile_cache={out}/xla0"),),
          timeout_s=540, estimate_s=400, dry_estimate_s=60,
@@ -266,7 +269,7 @@ PARTS: tuple[Part, ...] = (
          figures="Ziegler et al. informed vs reactive search at GPU size (results.json summary)"),
     Part("curious-george", (_experiment("curious-george", "configs/curious_george_gpu.yaml", "curious",
                                         ("--set", "runs=2", "--set", "batch=2", "--set", "time_budget=8",
-                                         "--set", "figures=false")),),
+                                         "--set", "figures=false", "--set", "variants=[attention]")),),
          timeout_s=240, estimate_s=150, dry_estimate_s=60,
          figures="Curious George at GPU size: coverage and detections per strategy (results.json summary)"),
 )
@@ -444,6 +447,9 @@ def run_part(part: Part, out: str, args, budget_left: float) -> dict:
         argv = [a for a in argv if a]
         srec = {"argv": argv, "rc": None, "seconds": None, "status": "not run"}
         rec["steps"].append(srec)
+        if not argv:  # a command that repeats another's code path (another seed) has no dry-run form
+            srec["status"] = "not in the dry run"
+            continue
         if left < 5:
             status, error = "timeout", f"no time left for command {i + 1} of {len(part.steps)}"
             break
