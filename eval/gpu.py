@@ -665,7 +665,8 @@ def list_parts(ledger: str = LEDGER) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--budget", type=float, default=540.0, help="seconds for the whole call (default 540)")
+    ap.add_argument("--budget", type=float, default=None, help="seconds for the whole call (default 540; a dry "
+                    "run: no limit)")
     ap.add_argument("--parts", nargs="+", default=None, help=f"parts to run, in this order ({', '.join(BY_NAME)})")
     ap.add_argument("--list", action="store_true", help="show the order a call would take and each part's last record")
     ap.add_argument("--commit", default="", help="the commit the device copy was made from (git rev-parse HEAD here)")
@@ -680,6 +681,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ledger", default=LEDGER, help=argparse.SUPPRESS)
     ap.add_argument("--docs", default=DOCS, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.budget is None:
+        args.budget = 1e9 if args.dry_run else 540.0
     if args.budget <= 0:
         ap.error(f"--budget must be > 0 seconds, got {args.budget}")
     if args.commit and not re.fullmatch(r"[0-9a-fA-F]{7,40}", args.commit):
