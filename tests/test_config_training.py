@@ -140,6 +140,19 @@ def test_checkpoint_save_restore_latest(tmp_path):
         CK.Checkpointer(d, max_to_keep=0)
 
 
+def test_checkpoint_keeps_zero_size_leaves(tmp_path):
+    """An MJX state holds zero-size arrays (`Data.act` without activations); orbax refuses them alone."""
+    tree = {"act": jnp.zeros((4, 0), jnp.float32), "q": jnp.arange(6.0).reshape(3, 2), "e": jnp.zeros((0,), jnp.int32)}
+    d = str(tmp_path / "ck")
+    CK.save(d, 7, tree, {"iteration": 7})
+    template = jax.tree_util.tree_map(jnp.zeros_like, tree)
+    state, meta = CK.restore(d, template)
+    assert meta == {"iteration": 7}
+    assert state["act"].shape == (4, 0) and state["act"].dtype == jnp.float32
+    assert state["e"].shape == (0,) and state["e"].dtype == jnp.int32
+    np.testing.assert_array_equal(np.asarray(state["q"]), np.arange(6.0).reshape(3, 2))
+
+
 def test_corrupt_or_mismatched_checkpoint_is_a_named_error_and_nothing_is_lost(tmp_path):
     d = str(tmp_path / "ck")
     CK.save(d, 4, _tree(4), {"iteration": 4})

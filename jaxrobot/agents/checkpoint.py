@@ -9,7 +9,9 @@ Brax's `training/agents/ppo/checkpoint.py` (save / load by step) is the model.
     ck.wait()                         saves are asynchronous; wait before reading them elsewhere
 
 `template` is any pytree of the same structure, shapes and dtypes (e.g. `trainer.init(key)`); only
-its shapes and dtypes are used. An unreadable or mismatching checkpoint raises `CheckpointError`
+its shapes and dtypes are used. Zero-size leaves (an MJX `Data`'s `act` when the model has no
+activations, say) hold no data and orbax refuses them: they are stored as a one-element placeholder
+and restored as zeros of the template's shape. An unreadable or mismatching checkpoint raises `CheckpointError`
 naming its folder, and nothing on disk is changed (no checkpoint is removed or rewritten).
 """
 from __future__ import annotations
@@ -22,6 +24,15 @@ import jax
 from .logging import jsonable
 
 __all__ = ["Checkpointer", "CheckpointError", "save", "restore", "latest"]
+
+
+def _empty(x) -> bool:
+    return getattr(x, "size", 1) == 0 and hasattr(x, "shape")
+
+
+def _fill_empty(tree):
+    """`tree` with every zero-size array leaf replaced by a one-element array of its dtype."""
+    return jax.tree_util.tree_map(lambda x: jax.numpy.zeros((1,), x.dtype) if _empty(x) else x, tree)
 
 
 class CheckpointError(RuntimeError):
@@ -54,7 +65,7 @@ class Checkpointer:
         an existing checkpoint of the same step is replaced)."""
         import orbax.checkpoint as ocp
 
-        self._mngr.save(int(step), args=ocp.args.Composite(state=ocp.args.StandardSave(state),
+        self._mngr.save(int(step), args=ocp.args.Composite(state=ocp.args.StandardSave(_fill_empty(state)),
                                                            meta=ocp.args.JsonSave(jsonable(dict(meta or {})))),
                         force=True)
 
@@ -67,7 +78,7 @@ class Checkpointer:
         step = self.latest_step() if step is None else int(step)
         if step is None:
             return None
-        abstract = jax.tree_util.tree_map(ocp.utils.to_shape_dtype_struct, template)
+        abstract = jax.tree_util.tree_map(ocp.utils.to_shape_dtype_struct, _fill_empty(template))
         try:
             got = self._mngr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
                                                                    meta=ocp.args.JsonRestore()))
@@ -75,7 +86,9 @@ class Checkpointer:
             raise CheckpointError(f"checkpoint {os.path.join(self.directory, str(step))} is unreadable or does "
                                   f"not match this config ({type(e).__name__}: {str(e)[:300]}); it was left "
                                   "untouched") from e
-        return got["state"], dict(got["meta"] or {})
+        state = jax.tree_util.tree_map(lambda t, g: jax.numpy.zeros(t.shape, t.dtype) if _empty(t) else g,
+                                       template, got["state"])
+        return state, dict(got["meta"] or {})
 
     def wait(self) -> None:
         """Block until every pending save is on disk."""
