@@ -17,6 +17,9 @@ import os
 import pytest
 from hypothesis import HealthCheck, settings
 
+# tests run without the persistent compilation cache that `jaxrobot train` turns on by default (hermetic timings)
+os.environ.setdefault("JAXROBOT_COMPILE_CACHE", "off")
+
 FAST_TIMEOUT = 240  # seconds per fast-tier test
 SLOW_TIMEOUT = 1500  # seconds per slow-tier test
 

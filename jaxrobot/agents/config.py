@@ -47,12 +47,19 @@ class RunConfig:
     tensorboard: bool = True  # DIR/tb/
     progress: bool = True  # progress bar on stderr
     stop_after_chunks: int = 0  # > 0: stop (as if killed) after this many chunks; for tests of --resume
-    compile_cache: str = ""  # directory of JAX's persistent compilation cache ("" off): repeated runs skip compiling
+    # JAX's persistent compilation cache (repeated runs load their programs instead of compiling):
+    # "auto" the user cache folder (~/.cache/jaxrobot/xla; $JAXROBOT_COMPILE_CACHE=off disables it), a folder, or off
+    compile_cache: str | bool = "auto"
+    xla_gpu_autotune_level: int = -1  # GPU only: XLA's autotuning level (0 none ... 4 XLA's default); -1 leaves XLA_FLAGS as is
 
     def __post_init__(self):
+        cc = self.compile_cache  # YAML reads a bare `off` / `on` as a boolean
+        object.__setattr__(self, "compile_cache", "auto" if cc is True else "off" if cc is False else str(cc))
         for k in ("chunk_iterations", "eval_episodes", "video_steps", "max_checkpoints"):
             if getattr(self, k) < 1:
                 raise ValueError(f"run.{k} must be >= 1, got {getattr(self, k)}")
+        if not -1 <= self.xla_gpu_autotune_level <= 4:
+            raise ValueError(f"run.xla_gpu_autotune_level must be in [-1, 4], got {self.xla_gpu_autotune_level}")
         for k in ("checkpoint_every", "stop_after_chunks", "seed", "eval_seed"):
             if getattr(self, k) < 0:
                 raise ValueError(f"run.{k} must be >= 0, got {getattr(self, k)}")

@@ -15,7 +15,8 @@ from .checkpoint import Checkpointer, CheckpointError
 from .config import ConfigError, TrainSpec, validate
 
 __all__ = ["RunError", "prepare_dir", "checkpointer", "restore_checkpoint", "save_checkpoint", "Chunk",
-           "train_loop", "load_run"]
+           "train_loop", "load_run", "compile_cache_dir", "enable_compile_cache", "compile_estimate", "CACHE_ENV",
+           "apply_xla_gpu_flags", "prepare_compilation"]
 
 
 class RunError(RuntimeError):
@@ -113,20 +114,71 @@ def load_run(out: str) -> TrainSpec:
     return validate(cfg)
 
 
-def enable_compile_cache(path: str) -> str | None:
-    """Turn on JAX's persistent compilation cache in directory `path` (`~` expanded; created if
-    missing), so that a repeated run with the same programs loads them instead of compiling;
-    "" leaves it off. Returns the directory used, or None."""
-    if not path:
+CACHE_ENV = "JAXROBOT_COMPILE_CACHE"  # "off" (or "0", "false", "none", "") disables the "auto" cache; a path moves it
+CACHE_OFF = ("", "off", "0", "false", "no", "none")
+CACHE_MIN_COMPILE_S = 0.2  # programs that compile faster than this are not written to the cache
+
+
+def compile_cache_dir(setting: str | bool = "auto") -> str | None:
+    """The folder of JAX's persistent compilation cache for `run.compile_cache` = `setting`:
+    "auto" (the default): $JAXROBOT_COMPILE_CACHE if set ("off" there disables it), else
+    $XDG_CACHE_HOME/jaxrobot/xla, else ~/.cache/jaxrobot/xla; "off" / "" / false: None (no cache);
+    any other string: that folder (`~` expanded)."""
+    if setting is True:
+        setting = "auto"
+    if setting is False or str(setting).strip().lower() in CACHE_OFF:
         return None
-    d = os.path.abspath(os.path.expanduser(str(path)))
+    if setting == "auto":
+        env = os.environ.get(CACHE_ENV)
+        if env is not None:
+            return None if env.strip().lower() in CACHE_OFF else os.path.abspath(os.path.expanduser(env))
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        return os.path.join(base, "jaxrobot", "xla")
+    return os.path.abspath(os.path.expanduser(str(setting)))
+
+
+def enable_compile_cache(path: str | bool = "auto") -> str | None:
+    """Turn on JAX's persistent compilation cache in the folder `compile_cache_dir(path)` (created
+    if missing), so that a repeated run with the same programs loads them instead of compiling
+    (XLA's own GPU caches, e.g. autotuning results, go there too); "off" / "" leaves it as it is.
+    Every program that compiles in more than CACHE_MIN_COMPILE_S seconds is cached, whatever its
+    size. Returns the folder used, or None."""
+    d = compile_cache_dir(path)
+    if d is None:
+        return None
     try:
         os.makedirs(d, exist_ok=True)
     except OSError as e:
         raise RunError(f"run.compile_cache: cannot create {d!r}: {e}") from None
-    jax.config.update("jax_compilation_cache_dir", d)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    if jax.config.jax_compilation_cache_dir != d:
+        from jax.experimental.compilation_cache import compilation_cache as cc
+
+        jax.config.update("jax_compilation_cache_dir", d)
+        cc.reset_cache()  # a cache already opened in another folder is re-opened in this one
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_S)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     return d
+
+
+def apply_xla_gpu_flags(autotune_level: int = -1) -> str:
+    """Add `--xla_gpu_autotune_level=<autotune_level>` to $XLA_FLAGS (unless it names a level
+    already; -1 adds nothing) and return $XLA_FLAGS. The flag concerns only XLA's GPU compiler (the
+    CPU ignores it) and takes effect only if set before JAX starts its backend (`jaxrobot train`
+    sets it first): 0 skips autotuning (faster compiles, kernels chosen by heuristics), 4 is XLA's
+    default (every candidate kernel timed)."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if autotune_level >= 0 and "--xla_gpu_autotune_level" not in flags:
+        flags = f"{flags} --xla_gpu_autotune_level={int(autotune_level)}".strip()
+        os.environ["XLA_FLAGS"] = flags
+    return flags
+
+
+def prepare_compilation(run: dict) -> str | None:
+    """What a run sets up before it builds anything: the compilation cache of `run["compile_cache"]`
+    (`enable_compile_cache`) and the XLA GPU flags of `run["xla_gpu_autotune_level"]`. Returns the
+    cache folder, or None."""
+    apply_xla_gpu_flags(int(run.get("xla_gpu_autotune_level", -1)))
+    return enable_compile_cache(run.get("compile_cache", "auto"))
 
 
 def compile_estimate(chunks: Sequence[tuple[int, float]]) -> float | None:

@@ -11,7 +11,8 @@ bar, `metrics.jsonl`, TensorBoard logs, orbax checkpoints, `--resume`, evaluatio
                          (+ every env metric), on fresh episodes; wall_s (with the evaluation),
                          train_wall_s (to the end of training), init_s (env build and batched reset),
                          compile_s (the training program's compile, estimated from the chunk times;
-                         null with a single chunk), env_steps_per_s (env_steps / train_wall_s)
+                         null with a single chunk), precompile_s (seconds of each program compiled
+                         in the background, `agents.precompile`), env_steps_per_s (env_steps / train_wall_s)
     DIR/curves.png       return, success and episode length against env steps
     DIR/policy.gif       one fresh episode of the deterministic trained policy
 
@@ -37,9 +38,10 @@ from .. import config as _cfg
 from .. import viz
 from .config import ConfigError, TrainSpec, load
 from .logging import MetricsLog, ProgressBar, TensorBoardLog, jsonable, metric_rows, progress_callback
-from .loop import (Chunk, RunError, compile_estimate, enable_compile_cache, checkpointer, load_run, prepare_dir, restore_checkpoint, save_checkpoint,
+from .loop import (Chunk, RunError, compile_estimate, prepare_compilation, checkpointer, load_run, prepare_dir, restore_checkpoint, save_checkpoint,
                    train_loop)
 from .ppo import evaluate, make_train
+from .precompile import precompile_run
 from .sweep import sweep_run
 
 __all__ = ["train_run", "eval_run", "load_run", "load_trained", "TrainedRun", "RunError", "train_loop", "Chunk",
@@ -100,8 +102,9 @@ def train_run(spec: TrainSpec, out: str, resume: bool = False, log=print, progre
         spec = load_run(out)
     t_start = time.perf_counter()
     run = spec.run
-    enable_compile_cache(run["compile_cache"])
+    prepare_compilation(run)  # compilation cache, XLA GPU flags
     env, ppo, trainer = build(spec)
+    pre = precompile_run(trainer, ppo, run)  # compiles the training chunk and evaluation meanwhile
     _cfg.dump_yaml(jsonable(spec.raw), os.path.join(out, "config.yaml"))
     ck = checkpointer(out, run["max_checkpoints"])
     state = trainer.init(jax.random.PRNGKey(run["seed"]))
@@ -143,7 +146,7 @@ def train_run(spec: TrainSpec, out: str, resume: bool = False, log=print, progre
     callbacks = [on_chunk] + ([progress_callback(progress_fn, ppo.steps_per_iteration)] if progress_fn else [])
     with prog:
         state, it, finished = train_loop(
-            trainer.run, state, it, ppo.num_iterations, run["chunk_iterations"], callbacks, ck,
+            pre.run, state, it, ppo.num_iterations, run["chunk_iterations"], callbacks, ck,
             run["checkpoint_every"], run["stop_after_chunks"],
             meta=lambda i, wall: {"iteration": i, "wall_s": wall, "env_steps": i * ppo.steps_per_iteration},
             wall_s=prior_wall + time.perf_counter() - t_start)
@@ -153,7 +156,9 @@ def train_run(spec: TrainSpec, out: str, resume: bool = False, log=print, progre
             tb.close()
         return {"stopped_at_iteration": it}
     train_wall = prior_wall + time.perf_counter() - t_start
-    timing = {"init_s": t_loop - t_start, "compile_s": compile_estimate(chunk_times)}
+    pre.wait()  # the evaluation program, compiled beside training
+    timing = {"init_s": t_loop - t_start, "compile_s": compile_estimate(chunk_times),
+              "precompile_s": dict(pre.seconds)}
     result = _evaluate(trainer, state, env, ppo, run, out, train_wall, t_start, prior_wall, rows, log, timing)
     if tb is not None:
         tb.close()

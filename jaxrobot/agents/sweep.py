@@ -91,7 +91,7 @@ def sweep_run(spec, out: str, resume: bool = False, log=print, progress_fn=None)
     if resume and os.path.exists(os.path.join(out, "config.yaml")):
         spec = loop.load_run(out)
     t_start = time.perf_counter()
-    loop.enable_compile_cache(spec.run["compile_cache"])
+    loop.prepare_compilation(spec.run)
     names = list(spec.sweep["settings"])
     n_seeds = spec.sweep["seeds"]
     env, ws = _weights(spec, names)

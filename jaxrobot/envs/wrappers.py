@@ -108,11 +108,12 @@ def auto_reset_batch(env: Env, s: State, slots: int | None = None) -> State:
     env: the unbatched env (e.g. an `EpisodeWrapper`); s: the batched State (B, ...) that a vmapped
     step returned. Every env with done > 0 is replaced by `env.reset(fold_in(its key, salt),
     its params)`, keeping that step's reward, done and metrics (as `AutoResetWrapper`). Resets are
-    rare, so only `slots` of them are computed (default `default_reset_slots(B)`): the done envs are
-    gathered into `slots` rows, reset there and scattered back; a step with more done envs than
-    `slots` (e.g. every env hitting the time limit together) resets the whole batch instead, through a
-    batch-level `lax.cond` that really skips the other branch. `slots >= B` always resets the whole
-    batch (the plain vmapped `AutoResetWrapper`). Results are identical either way.
+    rare, so only `slots` of them are computed at a time (default `default_reset_slots(B)`): the done
+    envs are gathered into `slots` rows, reset there and scattered back, in a `lax.while_loop` that
+    repeats while done envs are left (none: no reset is computed; every env hitting the time limit
+    together: B / slots passes). The reset is traced once, at `slots` rows, whatever the step.
+    `slots >= B` always resets the whole batch (the plain vmapped `AutoResetWrapper`). Results are
+    identical either way.
     """
     b = int(s.done.shape[0])
     slots = default_reset_slots(b) if slots is None else int(slots)
@@ -122,37 +123,35 @@ def auto_reset_batch(env: Env, s: State, slots: int | None = None) -> State:
     keys = jax.vmap(lambda k: jax.random.fold_in(raw_key(k), _RESET_SALT))(s.pipeline_state.key)
     params = getattr(s.pipeline_state, "params", None)
 
-    def merge(r: State, sel, at):
-        """s with rows `at` (or all rows where `sel`) replaced by the reset states r."""
+    def merge(base: State, r: State, sel, at):
+        """base with rows `at` (or all rows where `sel`) replaced by the reset states r."""
         def put(a, b):
             if at is None:
                 return jnp.where(sel.reshape(sel.shape + (1,) * (a.ndim - 1)), b, a)
             return a.at[at].set(b, mode="drop")
 
-        info = dict(s.info)
+        info = dict(base.info)
         for k in r.info:
             if k != "truncated":
-                info[k] = put(s.info[k], r.info[k])
-        return s.replace(pipeline_state=jax.tree_util.tree_map(put, s.pipeline_state, r.pipeline_state),
-                         obs=jax.tree_util.tree_map(put, s.obs, r.obs), info=info)
+                info[k] = put(base.info[k], r.info[k])
+        return base.replace(pipeline_state=jax.tree_util.tree_map(put, base.pipeline_state, r.pipeline_state),
+                            obs=jax.tree_util.tree_map(put, base.obs, r.obs), info=info)
 
     def reset_rows(k, p):
         return jax.vmap(lambda kk, pp: _reset(env, kk, pp))(k, p) if p is not None else jax.vmap(
             lambda kk: _reset(env, kk, None))(k)
 
-    def full(_):
-        return merge(reset_rows(keys, params), done, None)
-
     if slots >= b:
-        return full(None)
+        return merge(s, reset_rows(keys, params), done, None)
 
-    def sparse(_):
-        at = jnp.nonzero(done, size=slots, fill_value=b)[0]
+    def one_pass(carry):
+        cur, pending = carry
+        at = jnp.nonzero(pending, size=slots, fill_value=b)[0]
         rows = jnp.minimum(at, b - 1)
         p = None if params is None else jax.tree_util.tree_map(lambda x: x[rows], params)
-        return merge(reset_rows(keys[rows], p), None, at)
+        return merge(cur, reset_rows(keys[rows], p), None, at), pending.at[at].set(False, mode="drop")
 
-    return jax.lax.cond(jnp.sum(done) <= slots, sparse, full, None)
+    return jax.lax.while_loop(lambda c: jnp.any(c[1]), one_pass, (s, done))[0]
 
 
 class VmapAutoResetWrapper(Wrapper):

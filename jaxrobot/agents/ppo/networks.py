@@ -12,8 +12,10 @@ sent to the env is ``squash(u)`` in [-1, 1]^A, with two documented choices:
   closed-form entropy are exact for ``u`` (the env sees the clipped value).
 
 Critic: an MLP to a scalar value. When the observation is a dict ``{"vector": (D,), "image":
-(H, W, C)}`` both get their own small CNN (3 convs, 16/32/32 channels, 3x3, stride 2, then a
-dense layer of 64) whose output is concatenated with the normalised vector part.
+(H, W, C)}`` both get their own small CNN (by default 3 convs, 16/32/32 channels, 3x3, stride 2,
+then a dense layer of 64; `EncoderConfig` changes the channels, the dense width, the convolutions'
+compute dtype (bfloat16) and the layout they are computed in) whose output is concatenated with the
+normalised vector part.
 
 Observation normaliser: running mean / variance over every observation seen (Chan et al.'s
 parallel merge of batch moments), applied to the vector part only (images pass unchanged), then
@@ -21,6 +23,7 @@ clipped to [-clip, clip]. It is part of the policy parameters.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, Callable, Sequence, TYPE_CHECKING
 
@@ -29,18 +32,54 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-__all__ = ["MLP", "CNNEncoder", "PatchConv", "conv_impl", "Actor", "Critic", "NormalizerState", "normalizer_init", "normalizer_update",
+__all__ = ["EncoderConfig", "MLP", "CNNEncoder", "PatchConv", "XlaConv", "conv_impl", "Actor", "Critic", "NormalizerState", "normalizer_init", "normalizer_update",
            "normalize", "gaussian_log_prob", "gaussian_entropy", "squash", "log_prob", "ACTIVATIONS",
            "DISTRIBUTIONS"]
 
 ACTIVATIONS: dict[str, Callable] = {"tanh": jnp.tanh, "relu": nn.relu, "elu": nn.elu, "swish": nn.swish,
                                     "silu": nn.silu, "gelu": nn.gelu}
 DISTRIBUTIONS = ("tanh", "clip")
+ENCODER_DTYPES = {"float32": jnp.float32, "bfloat16": jnp.bfloat16}
+ENCODER_LAYOUTS = ("NHWC", "NCHW")
 _LOG_2PI = math.log(2.0 * math.pi)
 
 
 def _orth(scale: float):
     return nn.initializers.orthogonal(scale)
+
+
+@dataclasses.dataclass(frozen=True)
+class EncoderConfig:
+    """The image encoder of dict observations (`CNNEncoder`); the defaults are the original CNN.
+
+    channels: output channels of the 3x3 stride-2 ReLU convolutions, one entry per layer.
+    features: width of the dense ReLU layer after them.
+    dtype: "float32" or "bfloat16": the convolutions' and the dense layer's input / compute dtype
+      (parameters stay float32; products accumulate in float32; the features are float32).
+    layout: "NHWC" (channels last, the observation's own) or "NCHW": the layout the convolutions are
+      expressed in (the image is transposed once; parameters and results are the same).
+    impl: "auto" | "patches" | "xla" (see `conv_impl`).
+    """
+
+    channels: tuple = (16, 32, 32)
+    features: int = 64
+    dtype: str = "float32"
+    layout: str = "NHWC"
+    impl: str = "auto"
+
+    def __post_init__(self):
+        object.__setattr__(self, "channels", tuple(int(c) for c in self.channels))
+        if not self.channels or any(c < 1 for c in self.channels):
+            raise ValueError(f"EncoderConfig: channels must be a non-empty list of positive integers, "
+                             f"got {self.channels}")
+        if isinstance(self.features, bool) or not isinstance(self.features, int) or self.features < 1:
+            raise ValueError(f"EncoderConfig: features must be an integer >= 1, got {self.features!r}")
+        if self.dtype not in ENCODER_DTYPES:
+            raise ValueError(f"EncoderConfig: dtype must be one of {sorted(ENCODER_DTYPES)}, got {self.dtype!r}")
+        if self.layout not in ENCODER_LAYOUTS:
+            raise ValueError(f"EncoderConfig: layout must be one of {ENCODER_LAYOUTS}, got {self.layout!r}")
+        if self.impl not in ("auto", "patches", "xla"):
+            raise ValueError(f"EncoderConfig: impl must be 'auto', 'patches' or 'xla', got {self.impl!r}")
 
 
 class MLP(nn.Module):
@@ -69,6 +108,7 @@ class PatchConv(nn.Module):
     kernel_size: tuple = (3, 3)
     strides: tuple = (2, 2)
     kernel_init: Callable = nn.initializers.lecun_normal()
+    dtype: Any = jnp.float32  # input / product dtype (accumulation and output float32)
 
     @nn.compact
     def __call__(self, x):
@@ -77,12 +117,39 @@ class PatchConv(nn.Module):
         kernel = self.param("kernel", self.kernel_init, (kh, kw, cin, self.features))
         bias = self.param("bias", nn.initializers.zeros, (self.features,))
         lead = x.shape[:-3]
-        x2 = x.reshape((-1,) + x.shape[-3:])
+        x2 = x.reshape((-1,) + x.shape[-3:]).astype(self.dtype)
         # patches' feature axis is ordered (C_in, kh, kw)
         p = jax.lax.conv_general_dilated_patches(x2, (kh, kw), self.strides, "SAME",
                                                  dimension_numbers=("NHWC", "HWIO", "NHWC"))
-        k = jnp.transpose(kernel, (2, 0, 1, 3)).reshape(cin * kh * kw, self.features)
-        y = p @ k + bias
+        k = jnp.transpose(kernel, (2, 0, 1, 3)).reshape(cin * kh * kw, self.features).astype(self.dtype)
+        y = jnp.matmul(p, k, preferred_element_type=jnp.float32) + bias
+        return y.reshape(lead + y.shape[-3:])
+
+
+class XlaConv(nn.Module):
+    """A 2D convolution ("SAME" padding) with nn.Conv's parameters (kernel (kh, kw, C_in, C_out),
+    bias (C_out,)) as one `lax.conv_general_dilated`, in `layout` "NHWC" or "NCHW" (x and the
+    result in that layout), inputs in `dtype`, accumulated and returned in float32."""
+
+    features: int
+    kernel_size: tuple = (3, 3)
+    strides: tuple = (2, 2)
+    kernel_init: Callable = nn.initializers.lecun_normal()
+    dtype: Any = jnp.float32
+    layout: str = "NHWC"
+
+    @nn.compact
+    def __call__(self, x):
+        kh, kw = self.kernel_size
+        cin = x.shape[-1] if self.layout == "NHWC" else x.shape[-3]
+        kernel = self.param("kernel", self.kernel_init, (kh, kw, cin, self.features))
+        bias = self.param("bias", nn.initializers.zeros, (self.features,))
+        lead = x.shape[:-3]
+        x2 = x.reshape((-1,) + x.shape[-3:]).astype(self.dtype)
+        dn = ("NHWC", "HWIO", "NHWC") if self.layout == "NHWC" else ("NCHW", "HWIO", "NCHW")
+        y = jax.lax.conv_general_dilated(x2, kernel.astype(self.dtype), self.strides, "SAME",
+                                         dimension_numbers=dn, preferred_element_type=jnp.float32)
+        y = y + (bias if self.layout == "NHWC" else bias[:, None, None])
         return y.reshape(lead + y.shape[-3:])
 
 
@@ -97,25 +164,41 @@ def conv_impl(impl: str = "auto") -> str:
 
 
 class CNNEncoder(nn.Module):
-    """Image (..., H, W, C) float -> features (..., 64): 3 convs (16/32/32 channels, 3x3, stride 2,
-    ReLU), flatten, dense 64 + ReLU. `impl` picks the convolution (`conv_impl`); both have the same
-    parameters and outputs."""
+    """Image (..., H, W, C) float -> features (..., features) float32: convs of `channels` (3x3,
+    stride 2, ReLU), flatten, dense `features` + ReLU (defaults: 16/32/32 channels, 64 features).
+    `impl` picks the convolution (`conv_impl`); `dtype` the compute dtype, `layout` the layout of
+    the convolutions (see `EncoderConfig`). With the default dtype and layout both impls have the
+    same parameters and outputs; the flattened features are in (H, W, C) order in every layout, so
+    parameters are interchangeable between layouts and dtypes."""
 
     impl: str = "auto"
+    channels: Sequence[int] = (16, 32, 32)
+    features: int = 64
+    dtype: str = "float32"
+    layout: str = "NHWC"
 
     @nn.compact
     def __call__(self, img):
+        dt = ENCODER_DTYPES[self.dtype]
         x = img.astype(jnp.float32)
         patches = conv_impl(self.impl) == "patches"
-        for k, c in enumerate((16, 32, 32)):
+        nchw = self.layout == "NCHW" and not patches
+        if nchw:
+            x = jnp.swapaxes(jnp.swapaxes(x, -1, -2), -2, -3)  # (..., C, H, W)
+        for k, c in enumerate(self.channels):
             init = _orth(math.sqrt(2.0))
             if patches:
-                conv = PatchConv(c, (3, 3), (2, 2), kernel_init=init, name=f"Conv_{k}")
-            else:
+                conv = PatchConv(c, (3, 3), (2, 2), kernel_init=init, dtype=dt, name=f"Conv_{k}")
+            elif self.dtype == "float32" and self.layout == "NHWC":
                 conv = nn.Conv(c, (3, 3), strides=(2, 2), padding="SAME", kernel_init=init, name=f"Conv_{k}")
+            else:
+                conv = XlaConv(c, (3, 3), (2, 2), kernel_init=init, dtype=dt, layout=self.layout, name=f"Conv_{k}")
             x = nn.relu(conv(x))
+        if nchw:
+            x = jnp.swapaxes(jnp.swapaxes(x, -3, -2), -2, -1)  # back to (..., H, W, C)
         x = x.reshape(x.shape[:-3] + (-1,))
-        return nn.relu(nn.Dense(64, kernel_init=_orth(math.sqrt(2.0)))(x))
+        dense = nn.Dense(self.features, kernel_init=_orth(math.sqrt(2.0)), dtype=dt, param_dtype=jnp.float32)
+        return nn.relu(dense(x.astype(dt))).astype(jnp.float32)
 
 
 class _Trunk(nn.Module):
@@ -123,13 +206,16 @@ class _Trunk(nn.Module):
     out: int
     activation: str
     out_scale: float
+    encoder: EncoderConfig = EncoderConfig()
 
     @nn.compact
     def __call__(self, obs):
         if isinstance(obs, dict):
             x = obs["vector"]
             if "image" in obs:
-                x = jnp.concatenate([x, CNNEncoder()(obs["image"])], -1)
+                e = self.encoder
+                enc = CNNEncoder(e.impl, e.channels, e.features, e.dtype, e.layout, name="CNNEncoder_0")
+                x = jnp.concatenate([x, enc(obs["image"])], -1)
         else:
             x = obs
         return MLP(self.hidden_sizes, self.out, self.activation, self.out_scale)(x)
@@ -142,10 +228,11 @@ class Actor(nn.Module):
     hidden_sizes: Sequence[int] = (64, 64)
     activation: str = "tanh"
     init_log_std: float = 0.0
+    encoder: EncoderConfig = EncoderConfig()  # the image encoder of dict observations
 
     @nn.compact
     def __call__(self, obs):
-        mean = _Trunk(self.hidden_sizes, self.action_size, self.activation, 0.01)(obs)
+        mean = _Trunk(self.hidden_sizes, self.action_size, self.activation, 0.01, self.encoder)(obs)
         log_std = self.param("log_std", nn.initializers.constant(self.init_log_std), (self.action_size,))
         return mean, jnp.broadcast_to(log_std, mean.shape)
 
@@ -155,10 +242,11 @@ class Critic(nn.Module):
 
     hidden_sizes: Sequence[int] = (64, 64)
     activation: str = "tanh"
+    encoder: EncoderConfig = EncoderConfig()  # the image encoder of dict observations
 
     @nn.compact
     def __call__(self, obs):
-        return _Trunk(self.hidden_sizes, 1, self.activation, 1.0)(obs)[..., 0]
+        return _Trunk(self.hidden_sizes, 1, self.activation, 1.0, self.encoder)(obs)[..., 0]
 
 
 # --------------------------------------------------------------------------------------- distribution

@@ -107,6 +107,7 @@ class PPOConfig:
     reward_scale: float = 1.0  # rewards are multiplied by it before GAE (episode returns stay unscaled)
     value_norm: bool = False  # critic predicts value targets normalised by their running mean / std
     loss_convention: str = "default"  # "default" | "sb3": SB3's value loss, advantage std and grad clip (see Trainer)
+    encoder: nets.EncoderConfig = nets.EncoderConfig()  # the CNN of image observations (networks.EncoderConfig)
 
     def __post_init__(self):
         object.__setattr__(self, "hidden_sizes", tuple(int(h) for h in self.hidden_sizes))
@@ -239,8 +240,8 @@ class Trainer:
         self.mesh = Mesh(np.asarray(self.devices), ("env",)) if nd > 1 else None
         self.action_size = int(env.action_size)
         self.episode_env = EpisodeWrapper(env, cfg.episode_length)
-        self.actor = nets.Actor(self.action_size, cfg.hidden_sizes, cfg.activation, cfg.init_log_std)
-        self.critic = nets.Critic(cfg.hidden_sizes, cfg.activation)
+        self.actor = nets.Actor(self.action_size, cfg.hidden_sizes, cfg.activation, cfg.init_log_std, cfg.encoder)
+        self.critic = nets.Critic(cfg.hidden_sizes, cfg.activation, cfg.encoder)
         self._opt = optimizer_transform(cfg)
         self._run_jit = jax.jit(self._run, static_argnums=1, donate_argnums=0)
         self._init_jit = jax.jit(self._init)
