@@ -20,7 +20,8 @@ optimisation (`compiled.as_text()`), the jaxpr equation count, and the largest c
 No program is run: arguments are abstract (`jax.eval_shape`), so sizes cost only what the compiler
 does with them. `--batch` replaces `ppo.num_envs` (the minibatch split follows: `ppo.minibatch_size`
 is capped at num_envs * rollout_length); the eval program keeps `run.eval_episodes` unless
-`--eval-episodes` is given. Every figure also goes through `record.emit` (one row per program and
+`--eval-episodes` is given. `--compile-cache DIR` compiles through JAX's persistent cache (off by
+default here): run twice to see what a repeated `jaxrobot train` pays (tracing and lowering stay). Every figure also goes through `record.emit` (one row per program and
 figure; variant = program name) for the GPU ledger.
 """
 from __future__ import annotations
@@ -41,6 +42,7 @@ import jax
 import jax.extend.core
 
 from jaxrobot.agents import config as C
+from jaxrobot.agents.loop import enable_compile_cache
 from jaxrobot.agents.ppo.evaluate import episodes
 from jaxrobot.agents.ppo import make_train
 
@@ -319,6 +321,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--programs", default="init,train,eval", help="comma-separated subset of init,train,eval")
     ap.add_argument("--top", type=int, default=8, help="rows per contributor table")
     ap.add_argument("--json", default=None, help="write the figures to this JSON file")
+    ap.add_argument("--compile-cache", default="off", metavar="DIR",
+                    help="JAX's persistent compilation cache for these compiles: off (default), auto (the "
+                         "run default, ~/.cache/jaxrobot/xla) or a folder; a second call then shows the warm times")
     a = ap.parse_args(argv)
     if (a.batch is not None and a.batch < 1) or (a.eval_episodes is not None and a.eval_episodes < 1):
         ap.error("--batch and --eval-episodes must be >= 1")
@@ -326,13 +331,14 @@ def main(argv=None) -> dict:
     bad = sorted(set(names) - {"init", "train", "eval"})
     if bad:
         ap.error(f"--programs: unknown {bad}; known: init, train, eval")
+    cache = enable_compile_cache(a.compile_cache)
     config = None if a.config in ("default", "") else a.config
     spec = C.load(config, a.set)
     tr, progs = programs(spec, a.batch, a.eval_episodes)
     batch = tr.cfg.num_envs
     print(f"config={a.config} {' '.join(a.set)} batch={batch} rollout={tr.cfg.rollout_length} "
           f"minibatches={tr.cfg.num_minibatches} epochs={tr.cfg.update_epochs} backend={jax.default_backend()} "
-          f"jax={jax.__version__}", flush=True)
+          f"jax={jax.__version__} compile_cache={cache or 'off'}", flush=True)
     out: dict = {"config": a.config, "sets": a.set, "batch": batch, "backend": jax.default_backend(), "programs": {}}
     for name in names:
         fn, args = progs[name]

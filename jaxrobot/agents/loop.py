@@ -150,7 +150,7 @@ def enable_compile_cache(path: str | bool = "auto") -> str | None:
         os.makedirs(d, exist_ok=True)
     except OSError as e:
         raise RunError(f"run.compile_cache: cannot create {d!r}: {e}") from None
-    if jax.config.jax_compilation_cache_dir != d:
+    if getattr(jax.config, "jax_compilation_cache_dir", None) != d:
         from jax.experimental.compilation_cache import compilation_cache as cc
 
         jax.config.update("jax_compilation_cache_dir", d)
