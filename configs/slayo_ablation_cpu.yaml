@@ -102,6 +102,7 @@ ppo:
   # eps 1e-8 added outside the square root, no momentum); SB3's eps 1e-5 is for Adam only
   optimizer: rmsprop_torch
   loss_convention: sb3       # F.mse_loss value loss, unbiased advantage std, torch's clip_grad_norm_
+  encoder: {channels: [16, 32, 32], features: 64, dtype: float32, layout: NHWC, impl: auto}  # image obs only
   gamma: 0.095               # "gamma = 0.095" as printed (0.95 and 0.99 in configs/slayo_ablation.yaml)
   gae_lambda: 0.95           # SB3 default
   clip_eps: 0.2              # SB3 clip_range
@@ -139,6 +140,7 @@ run:
   progress: true
   stop_after_chunks: 0
   compile_cache: ""           # no persistent compilation cache
+  xla_gpu_autotune_level: -1  # XLA's own GPU autotuning
 sweep:
   seeds: 3
   settings:

@@ -85,3 +85,17 @@ def test_precompiled_run_and_evaluation_equal_the_jitted_ones():
     assert evaluate(tr, s_jit, jax.random.PRNGKey(5), num_episodes=16) == ev_pre
     s3, _ = pre.run(s_pre, 1)  # a chunk length that was not precompiled: the ordinary jitted call
     assert int(s3.iteration) == 3
+
+
+def test_xla_gpu_autotune_flag(monkeypatch):
+    from jaxrobot.agents.loop import apply_xla_gpu_flags
+
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_enable_fast_math=false")
+    assert apply_xla_gpu_flags(-1) == "--xla_cpu_enable_fast_math=false"  # -1: untouched
+    assert apply_xla_gpu_flags(0) == "--xla_cpu_enable_fast_math=false --xla_gpu_autotune_level=0"
+    assert os.environ["XLA_FLAGS"].endswith("--xla_gpu_autotune_level=0")
+    assert apply_xla_gpu_flags(2).count("autotune_level") == 1  # a level already named wins
+    monkeypatch.delenv("XLA_FLAGS")
+    assert apply_xla_gpu_flags(3) == "--xla_gpu_autotune_level=3"
+    with pytest.raises(C.ConfigError, match="xla_gpu_autotune_level"):
+        C.load(None, ["run.xla_gpu_autotune_level=7"])
