@@ -9,6 +9,7 @@ from typing import Any, Callable, NamedTuple, Sequence
 
 import jax
 import numpy as np
+from jax.experimental.compilation_cache import compilation_cache as cc
 
 from .. import config as _cfg
 from .checkpoint import Checkpointer, CheckpointError
@@ -151,8 +152,6 @@ def enable_compile_cache(path: str | bool = "auto") -> str | None:
     except OSError as e:
         raise RunError(f"run.compile_cache: cannot create {d!r}: {e}") from None
     if getattr(jax.config, "jax_compilation_cache_dir", None) != d:
-        from jax.experimental.compilation_cache import compilation_cache as cc
-
         jax.config.update("jax_compilation_cache_dir", d)
         cc.reset_cache()  # a cache already opened in another folder is re-opened in this one
     jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_S)
