@@ -222,18 +222,30 @@ PARTS: tuple[Part, ...] = (
          figures="jaxrobot train --config configs/slayo_gpu.yaml, seeds 0 / 1 / 2 each with an empty compile cache, "
                  "then seed 0 again with its warm cache: success on 4,096 fresh episodes, wall (compile included), "
                  "init, compile and train seconds"),
+    Part("compile", (
+        Step(("{py}", "eval/compile_report.py", "--config", CFG, "--compile-cache", "{out}/xla"),
+             ("{py}", "eval/compile_report.py", "--config", CFG, "--batch", "8", "--programs", "init",
+              "--compile-cache", "{out}/xla")),
+        Step(("{py}", "eval/compile_report.py", "--config", CFG, "--compile-cache", "{out}/xla"),
+             ("{py}", "eval/compile_report.py", "--config", CFG, "--batch", "8", "--programs", "init",
+              "--compile-cache", "{out}/xla"))),
+         timeout_s=300, estimate_s=200, dry_estimate_s=60,
+         figures="eval/compile_report.py on configs/slayo_gpu.yaml: lowering and compile seconds, HLO instructions "
+                 "of the init, train and eval programs, first with an empty persistent cache, then warm"),
     Part("tts-small", (_tts((256, 1024, 4096), "tts_small", 60),), timeout_s=560, estimate_s=540, dry_estimate_s=30,
          figures="time to 0.95 success on 4,096 fresh episodes, B = 256 / 1,024 / 4,096, seeds 0 / 1 / 2 "
                  "(train/time_to_success.py, config recipe)"),
     Part("tts-large", (_tts((16384, 65536), "tts_large", 80),), timeout_s=560, estimate_s=540, dry_estimate_s=30,
          figures="time to 0.95 success on 4,096 fresh episodes, B = 16,384 / 65,536, seeds 0 / 1 / 2"),
-    Part("pixels", (
-        Step(("{py}", "eval/ppo_bench.py", "4096", "--config", "configs/slayo_pixels_gpu.yaml", "--iters", "3"),
-             ("{py}", "eval/ppo_bench.py", "4", "--config", "configs/slayo_pixels_gpu.yaml", "--iters", "1",
-              "--rollout", "4", "--minibatches", "2", "--epochs", "1")),
-        _train_step("pixels_train", "configs/slayo_pixels_gpu.yaml", "slayo_pixels_gpu")),
+    Part("pixels", tuple(
+        Step(("{py}", "eval/ppo_bench.py", "4096", "--config", f"configs/{c}.yaml", "--iters", "3"),
+             ("{py}", "eval/ppo_bench.py", "4", "--config", f"configs/{c}.yaml", "--iters", "1",
+              "--rollout", "4", "--minibatches", "2", "--epochs", "1") if c == "slayo_pixels_fast_gpu" else ())
+        for c in ("slayo_pixels_fast_gpu", "slayo_pixels_gpu"))
+        + (_train_step("pixels_train", "configs/slayo_pixels_fast_gpu.yaml", "slayo_pixels_fast_gpu"),),
         timeout_s=560, estimate_s=480, dry_estimate_s=90,
-        figures="PPO from 64 x 48 depth: env steps/s at B = 4,096 with its split; one training run to success"),
+        figures="PPO from 64 x 48 depth at B = 4,096: env steps/s and split with the small bf16 encoder "
+                "(configs/slayo_pixels_fast_gpu.yaml) and the original one; one training run of the small one"),
     Part("render", (Step(("{py}", "eval/render_bench.py", "4096", "16384"),
                          ("{py}", "eval/render_bench.py", "4", "--scenes", "apartment", "peer", "--variants", "full")),),
          timeout_s=240, estimate_s=150, dry_estimate_s=40,
