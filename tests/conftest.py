@@ -7,18 +7,33 @@ count (the `thorough` profile). Markers are registered in pyproject.toml (strict
 Time limits (pytest-timeout): `FAST_TIMEOUT` seconds per fast-tier test and `SLOW_TIMEOUT` per slow one
 (a `@pytest.mark.timeout(...)` on a test wins); a test that hangs fails with its name.
 
+Compilation cache: one persistent XLA cache folder for the whole run (see `_TEST_CACHE` below).
+
 Shared set-up: session-scoped fixtures build the envs and trainers that several test files use, once,
 on first use (never at import or collection time).
 """
 from __future__ import annotations
 
 import os
+import tempfile
 
 import pytest
 from hypothesis import HealthCheck, settings
 
-# tests run without the persistent compilation cache that `jaxrobot train` turns on by default (hermetic timings)
-os.environ.setdefault("JAXROBOT_COMPILE_CACHE", "off")
+# One persistent XLA compilation cache for the whole test run: both tiers, every xdist worker and the
+# subprocesses the tests start share it, so a program one test compiled is loaded, not compiled again, by
+# the next (CI runs the fast tier, then the slow tier, on one machine). Cache keys hash the program, the
+# flags and the jax version, so a code change never loads a stale program. JR_TEST_COMPILE_CACHE=off
+# runs the suite without it (then `jaxrobot train` in tests runs without its default cache as well);
+# any other value names the folder.
+_TEST_CACHE = os.environ.get("JR_TEST_COMPILE_CACHE", os.path.join(tempfile.gettempdir(), "jaxrobot-test-xla-cache"))
+if _TEST_CACHE.strip().lower() in ("", "off", "0", "false", "no", "none"):
+    os.environ.setdefault("JAXROBOT_COMPILE_CACHE", "off")
+else:
+    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", _TEST_CACHE)
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.3")
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
+    os.environ.setdefault("JAXROBOT_COMPILE_CACHE", _TEST_CACHE)
 
 FAST_TIMEOUT = 240  # seconds per fast-tier test
 SLOW_TIMEOUT = 1500  # seconds per slow-tier test
