@@ -1,19 +1,26 @@
 """Occupancy map updates (dense vs exact, side by side) and TMazeSearch env steps/s (SLAM vs true pose).
 
 usage: python3 eval/mapping_bench.py [B ...] [--env-batch B ...] [--mode soft|hard] [--steps 20]
-                                     [--env-steps 100] [--no-env]
+                                     [--env-steps 100] [--no-env] [--dtype float32|bfloat16|int8]
+                                     [--cost]
 Defaults are the GPU sizes: map updates at B = 1,024 and 16,384; env at B = 1,024, 16,384 and
 65,536. On a CPU use small batches, e.g. `python3 eval/mapping_bench.py 64 --env-batch 64`.
 
-Map updates: 64 beams over 360 deg, 6 m, 128 x 128 cells of 0.05 m, `mode` (default soft), one
-jitted fori_loop of `steps` updates with the grids donated. One line per (method, batch): updates/s,
-the time of one batched update, compile seconds, and bytes per robot (the grid pytree: log-odds plus
-the scatter scratch channels of the exact form).
+Map updates: 64 beams over 360 deg, 6 m, 128 x 128 cells of 0.05 m, `mode` (default soft), log-odds
+stored as `dtype` (default float32), one jitted fori_loop of `steps` updates with the grids donated.
+One line per (method, batch): updates/s, the time of one batched update, compile seconds, and bytes
+per robot (the grid pytree: the log-odds only).
 
 Env: TMazeSearch with the GPU config's sensors (configs/slayo_gpu.yaml: the defaults with
 pose_source "slam"), random actions, `env-steps` steps inside one jitted lax.scan, for
-pose_source "slam" with the dense and with the exact map update, and for "true". One line per
-(variant, batch): env steps/s, compile seconds, bytes of env state per robot.
+pose_source "slam" with the dense and with the exact map update, the dense one with
+map_mode "soft", and for "true". One line per (variant, batch): env steps/s, compile seconds, bytes
+of env state per robot.
+
+Always printed first (no compile): bytes of env state per robot of TMazeSearch(pose_source="slam").
+--cost: XLA's cost analysis (compiled for the default backend, vmapped over 8 robots, divided by
+8): FLOPs, transcendentals and bytes accessed per robot per map update (dense / exact x soft / hard)
+and per SLAM step (scan match + map update of TMazeSearch's SLAM lidar), then exits.
 """
 from __future__ import annotations
 
@@ -46,15 +53,75 @@ def tree_bytes(tree, batch: int) -> int:
     return sum(x.size * x.dtype.itemsize for x in jax.tree_util.tree_leaves(tree)) // batch
 
 
-def bench_updates(batches, mode, steps):
+def cost_per_robot(fn, *args, batch: int = 8) -> dict:
+    """XLA cost analysis of jit(vmap(fn)) over `batch` copies of args, per robot: flops,
+    transcendentals, bytes accessed."""
+    bat = [jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (batch,) + jnp.shape(x)), a) for a in args]
+    ca = jax.jit(jax.vmap(fn)).lower(*bat).compile().cost_analysis()
+    if isinstance(ca, list):
+        ca = ca[0]
+    return {k: float(ca.get(k, 0.0) or 0.0) / batch for k in ("flops", "transcendentals", "bytes accessed")}
+
+
+def bench_cost(dtype):
     ang = uniform_angles(BEAMS)
+    pose = jnp.array([3.1, 3.3, 0.4], jnp.float32)
+    ranges = jnp.linspace(0.3, RMAX * 1.2, BEAMS)
+    g0 = occ.init((H, W), RES, dtype=dtype)
+    for mode in ("hard", "soft"):
+        for method in ("dense", "exact"):
+            c = cost_per_robot(lambda g, p, r, m=method, mo=mode: occ.update(g, p, r, ang, RMAX, mode=mo, method=m),
+                               g0, pose, ranges)
+            print(f"cost update {method:5s} {mode}  {c['flops'] / 1e6:8.3f} MFLOP  {c['transcendentals']:8.0f} "
+                  f"transcendentals  {c['bytes accessed'] / 1e6:8.3f} MB accessed per robot per update "
+                  f"({BEAMS} beams, {RMAX} m, {H}x{W}, {dtype}, {jax.default_backend()})", flush=True)
+            emit("update MFLOP per robot", c["flops"] / 1e6, "MFLOP", variant=f"{method} {mode} {dtype}",
+                 transcendentals=c["transcendentals"], bytes_accessed=c["bytes accessed"],
+                 backend=jax.default_backend())
+    from jaxrobot.envs.tmaze_search import TMazeSearch, TMazeSearchConfig
+    from jaxrobot.mapping import slam as sl
+
+    for method in ("dense", "exact"):
+        env = TMazeSearch(TMazeSearchConfig(pose_source="slam", map_method=method))
+        c0 = env.config
+        st = jax.eval_shape(env.reset, jax.random.PRNGKey(0)).pipeline_state.slam
+        grid = occ.init(st.grid.shape, c0.map_resolution)
+        sang = env.slam_angles
+        sr = jnp.full((sang.shape[0],), 1.5, jnp.float32)
+
+        def slam_step(g, p, r, sang=sang, c0=c0, method=method):
+            m = sl.match_scan(g, r, sang, p, c0.map_max_range, levels=c0.slam_levels, iters=c0.slam_iters)
+            return occ.update(g, m, r, sang, c0.map_max_range, mode="hard", method=method)
+
+        c = cost_per_robot(slam_step, grid, jnp.array([1.0, 1.0, 0.2], jnp.float32), sr)
+        print(f"cost SLAM step {method:5s}  {c['flops'] / 1e6:8.3f} MFLOP  {c['transcendentals']:8.0f} transcendentals  "
+              f"{c['bytes accessed'] / 1e6:8.3f} MB accessed per robot per step (TMazeSearch SLAM: {sang.shape[0]} "
+              f"beams, {grid.shape[0]}x{grid.shape[1]}, levels {c0.slam_levels}, iters {c0.slam_iters})", flush=True)
+        emit("SLAM step MFLOP per robot", c["flops"] / 1e6, "MFLOP", variant=f"TMazeSearch slam-{method}",
+             transcendentals=c["transcendentals"], bytes_accessed=c["bytes accessed"], backend=jax.default_backend())
+
+
+def state_bytes():
+    """Bytes of env state per robot of TMazeSearch(pose_source="slam"), from its shapes (no compile)."""
+    from jaxrobot.envs.tmaze_search import TMazeSearch, TMazeSearchConfig
+
+    for name, kw in (("slam", dict(pose_source="slam")), ("true", dict(pose_source="true"))):
+        st = jax.eval_shape(TMazeSearch(TMazeSearchConfig(**kw)).reset, jax.random.PRNGKey(0))
+        nb = sum(int(np.prod(x.shape)) * np.dtype(x.dtype).itemsize for x in jax.tree_util.tree_leaves(st))
+        print(f"state TMazeSearch pose_source={name}: {nb} bytes per robot", flush=True)
+        emit("state bytes per robot", nb, "bytes", variant=f"TMazeSearch {name}")
+
+
+def bench_updates(batches, mode, steps, dtype="float32"):
+    ang = uniform_angles(BEAMS)
+    suffix = "" if dtype == "float32" else f" {dtype}"
     for b in batches:
         key = jax.random.PRNGKey(0)
         poses = jnp.concatenate([jax.random.uniform(key, (b, 2), minval=1.0, maxval=H * RES - 1.0),
                                  jax.random.uniform(key, (b, 1), minval=-np.pi, maxval=np.pi)], -1)
         ranges = jax.random.uniform(jax.random.PRNGKey(1), (b, BEAMS), minval=0.3, maxval=RMAX * 1.2)
         for method in ("dense", "exact"):
-            g0 = occ.init((H, W), RES)
+            g0 = occ.init((H, W), RES, dtype=dtype)
             grids = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (b,) + x.shape).copy(), g0)
             step = jax.vmap(lambda g, p, r, m=method: occ.update(g, p, r, ang, RMAX, mode=mode, method=m))
 
@@ -76,7 +143,7 @@ def bench_updates(batches, mode, steps):
             dt = time.perf_counter() - t0
             print(f"update {method:5s} batch {b:7d}  {b * steps / dt:12.4g} updates/s  {dt / steps * 1e3:9.3f} ms per "
                   f"batched update  compile {tc:6.2f} s  {nbytes:7d} bytes/robot", flush=True)
-            emit("map update", dt / steps * 1e3, "ms per batched update", batch=b, variant=f"{method} {mode}",
+            emit("map update", dt / steps * 1e3, "ms per batched update", batch=b, variant=f"{method} {mode}{suffix}",
                  compile_s=tc, updates_per_s=b * steps / dt, bytes_per_robot=nbytes)
             del grids
 
@@ -86,6 +153,7 @@ def bench_env(batches, steps):
 
     variants = (("slam-dense", dict(pose_source="slam", map_method="dense")),
                 ("slam-exact", dict(pose_source="slam", map_method="exact")),
+                ("slam-dense-soft", dict(pose_source="slam", map_method="dense", map_mode="soft")),
                 ("true", dict(pose_source="true")))
     for b in batches:
         for name, kw in variants:
@@ -128,10 +196,16 @@ def main():
     ap.add_argument("--steps", type=int, default=20, help="map updates inside one fori_loop")
     ap.add_argument("--env-steps", type=int, default=100, help="env steps inside one lax.scan")
     ap.add_argument("--no-env", action="store_true")
+    ap.add_argument("--dtype", default="float32", choices=list(occ.LOG_ODDS_DTYPES), help="log-odds storage")
+    ap.add_argument("--cost", action="store_true", help="print XLA cost analysis per robot and exit")
     a = ap.parse_args()
-    print(f"device {jax.devices()[0].device_kind}, mode {a.mode}, {BEAMS} beams, {RMAX} m, {H}x{W} @ {RES} m",
-          flush=True)
-    bench_updates(a.batch, a.mode, a.steps)
+    print(f"device {jax.devices()[0].device_kind}, mode {a.mode}, {BEAMS} beams, {RMAX} m, {H}x{W} @ {RES} m, "
+          f"{a.dtype}", flush=True)
+    state_bytes()
+    if a.cost:
+        bench_cost(a.dtype)
+        return
+    bench_updates(a.batch, a.mode, a.steps, a.dtype)
     if not a.no_env and a.env_batch:
         bench_env(a.env_batch, a.env_steps)
 

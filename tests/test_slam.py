@@ -48,6 +48,18 @@ def test_match_no_hits_returns_guess():
     np.testing.assert_array_equal(np.asarray(out), np.asarray(guess))
 
 
+def test_solve3_matches_numpy():
+    """The closed-form 3 x 3 solve of the Gauss-Newton step equals numpy's LU solve on random
+    symmetric positive-definite systems (as J^T J + damping), and a batch of them under vmap."""
+    rng = np.random.default_rng(0)
+    j = rng.normal(size=(64, 20, 3))
+    a = np.einsum("bni,bnj->bij", j, j) + 1e-3 * np.eye(3)
+    b = rng.normal(size=(64, 3))
+    out = np.asarray(jax.jit(jax.vmap(slam.solve3))(jnp.asarray(a, jnp.float32), jnp.asarray(b, jnp.float32)))
+    ref = np.linalg.solve(a, b[..., None])[..., 0]
+    np.testing.assert_allclose(out, ref, rtol=2e-3, atol=2e-4 * np.abs(ref).max())
+
+
 def test_odometry_delta_compose_roundtrip():
     a = jnp.array([1.0, 2.0, 0.4])
     b = jnp.array([1.3, 2.5, -0.2])

@@ -161,6 +161,7 @@ class ObjectSearchConfig:
     lidar_beams: int = 64  # full-circle mapping lidar
     lidar_max_range: float = 5.0  # metres
     map_resolution: float = 0.1  # metres per cell of every map
+    map_mode: str = "hard"  # occupancy map update form: "hard" (cell indicators) | "soft" (continuous in pose)
     camera_width: int = 48
     camera_height: int = 36
     camera_hfov: float = 1.0472  # radians (60 deg)
@@ -242,6 +243,9 @@ class ObjectSearchConfig:
             raise ValueError("ObjectSearch: camera_hfov must be < pi and camera_pitch in [-pi/2, pi/2]")
         if self.max_speed * self.dt / self.substeps > self.robot_radius:
             raise ValueError("ObjectSearch: max_speed * dt / substeps must not exceed robot_radius; raise substeps")
+        if self.map_mode not in ("hard", "soft"):
+            raise ValueError(f"ObjectSearch: map_mode must be 'hard' or 'soft' (the occupancy map's update form), "
+                             f"got {self.map_mode!r}")
         if self.search_mode not in ("shared", "sequential"):
             raise ValueError(f"ObjectSearch: search_mode must be 'shared' or 'sequential', got {self.search_mode!r}")
         if int(self.rec_views) < 0 or self.rec_view_kappa < 0:
@@ -290,7 +294,7 @@ class ObjectSearchState:
     t: jax.Array  # () float32 simulated seconds since reset (= step * dt)
     busy: jax.Array  # () int32 steps of the running classification left (0: free to move)
     ranges: jax.Array  # (B,) float32 last mapping-lidar scan, metres, beams at env.lidar_angles
-    occupancy: mp.OccupancyGrid  # log_odds (Hm, Wm) float32 (0 unknown), scratch (2, Hm*Wm)
+    occupancy: mp.OccupancyGrid  # log_odds (Hm, Wm) float32 (0 unknown)
     coverage: cv.CoverageState  # counts (Hm, Wm) int32 camera sightings per cell, scratch (Hm*Wm,)
     seam: sm.SeamMaps  # colour, surface, on_plane (Hm, Wm) float32 in [0, 1], 0.5 unknown, low = attention
     depth: jax.Array  # (h, w) float32 last camera z-depth, metres (0 = nothing)
@@ -500,7 +504,7 @@ class ObjectSearch(JaxRobotEnv):
         at `pose` with camera `pan`."""
         c = self.config
         ranges = lidar(world, pose, self.lidar_angles, c.lidar_max_range)
-        occ_grid = mp.update(occ_grid, pose, ranges, self.lidar_angles, c.lidar_max_range, mode="hard")
+        occ_grid = mp.update(occ_grid, pose, ranges, self.lidar_angles, c.lidar_max_range, mode=c.map_mode)
         frame = render(world, pose, self.camera, yaw=pan)
         boxes, bvalid = detect_models(frame.rgb, self.models, threshold=c.det_threshold, max_detections=c.det_max,
                                       min_size=c.det_min_size)
@@ -575,7 +579,7 @@ class ObjectSearch(JaxRobotEnv):
         # coverage votes) comes with the first step, so reset does not compile the camera pipeline
         ranges = lidar(world, pose, self.lidar_angles, c.lidar_max_range)
         occ = mp.update(mp.init(self.map_shape, c.map_resolution), pose, ranges, self.lidar_angles,
-                        c.lidar_max_range, mode="hard")
+                        c.lidar_max_range, mode=c.map_mode)
         cov, seam = cv.init(self.map_shape, c.map_resolution), sm.init_seam(self.map_shape)
         hw = (c.camera_height, c.camera_width)
         frame = Frame(depth=jnp.zeros(hw, jnp.float32), label=jnp.full(hw, -1, jnp.int32),

@@ -58,6 +58,7 @@ from .base import JaxRobotEnv, State, raw_key
 
 POSE_SOURCES = ("slam", "odometry", "true")
 EXP_SOURCES = ("mapping", "slam")
+MAP_MODES = ("hard", "soft")
 LINEAR_ACTIONS = ("forward", "signed")
 DETECTORS = ("geometric", "render")
 # label: 1 where the target is, else 0; saliency: Curious George's spectral-residual map in [0, 1]
@@ -100,6 +101,7 @@ class TMazeSearchConfig:
     slam_iters: tuple = (3, 3)  # Gauss-Newton iterations per level and step
     slam_gate: float = 0.3  # metres: a match moving the pose more than this from odometry is rejected
     map_method: str = "auto"  # SLAM map and exploration-map update: "auto" (dense), "dense" or "exact"
+    map_mode: str = "hard"  # SLAM map update form: "hard" (cell indicators) | "soft" (continuous in pose, differentiable)
     # detector camera (YOLO's view) and the detector's noise model (applied by the env)
     detector: str = "geometric"  # "geometric" (projected cylinder + occlusion rays) | "render"
     camera_width: int = 64
@@ -153,6 +155,9 @@ class TMazeSearchConfig:
                              "(a sub-step could jump through a thin wall); raise substeps")
         if self.map_method not in ("auto", "dense", "exact"):
             raise ValueError(f"TMazeSearch: map_method must be 'auto', 'dense' or 'exact', got {self.map_method!r}")
+        if self.map_mode not in MAP_MODES:
+            raise ValueError(f"TMazeSearch: map_mode must be one of {MAP_MODES} (the SLAM map's update form), "
+                             f"got {self.map_mode!r}")
         if self.exp_source not in EXP_SOURCES:
             raise ValueError(f"TMazeSearch: exp_source must be one of {EXP_SOURCES}, got {self.exp_source!r}")
         if self.exp_source == "slam" and self.pose_source != "slam":
@@ -407,7 +412,7 @@ class TMazeSearch(JaxRobotEnv):
             pose = jnp.where(use, matched, pred)
         else:
             pose = pred
-        grid = mp.update(slam.grid, pose, ranges, self.slam_angles, c.map_max_range, mode="hard", method=c.map_method)
+        grid = mp.update(slam.grid, pose, ranges, self.slam_angles, c.map_max_range, mode=c.map_mode, method=c.map_method)
         return sl.SlamState(grid=grid, pose=pose, steps=slam.steps + 1), odom, ranges
 
     def _explore(self, explore: ex.ExplorationState, world, true_pose, slam: sl.SlamState, slam_ranges):
@@ -438,7 +443,7 @@ class TMazeSearch(JaxRobotEnv):
         if c.pose_source == "slam":
             slam_ranges = self._slam_scan(world, pose)
             slam = slam.replace(grid=mp.update(slam.grid, pose, slam_ranges, self.slam_angles,
-                                               c.map_max_range, mode="hard", method=c.map_method),
+                                               c.map_max_range, mode=c.map_mode, method=c.map_method),
                                 steps=slam.steps + 1)
         explore = ex.init(self.exp_shape, c.map_resolution, step=c.exp_increment)
         explore, _ = self._explore(explore, world, pose, slam, slam_ranges)

@@ -32,7 +32,6 @@ class ExplorationState:
     counts: jax.Array  # (H, W) uint8, 0 ... 255
     total: jax.Array  # () int32, sum of counts (exact)
     seen: jax.Array  # () int32, number of cells with count > 0
-    scratch: jax.Array  # (H*W,) int32 work buffer of `update` (contents irrelevant)
     resolution: float = struct.field(pytree_node=False, default=0.05)  # metres per cell
     step: int = struct.field(pytree_node=False, default=25)  # count added per observation
 
@@ -60,9 +59,7 @@ def init(shape, resolution: float, step: int = 25) -> ExplorationState:
     if shape[0] * shape[1] * 255 >= 2 ** 31:
         raise ValueError(f"exploration.init: map {shape} too large for an int32 running sum")
     return ExplorationState(counts=jnp.zeros(shape, jnp.uint8), total=jnp.zeros((), jnp.int32),
-                            seen=jnp.zeros((), jnp.int32),
-                            scratch=jnp.zeros((shape[0] * shape[1],), jnp.int32),
-                            resolution=float(resolution), step=int(step))
+                            seen=jnp.zeros((), jnp.int32), resolution=float(resolution), step=int(step))
 
 
 def map_exp(state: ExplorationState) -> jax.Array:
@@ -86,8 +83,8 @@ def update(state: ExplorationState, pose, ranges, angles, max_range, *, method: 
 
     pose: (3,) metres / radians; ranges, angles: (N,) metres / radians relative to the heading
     (range >= max_range: no hit); max_range: metres (a Python float is cheapest). jit / vmap
-    friendly. method: 'dense' (a mask of the observed cells over the robot's window, no scatter),
-    'exact' (the traversal's cell list; only the observed cells are read and written) or 'auto'
+    friendly. method: 'dense' (a mask of the observed cells over a window bounded by the scan, no
+    scatter), 'exact' (the traversal's cell list; only the observed cells are read and written) or 'auto'
     ('dense' for concrete angles, see `occupancy.update_method`); the counts are the same.
     dedup ('exact' only): how repeated cells are counted once ('auto', 'scatter' or 'sort', see
     `occupancy.dedup_method`; the results are identical).
@@ -105,15 +102,13 @@ def update(state: ExplorationState, pose, ranges, angles, max_range, *, method: 
     flat = observed_cells(pose, ranges, angles, max_range, (h, w), state.resolution)
     if dedup_method(dedup) == "sort":
         flat, first = unique_sorted(flat, h * w)
-        scratch = state.scratch
-    else:
-        first, scratch = unique_first(flat, state.scratch)
+    else:  # a temporary buffer (not carried in the state)
+        first, _ = unique_first(flat, jnp.zeros((h * w,), jnp.int32))
     cnt = state.counts.reshape(-1)
     old = cnt.at[flat].get(mode="fill", fill_value=0).astype(jnp.int32)
     new = jnp.minimum(old + state.step, 255)
     dsum = jnp.sum(jnp.where(first, new - old, 0))
     dseen = jnp.sum(first & (old == 0))
     cnt = cnt.at[flat].set(new.astype(jnp.uint8), mode="drop")  # copies of a cell agree
-    out = state.replace(counts=cnt.reshape(h, w), total=state.total + dsum, seen=state.seen + dseen,
-                        scratch=scratch)
+    out = state.replace(counts=cnt.reshape(h, w), total=state.total + dsum, seen=state.seen + dseen)
     return out, dsum.astype(jnp.float32) / (255.0 * h * w)

@@ -1,36 +1,45 @@
 """Log-odds occupancy grids updated from lidar scans: a soft (differentiable) and a hard form, each
-computed by a dense per-cell formulation (default) or an exact beam traversal (reference).
+computed by a dense per-cell formulation or an exact beam traversal (the reference).
 
 Grid convention (the world's): cell (i, j) covers x in [j*res, (j+1)*res], y in [i*res, (i+1)*res]
 (metres), row i grows with y. A cell's log-odds is 0 (probability 0.5) until a beam touches it.
 
-Dense ('dense'): every cell of the robot's window (the cells within reach, a static-size slice)
-finds the beams that can cross it (the m beams on each side of its centre's bearing: index
-arithmetic for uniform angles, a binary search otherwise; every beam in a near patch around the
-robot, sized so that no crossing beam is missed) and tests each exactly (slab test: entry and exit
-distance of the beam in the cell). No scatter except the soft form's 4 cells per hit.
+Both formulations evaluate the same function on the same (cell, beam) pairs and differ only in how
+the pairs are enumerated. Per pair, with [t_in, t_out] the beam line's chord through the cell
+(slab test, cell units from the lidar), a beam of range r (r >= max_range: no hit) gives an
+occupied weight o and a free strength s, both in [0, 1]:
+  hard: o = 1 on the cell holding the point `HIT_OFFSET` (1 mm) past the hit, s = 1 on every cell
+        whose segment before the hit is longer than 1e-4 cells (a beam without a hit frees up to
+        max_range).
+  soft: o = S(q), q the share of the occupied segment [r, r + kappa] past the hit inside the
+        chord, kappa = 1 mm + min(softness, res / 2), S(q) = q^2 (3 - 2 q): occupied evidence lies
+        on the beam's own line just past the hit, in at most the cells that line crosses within one
+        cell of the hit; s = g(pen) S((r - t_in) / softness) S(t_out / softness), pen the line's
+        penetration of the cell perpendicular to it over 0.2 softness (it grows at unit rate with
+        the line's offset whatever the incidence), g(x) = x (2 - x) on [0, 1]: free evidence fades
+        in as the line cuts into the cell and out as the cell's entry nears the hit (or its exit
+        the origin). S is flat at 0 and 1, so a hit on a cell boundary (grid-aligned walls) is not a
+        kink of o or s.
+Per scan and cell, the beams combine smoothly (probabilistic or): W = 1 - prod(1 - o),
+S = 1 - prod(1 - s), and the increment is W l_occ + (1 - W) S l_free (hard: a hit cell l_occ, a
+crossed cell l_free). Every piece is continuous and piecewise C1 in the pose and every range; cells no
+beam line crosses within [0, r + kappa] get exactly 0; as softness -> 0 the soft form tends to the
+hard one. Log-odds are clamped to [l_min, l_max] and stored as float32 (default), bfloat16 or int8
+fixed point (`init(dtype=)`).
+
+Dense ('dense'): every cell of a window bounded by the scan (a static size from the beam layout and
+max_range) finds the K beams that can cross it from its centre's pseudo-angle (no arctan: a per-scan
+table maps each of `bearing_bins(layout)` pseudo-angle bins to its first candidate beam), and tests them.
+Nested near patches around the robot, where a cell subtends a wider angle, test more beams (the
+innermost every beam); `dense_plan` picks them at trace time. No scatter.
 Exact ('exact'): for each beam, the cell of its origin plus the cell entered at each crossing of a
 vertical and of a horizontal grid line (closed form; `1 + ceil(sqrt(2) * reach / res) + 4`
-candidates per beam), combined per cell by scatters or a sort.
-
-Inverse sensor model, per beam of range r (r >= max_range: no hit):
-  hard: every cell whose segment before the hit has positive length gets `l_free` once; the cell
-        containing the point `HIT_OFFSET` (1 mm) beyond the hit gets `l_occ`; nothing past that. A
-        beam without a hit frees the cells up to max_range and touches nothing beyond.
-  soft: free density 1 along the beam, ramping linearly down to 0 over the last `softness` metres
-        before the hit; a cell's free evidence is l_free * tanh(L / softness) * fade, L the integral
-        of that density over the cell's segment, fade a C2 step in the line's penetration of the
-        cell (perpendicular to the line). Occupied evidence: the point 1 mm + min(softness, res/2)
-        past the hit spreads l_occ over the 2 x 2 cells around it, weighted by the cells'
-        indicators smoothed by a C2 bump (a partition of unity): a smooth function of the hit point
-        that reaches at most one cell from the hit cell. As softness -> 0 it tends to the hard form.
-Per scan and cell: O = max over beams of the occupied evidence, F = min of the free evidence. The
-hit cell (1 mm past a hit) takes O; other cells take F + O * (1 - smoothstep(|F| / 0.05)) (hard: F),
-so a crossed cell's free evidence takes over continuously. Log-odds are clamped to [l_min, l_max].
+candidates per beam), combined per cell by a sort or by scatters into a temporary buffer.
 """
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any, cast
+import functools
 import math
 
 import jax
@@ -39,41 +48,49 @@ import numpy as np
 from flax import struct
 
 HIT_OFFSET = 1e-3  # metres past the hit: the hard form's occupied cell holds this point
+LOG_ODDS_DTYPES = ("float32", "bfloat16", "int8")
 _TOL = 1e-4  # cells: segments shorter than this count as not crossed (hard form, exploration)
 _MIN_SOFT = 1e-6  # metres: softness is floored at this
-_OCC_FLOOR = 1e-4  # soft form: least occupied evidence of a hit cell, as a fraction of l_occ
-_BIG = 1e3  # free-channel code of a hit cell
-_PEN = 0.2  # soft free evidence fades in over a line penetration of this many softness units
-_CHORD = 0.1  # cells: ... and a chord this long ...
-_CHORD_LEVEL = 0.025  # ... gives at least this fraction of l_free (2 _BLEND for l_free = -0.4)
-_FREE_FLOOR = 1e-6  # soft: least free evidence of a crossed cell, as a fraction of l_free
-_BLEND = 0.005  # log-odds: free evidence over which a crossed cell's occupied evidence fades out
+_PEN = 0.5  # soft free evidence fades in over a line penetration of this many softness units
+_KAPPA = 0.85  # soft: the occupied segment past a hit is this many softness units long (at most 0.85 cell)
+_GAP = 0.1  # soft: free evidence ends, occupied evidence starts, this many softness units from the hit
+_EPS_DIR = 1e-6  # direction components smaller than this are treated as this (finite slab inverses)
+_BIG = 1e30  # cells: "never" along a beam
+_MARGIN = 2e-4  # radians of slack in the candidate-beam search (float32 rounding)
 
 
 @struct.dataclass
 class OccupancyGrid:
-    """A log-odds occupancy grid (H, W) with static resolution and sensor-model constants."""
+    """A log-odds occupancy grid (H, W) with static resolution, sensor-model constants and storage
+    dtype ('float32', 'bfloat16' or 'int8': fixed point of `scale` log-odds per unit)."""
     if TYPE_CHECKING:  # flax's struct.dataclass adds `replace` at runtime
         def replace(self, **changes: Any) -> OccupancyGrid: ...
 
-    log_odds: jax.Array  # (H, W) float32, 0 = unknown
-    scratch: jax.Array  # (2, H*W) float32 work channels of `update`, all zero between calls
+    log_odds: jax.Array  # (H, W) stored log-odds (see `log_odds_value`), 0 = unknown
     resolution: float = struct.field(pytree_node=False, default=0.05)  # metres per cell
     l_free: float = struct.field(pytree_node=False, default=-0.4)  # log-odds added to a crossed cell
     l_occ: float = struct.field(pytree_node=False, default=0.85)  # log-odds added to a hit cell
     l_min: float = struct.field(pytree_node=False, default=-4.0)
     l_max: float = struct.field(pytree_node=False, default=4.0)
+    dtype: str = struct.field(pytree_node=False, default="float32")
 
     @property
     def shape(self) -> tuple[int, int]:
         return cast(tuple[int, int], self.log_odds.shape[-2:])
 
+    @property
+    def scale(self) -> float:
+        """Log-odds per stored unit (int8: the clamp range over 127; 1 for float storage)."""
+        return max(-self.l_min, self.l_max) / 127.0 if self.dtype == "int8" else 1.0
+
 
 def init(shape, resolution: float, *, l_free: float = -0.4, l_occ: float = 0.85, l_min: float = -4.0,
-         l_max: float = 4.0) -> OccupancyGrid:
+         l_max: float = 4.0, dtype: str = "float32") -> OccupancyGrid:
     """An all-unknown (log-odds 0, probability 0.5) grid of `shape` (H, W) cells of `resolution` metres.
 
     l_free < 0 < l_occ: log-odds increments of a crossed / hit cell; l_min < 0 < l_max: clamp.
+    dtype: storage of the log-odds, 'float32' (4 bytes a cell), 'bfloat16' (2) or 'int8' (1: fixed
+    point, max(-l_min, l_max) / 127 log-odds per unit, rounded to nearest, saturating at the clamp).
     """
     shape = tuple(int(s) for s in shape)
     if len(shape) != 2 or min(shape) < 1:
@@ -84,14 +101,36 @@ def init(shape, resolution: float, *, l_free: float = -0.4, l_occ: float = 0.85,
         raise ValueError(f"mapping.init: need l_free < 0 < l_occ, got {l_free}, {l_occ}")
     if not (l_min < 0 < l_max):
         raise ValueError(f"mapping.init: need l_min < 0 < l_max, got {l_min}, {l_max}")
-    return OccupancyGrid(log_odds=jnp.zeros(shape, jnp.float32),
-                         scratch=jnp.zeros((2, shape[0] * shape[1]), jnp.float32), resolution=float(resolution),
-                         l_free=float(l_free), l_occ=float(l_occ), l_min=float(l_min), l_max=float(l_max))
+    if dtype not in LOG_ODDS_DTYPES:
+        raise ValueError(f"mapping.init: dtype must be one of {LOG_ODDS_DTYPES}, got {dtype!r}")
+    return OccupancyGrid(log_odds=jnp.zeros(shape, _storage(dtype)), resolution=float(resolution),
+                         l_free=float(l_free), l_occ=float(l_occ), l_min=float(l_min), l_max=float(l_max),
+                         dtype=dtype)
+
+
+def _storage(dtype: str):
+    return {"float32": jnp.float32, "bfloat16": jnp.bfloat16, "int8": jnp.int8}[dtype]
+
+
+def log_odds_value(grid: OccupancyGrid, stored=None) -> jax.Array:
+    """(H, W) float32 log-odds of the grid (or of `stored`, an array in the grid's storage dtype)."""
+    x = grid.log_odds if stored is None else stored
+    if grid.dtype == "int8":
+        return x.astype(jnp.float32) * jnp.float32(grid.scale)
+    return x.astype(jnp.float32)
+
+
+def encode_log_odds(grid: OccupancyGrid, value) -> jax.Array:
+    """float32 log-odds (already clamped to [l_min, l_max]) in the grid's storage dtype (int8:
+    rounded to the nearest unit, saturating at +-127)."""
+    if grid.dtype == "int8":
+        return jnp.clip(jnp.round(value * jnp.float32(1.0 / grid.scale)), -127, 127).astype(jnp.int8)
+    return value.astype(_storage(grid.dtype))
 
 
 def occupancy_probability(grid: OccupancyGrid) -> jax.Array:
     """(H, W) float32 occupancy probability in [0, 1] (sigmoid of the log-odds); exactly 0.5 unknown."""
-    return jax.nn.sigmoid(grid.log_odds)
+    return jax.nn.sigmoid(log_odds_value(grid))
 
 
 def range_and_bound(max_range, who: str, shape, res: float):
@@ -176,20 +215,10 @@ def _traverse(u, v, dx, dy, reach, ncand: int, h: int, w: int):
     return flat, t_in, t_out, ok, (i, j)
 
 
-def _beam_frame(pose, angles, res):
-    a = pose[2] + angles
-    return pose[0] / res, pose[1] / res, jnp.cos(a), jnp.sin(a)
-
-
-def _ramp_int(u):
-    """Integral from 0 to u of clip(x, 0, 1)."""
-    return jnp.where(u <= 0, 0.0, jnp.where(u < 1, 0.5 * u * u, u - 0.5))
-
-
-def _smootherstep(u):
-    """C2 step from 0 (u <= 0) to 1 (u >= 1): the integral of the bump 30 u^2 (1 - u)^2 on [0, 1]."""
-    u = jnp.clip(u, 0.0, 1.0)
-    return u * u * u * (10.0 + u * (6.0 * u - 15.0))
+def _step1(x):
+    """C1 step from 0 (x <= 0) to 1 (x >= 1): 3 x^2 - 2 x^3 on [0, 1]."""
+    x = jnp.clip(x, 0.0, 1.0)
+    return x * x * x * (10.0 + x * (6.0 * x - 15.0))
 
 
 def _check_options(mode, softness, who):
@@ -207,142 +236,116 @@ def _check_pose_value(pose, who):
             raise ValueError(f"{who}: pose must be finite, got {p}")
 
 
-def _beams(grid_res, pose, ranges, angles, rmax, mode, softness, l_free, l_occ, h, w):
-    """Per-beam quantities in cell units, shared by the exact and the dense updates."""
-    res = grid_res
-    s = max(float(res if softness is None else softness), _MIN_SOFT)
-    u, v, dx, dy = _beam_frame(pose, angles, res)
+def soft_constants(resolution: float, softness: float | None = None) -> dict:
+    """The soft model's static lengths in cells: softness `sc` (default one cell), the length of the
+    occupied segment past a hit `kappa` (min(softness, res / 2)), the fade width `pen` (0.2 sc) and
+    the gap `gap` (0.1 min(sc, 1)) by which the free evidence ends before the hit and the
+    occupied segment starts after the point 1 mm past it."""
+    sc = max(float(resolution if softness is None else softness), _MIN_SOFT) / resolution
+    return dict(sc=sc, kappa=_KAPPA * min(sc, 1.0), pen=_PEN * sc, gap=_GAP * min(sc, 1.0))
+
+
+def _soft_extra(res: float, softness) -> float:
+    """Cells past the point 1 mm beyond a hit that soft occupied evidence reaches (< 1)."""
+    k = soft_constants(res, softness)
+    return k["gap"] + k["kappa"]
+
+
+def _beam_setup(pose, ranges, angles, rmax, kind: str, softness, res: float):
+    """Per-beam constants of one scan in cell units. kind: 'hard', 'soft' or 'observed' (the hard
+    form's observed cells). Returns (u, v origin (cells), dx, dy (N,) direction, features: tuple of
+    (N,) arrays for `_pair`, extent (N,): how far along the beam evidence can reach (cells),
+    constants: dict of static floats)."""
+    u = pose[0] / res
+    v = pose[1] / res
+    a = pose[2] + angles
+    dx, dy = jnp.cos(a), jnp.sin(a)
     r = jnp.clip(jnp.where(jnp.isfinite(ranges), ranges, rmax), 0.0, rmax)
     hit = r < rmax
     rc = r / res
-    rmc = rmax / res
-    reach = jnp.where(hit, rc, rmc)  # end of the free evidence
-    th = rc + HIT_OFFSET / res  # the hit cell holds this point
-    hi = jnp.floor(v + th * dy)
-    hj = jnp.floor(u + th * dx)
-    hok = hit & (hi >= 0) & (hi < h) & (hj >= 0) & (hj < w)
-    # soft occupied evidence: the cells' indicators smoothed by a bump of width kw (cells), read
-    # at the point q, kq metres past the hit: the 2 x 2 cells whose centres lie within one cell of q
-    kw = min(2.0 * s / res, 1.0)
-    kq = (HIT_OFFSET + min(s, 0.5 * res)) / res
-    return dict(u=u, v=v, dx=dx, dy=dy, hit=hit, rc=rc, rmc=rmc, reach=reach, r1=th, hi=hi, hj=hj, hok=hok,
-                sc=s / res, kw=kw, qx=u + (rc + kq) * dx, qy=v + (rc + kq) * dy)
+    rmc = jnp.asarray(rmax, jnp.float32) / res
+    reach = jnp.where(hit, rc, rmc)
+    off = HIT_OFFSET / res
+    dxs = jnp.where(jnp.abs(dx) < _EPS_DIR, jnp.where(dx < 0, -_EPS_DIR, _EPS_DIR), dx)
+    dys = jnp.where(jnp.abs(dy) < _EPS_DIR, jnp.where(dy < 0, -_EPS_DIR, _EPS_DIR), dy)
+    ix, iy = 1.0 / dxs, 1.0 / dys
+    hx, hy = 0.5 * jnp.abs(ix), 0.5 * jnp.abs(iy)
+    consts: dict = {}
+    feats: tuple
+    if kind == "hard":
+        th = jnp.where(hit, rc + off, _BIG)  # the hit cell holds this point
+        feats = (ix, iy, hx, hy, hx - _TOL, hy - _TOL, reach - _TOL, th, th - _TOL)
+        extent = jnp.where(hit, rc + off, rmc)
+    elif kind == "observed":
+        ext = jnp.where(hit, rc + off, rmc)
+        tol = 0.5 * _TOL
+        feats = (ix, iy, hx, hy, hx - tol, hy - tol, ext - tol)
+        extent = ext
+    else:
+        k = soft_constants(res, softness)
+        ipen = 1.0 / k["pen"]
+        r_occ = jnp.where(hit, rc + off + k["gap"], _BIG)
+        feats = (ix, iy, hx, hy, dx * ipen, dy * ipen, 0.5 * (jnp.abs(dx) + jnp.abs(dy)) * ipen,
+                 jnp.where(hit, rc - k["gap"], rmc), r_occ)
+        extent = jnp.where(hit, rc + off + k["gap"] + k["kappa"], rmc)
+        consts = dict(ie=1.0 / k["sc"], ik=1.0 / k["kappa"])
+    return u, v, dx, dy, feats, extent, consts
 
 
-def _kernel_1d(q, kw):
-    """(first cell (N,) float, weights (N, 2)) of the two cells along one axis around q (cell units):
-    the indicator of each cell smoothed by a C2 bump of width kw (partition of unity)."""
-    base = jnp.floor(q - 0.5 * kw)
-    x = (q - base - 1.0) / kw + 0.5  # where q sits relative to the boundary between the two cells
-    w1 = _smootherstep(x)
-    return base, jnp.stack([1.0 - w1, w1], -1)
+def _pair(kind: str, consts: dict, cx, cy, f, front: bool = False):
+    """Evidence of beams on cells: cx, cy the cell centres relative to the beam origin (cells),
+    f the beams' features (see `_beam_setup`), all broadcast together. hard: (o, s) bool; soft:
+    (o, s) float32 in [0, 1]; observed: (observed,) bool. front: every pair's chord starts after
+    the origin (t_in > 0: a cell more than one cell from the origin's, with the beam within 90 deg
+    of its bearing), so the clip at t = 0 is skipped."""
+    ix, iy, hx, hy = f[0], f[1], f[2], f[3]
+    tmx = cx * ix
+    tmy = cy * iy
+    t_in = jnp.maximum(tmx - hx, tmy - hy)  # slab test: the line's chord through the cell
+    if kind in ("hard", "observed"):
+        t_in0 = t_in if front else jnp.maximum(t_in, 0.0)
+        t_out = jnp.minimum(tmx + f[4], tmy + f[5])  # exit minus the tolerance
+        crossed = jnp.minimum(t_out, f[6]) > t_in0
+        if kind == "observed":
+            return (crossed,)
+        return (t_in <= f[7]) & (f[8] < t_out), crossed
+    dxp, dyp, hp, reach, r_occ = f[4], f[5], f[6], f[7], f[8]
+    ie, ik = consts["ie"], consts["ik"]
+    t_out = jnp.minimum(tmx + hx, tmy + hy)
+    pen = _step1(hp - jnp.abs(cx * dyp - cy * dxp))  # the line's penetration of the cell
+    free = pen * _step1((reach - t_in) * ie)  # fades out as the cell's entry nears the hit
+    if not front:
+        free = free * _step1(t_out * ie)  # ... and as its exit nears the origin
+    # the share of a C1 density on [r, r + kappa] (6 x (1 - x), zero at both ends) inside the chord
+    occ = jnp.maximum(_step1((t_out - r_occ) * ik) - _step1((t_in - r_occ) * ik), 0.0)
+    return occ * pen, free
 
 
-def _hit_kernel(b, l_occ, h, w, i0=0, j0=0, lh=None, lw=None):
-    """Soft occupied evidence of every beam: (flat index (N, 4) int32 into the (lh, lw) block at
-    (i0, j0) (default the grid), lh*lw for nothing; evidence (N, 4) >= 0)."""
-    lh = h if lh is None else lh
-    lw = w if lw is None else lw
-    bi, wi = _kernel_1d(b["qy"], b["kw"])
-    bj, wj = _kernel_1d(b["qx"], b["kw"])
-    ii = bi[:, None, None] + jnp.arange(2.0)[None, :, None]
-    jj = bj[:, None, None] + jnp.arange(2.0)[None, None, :]
-    val = l_occ * wi[:, :, None] * wj[:, None, :]
-    ok = b["hit"][:, None, None] & (ii >= 0) & (ii < h) & (jj >= 0) & (jj < w) & (val > 0)
-    ri = ii.astype(jnp.int32) - i0
-    rj = jj.astype(jnp.int32) - j0
-    ok = ok & (ri >= 0) & (ri < lh) & (rj >= 0) & (rj < lw)
-    flat = jnp.where(ok, ri * lw + rj, lh * lw)
-    return flat.reshape(-1, 4), jnp.where(ok, val, 0.0).reshape(-1, 4)
-
-
-def _pair_evidence(t_in, t_out, ok, b, mode, l_free, l_occ, ci, cj):
-    """(0, free evidence <= 0) of beams on the cells (row ci, column cj; float cell indices) whose
-    segment along the beam is [t_in, t_out] (cell units, t_out >= t_in); `ok`: the pair is valid.
-    `b`: beam quantities broadcast to the pairs (see `_beams`)."""
-    reach, hit = b["reach"], b["hit"]
-    if mode == "soft":
-        # normalised coordinates are clipped directly (not the distances), so that two ends past
-        # the same bound give bit-identical values and exactly zero evidence
-        sc = b["sc"]
-        xa = jnp.clip((reach - t_in) / sc, 0.0, reach / sc)
-        xe = jnp.clip((reach - t_out) / sc, 0.0, reach / sc)
-        lf_hit = sc * (_ramp_int(xa) - _ramp_int(xe))
-        lf = jnp.where(hit, lf_hit, jnp.clip(t_out, 0.0, reach) - jnp.clip(t_in, 0.0, reach))
-        # how deep the beam's line cuts into the cell, perpendicular to the line (cells): it grows
-        # at unit rate with the line's offset whatever the incidence, unlike the chord length, which
-        # jumps for lines nearly parallel to a cell row; the evidence fades in smoothly with it
-        dx, dy = b["dx"], b["dy"]
-        dist = jnp.abs(dx * (ci + 0.5 - b["v"]) - dy * (cj + 0.5 - b["u"]))
-        pen = 0.5 * (jnp.abs(dx) + jnp.abs(dy)) - dist
-        fade = _smootherstep(pen / (_PEN * sc))
-        # near the hit the ramp makes the evidence weak: a crossing's chord keeps it above 2 _BLEND
-        chord = jnp.clip(t_out, 0.0, reach) - jnp.clip(t_in, 0.0, reach)
-        strength = jnp.maximum(jnp.tanh(lf / sc), _CHORD_LEVEL * _smootherstep(chord / _CHORD))
-        free = l_free * jnp.maximum(strength * fade, _FREE_FLOOR)
-        free = jnp.where(ok & (t_in < reach) & (lf > 0), free, 0.0)
-        return jnp.zeros_like(free), free
-    seg = jnp.minimum(t_out, reach) - jnp.maximum(t_in, 0.0)
-    free = jnp.where(ok & (seg > _TOL), l_free, 0.0)
-    return jnp.zeros_like(free), free
-
-
-def _hit_evidence(mode, l_occ):
-    """Occupied evidence of the hit cell itself (the soft form's smooth evidence adds to it by max)."""
-    return l_occ if mode == "hard" else l_occ * _OCC_FLOOR
-
-
-def _combine(o, fcode):
-    """Per-cell increment from O = max occupied evidence and the min of the free channel, in which
-    a hit cell is coded as -_BIG: a hit cell takes O; a crossed cell its free evidence; a cell
-    only reached past a hit (soft form) its occupied evidence. Returns (increment, touched)."""
-    is_hit = fcode < -0.5 * _BIG
-    f = jnp.where(is_hit, 0.0, fcode)
-    # a crossed cell's free evidence takes over from its occupied evidence smoothly as |F| grows
-    # to _BLEND (log-odds): continuous in F, and exactly F once |F| >= _BLEND
-    inc = jnp.where(is_hit, o, f + o * (1.0 - _smootherstep(-f / _BLEND)))
-    return inc, is_hit | (f < 0) | (o > 0)
-
-
-def scan_evidence(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode: str = "soft",
-                  softness: float | None = None):
-    """Per-candidate evidence of one scan by exact traversal, before it is combined per cell.
-
-    Returns (flat index (M,) int32 into the row-major (H*W) grid, H*W for nothing; occupied
-    evidence (M,) >= 0; free channel (M,) <= 0, -1000 marking the cell that holds the point 1 mm
-    past a hit), M = N * (candidates + 1) (+ 4 N soft kernel entries). See `update` for the arguments.
-    """
-    who = "mapping.update"
-    pose, ranges, angles = check_scan(pose, ranges, angles, who)
-    _check_options(mode, softness, who)
-    res = grid.resolution
-    h, w = grid.shape
-    rmax, bound = range_and_bound(max_range, who, (h, w), res)
-    b = _beams(res, pose, ranges, angles, rmax, mode, softness, grid.l_free, grid.l_occ, h, w)
-    flat, t_in, t_out, ok, (ci, cj) = _traverse(b["u"], b["v"], b["dx"], b["dy"], b["reach"], num_candidates(bound),
-                                                h, w)
-    bb = {k: (val[:, None] if isinstance(val, jax.Array) and val.ndim == 1 else val) for k, val in b.items()}
-    occ, free = _pair_evidence(t_in, t_out, ok, bb, mode, grid.l_free, grid.l_occ, ci, cj)
-    flat = jnp.where(ok, flat, h * w).reshape(-1)
-    hflat = jnp.where(b["hok"], b["hi"].astype(jnp.int32) * w + b["hj"].astype(jnp.int32), h * w)
-    flat = jnp.concatenate([flat, hflat])
-    occ = jnp.concatenate([occ.reshape(-1), jnp.where(b["hok"], _hit_evidence(mode, grid.l_occ), 0.0)])
-    free = jnp.concatenate([free.reshape(-1), jnp.where(b["hok"], -_BIG, 0.0)])
-    if mode == "soft":
-        kflat, kocc = _hit_kernel(b, grid.l_occ, h, w)
-        flat = jnp.concatenate([flat, kflat.reshape(-1)])
-        occ = jnp.concatenate([occ, kocc.reshape(-1)])
-        free = jnp.concatenate([free, jnp.zeros((kocc.size,), jnp.float32)])
-    return flat, occ.astype(jnp.float32), free.astype(jnp.float32)
+def _cell_increment(kind: str, l_free: float, l_occ: float, vals, axis=-1):
+    """Per-cell increment (kind 'hard' / 'soft') or observed mask ('observed') from the evidence
+    of the candidate beams along `axis` (None: already one value per cell)."""
+    if kind == "observed":
+        (obs,) = vals
+        return obs if axis is None else jnp.any(obs, axis)
+    o, s = vals
+    if kind == "hard":
+        if axis is not None:
+            o, s = jnp.any(o, axis), jnp.any(s, axis)
+        return jnp.where(o, jnp.float32(l_occ), jnp.where(s, jnp.float32(l_free), jnp.float32(0.0)))
+    if axis is not None:
+        o = 1.0 - jnp.prod(1.0 - o, axis)
+        s = 1.0 - jnp.prod(1.0 - s, axis)
+    sf = s * l_free
+    return sf + o * (l_occ - sf)
 
 
 # ------------------------------------------------------------------------------------------------
-# Dense per-cell formulation over the robot's window.
+# Dense per-cell formulation over a window bounded by the scan.
 
 def angle_layout(angles):
     """Static description of a beam layout from concrete angles (N,) radians, or None for traced
     angles: dict(n, order (sorting by angle mod 2 pi), sorted, min_gap (smallest circular gap,
-    radians), uniform ((a0, step) when the angles rise by a constant step, else None))."""
+    radians), uniform ((a0, step) when the angles rise by a constant step, else None), key (bytes))."""
     if isinstance(angles, jax.core.Tracer):
         return None
     try:
@@ -359,116 +362,217 @@ def angle_layout(angles):
     if n > 1 and d[0] > 0 and np.all(np.abs(d - d[0]) <= 1e-6) and d[0] * n <= 2 * np.pi + 1e-5:
         uniform = (float(a[0]), float(d[0]))
     return dict(n=n, order=order.astype(np.int32), sorted=s.astype(np.float32), min_gap=float(gaps.min()),
-                uniform=uniform)
+                uniform=uniform, key=np.asarray(angles, np.float32).tobytes())
 
 
-def _near_patch(m: int, min_gap: float) -> int:
-    """Chebyshev radius P (cells) beyond which every beam crossing a cell is among the m beams on
-    each side of the cell centre's bearing: a cell at Chebyshev distance > P has its centre at
-    least (P + 1/2) cells away and subtends at most asin(sqrt(2)/2 / (P + 1/2)) either side."""
-    x = min(0.98 * m * min_gap, 0.5 * math.pi)
-    if x <= 0:
-        return 1 << 20
-    return max(1, int(math.floor(math.sqrt(0.5) / math.sin(x) - 0.5)) + 1)
+@functools.lru_cache(maxsize=None)
+def _bin_edges(q: int):
+    """(q + 1,) float64 angles in [0, 2 pi] of the pseudo-angle bin edges (`_bin_index`)."""
+    p = 4.0 * np.arange(q + 1) / q
+    t = np.where(p <= 2, 1.0 - p, p - 3.0)
+    cy = np.where(p <= 2, 1.0 - np.abs(t), -(1.0 - np.abs(t)))
+    phi = np.mod(np.arctan2(cy, t), 2 * np.pi)
+    phi[-1] = 2 * np.pi
+    return phi
 
 
-def dense_plan(layout, window_cells: int):
-    """(m, P): beams per side of a cell's bearing and the near patch radius (cells) in which every
-    beam is tested, minimising window_cells * 2m + (2P + 1)^2 * N; (0, 0) tests every beam
-    everywhere (few beams)."""
-    n = layout["n"]
-    best = (window_cells * n, 0, 0)
-    for m in range(1, 5):
-        if 2 * m >= n:
-            break
-        p = _near_patch(m, layout["min_gap"])
-        cost = window_cells * 2 * m + min((2 * p + 1) ** 2, window_cells) * n
-        if cost < best[0]:
-            best = (cost, m, p)
-    return best[1], best[2]
+def bearing_bins(layout) -> int:
+    """Pseudo-angle bins of the dense form's candidate table for a beam layout: a power of two,
+    enough that a bin spans at most a quarter of the smallest beam gap (256 ... 4096)."""
+    want = 32.0 / max(layout["min_gap"], 1e-9)
+    return int(min(4096, max(256, 2 ** math.ceil(math.log2(want)))))
 
 
-def _window(lo_dim: int, reach_cells, centre):
-    """(static length, dynamic start) of a window along one axis of length lo_dim."""
-    if reach_cells is None:
-        return lo_dim, jnp.zeros((), jnp.int32)
-    r = int(math.ceil(reach_cells)) + 2
-    length = min(lo_dim, 2 * r + 1)
-    if length == lo_dim:
-        return lo_dim, jnp.zeros((), jnp.int32)
-    c = jnp.floor(jnp.where(jnp.isfinite(centre), centre, 0.0)).astype(jnp.int32)
-    return length, jnp.clip(c - r, 0, lo_dim - length)
+def _bin_index(cx, cy, q: int):
+    """Pseudo-angle bin (int32, 0 ... q) of the offsets (cx (1, W), cy (H, 1)): the 'diamond angle'
+    p in [0, 4) (monotone in the bearing, one division, no arctan) times q / 4."""
+    q4 = 0.25 * q
+    t = (cx * q4) / (jnp.abs(cx) + jnp.abs(cy))
+    up = cy >= 0
+    return (jnp.where(up, q4, 3.0 * q4) + jnp.where(up, -1.0, 1.0) * t).astype(jnp.int32)
 
 
-def _cell_pairs(ii, jj, b, cand, layout, m, fn):
-    """Apply fn(t_in, t_out, ok, beams) to the pairs (cell, candidate beam) of the cells
-    ii (A, 1) x jj (1, B) (absolute float cell indices) and reduce over the candidates.
-
-    cand: 'all' (every beam) or 'near' (the m beams on each side of the cell centre's bearing)."""
-    u, v = b["u"], b["v"]
-    n = layout["n"]
-    if cand == "all":
-        bb = {k: (val[None, None, :] if isinstance(val, jax.Array) and val.ndim == 1 else val) for k, val in b.items()}
-    else:
-        cx = jj + 0.5 - u
-        cy = ii + 0.5 - v
-        phi = jnp.arctan2(cy, cx) - b["theta"]
-        if layout["uniform"] is not None:
-            a0, step = layout["uniform"]
-            rel = jnp.mod(phi - a0, 2 * math.pi) / step
-            pos = jnp.clip(jnp.ceil(rel), 0, n).astype(jnp.int32)
-            offs = jnp.arange(-m, m, dtype=jnp.int32)
-            idx = jnp.mod(pos[..., None] + offs, n)
-        else:
-            pos = jnp.searchsorted(jnp.asarray(layout["sorted"]), jnp.mod(phi, 2 * math.pi)).astype(jnp.int32)
-            offs = jnp.arange(-m, m, dtype=jnp.int32)
-            idx = jnp.asarray(layout["order"])[jnp.mod(pos[..., None] + offs, n)]
-        bb = {k: (val[idx] if isinstance(val, jax.Array) and val.ndim == 1 else val) for k, val in b.items()}
-    dx, dy = bb["dx"], bb["dy"]
-    big = 1e12
-    ix = jnp.where(jnp.abs(dx) > 1e-12, 1.0 / jnp.where(dx == 0, 1.0, dx), big)
-    iy = jnp.where(jnp.abs(dy) > 1e-12, 1.0 / jnp.where(dy == 0, 1.0, dy), big)
-    j3 = jj[..., None]
-    i3 = ii[..., None]
-    tx1 = (j3 - u) * ix
-    tx2 = (j3 + 1.0 - u) * ix
-    ty1 = (i3 - v) * iy
-    ty2 = (i3 + 1.0 - v) * iy
-    t_in = jnp.maximum(jnp.minimum(tx1, tx2), jnp.minimum(ty1, ty2))
-    t_out = jnp.minimum(jnp.maximum(tx1, tx2), jnp.maximum(ty1, ty2))
-    ok = t_out > jnp.maximum(t_in, 0.0)
-    t_out = jnp.minimum(t_out, 1e9)
-    t_in = jnp.minimum(t_in, t_out)
-    return fn(t_in, t_out, ok, bb, i3, j3)
+def _circular_count(sorted_wrapped: np.ndarray, width: float) -> int:
+    """Largest number of the angles (sorted, in [0, 2 pi)) in any closed circular window of `width`."""
+    n = sorted_wrapped.size
+    if width >= 2 * np.pi:
+        return n
+    ext = np.concatenate([sorted_wrapped, sorted_wrapped + 2 * np.pi]).astype(np.float64)
+    counts = np.searchsorted(ext, ext[:n] + width, side="right") - np.arange(n)
+    return int(min(n, counts.max()))
 
 
-def _dense_cells(shape, res, b, layout, reach_cells, fn, reducers, fills):
-    """Evaluate per-cell reductions over the robot's window: the far cells with their near
-    candidate beams, the near patch with every beam. Returns (window start (i0, j0), lengths,
-    list of (Lh, Lw) reduced arrays)."""
+def _half_angle(p: int) -> float:
+    """Radians: the largest angle, seen from the beam origin, between a cell's centre and any point
+    of the cell, for cells more than p cells (Chebyshev) from the origin's cell (centre at least
+    p + 1/2 cells away; pi for p < 1)."""
+    if p < 1:
+        return math.pi
+    return math.asin(min(1.0, (math.sqrt(0.5) + 1e-6) / (p + 0.5)))
+
+
+def _needed(layout, p: int) -> int:
+    """Candidate beams a cell more than p cells from the origin's cell needs (per pseudo-angle bin)."""
+    edges = _bin_edges(bearing_bins(layout))
+    width = float(np.max(np.diff(edges))) + 2.0 * _half_angle(p) + 2.0 * _MARGIN
+    return _circular_count(np.asarray(layout["sorted"], np.float64), width)
+
+
+_PAIR_COST = {"hard": 16.0, "soft": 45.0, "observed": 12.0}  # flops per (cell, beam), for the plan
+_CELL_COST = 12.0  # flops per cell of a level with a candidate table (bin, gather, combine)
+
+
+@functools.lru_cache(maxsize=256)
+def _plan_cached(key: bytes, n: int, lh: int, lw: int, kind: str):
+    layout = _LAYOUTS[key]
+    cp, cc = _PAIR_COST[kind], _CELL_COST
+    pmax = max(lh, lw)
+    need = [_needed(layout, p) for p in range(pmax + 1)]
+
+    def cells(p):
+        return min(2 * p + 1, lh) * min(2 * p + 1, lw)
+
+    radius: dict[int, int] = {}  # K -> smallest patch radius beyond which K candidates suffice
+    for p, k in enumerate(need):
+        if k < n and k not in radius:
+            radius[k] = p
+    ks = sorted(radius)
+    best: dict[tuple[int, ...], float] = {(): lh * lw * n * cp}  # chain of K values -> cost
+    frontier: list[tuple[tuple[int, ...], float]] = [((k,), lh * lw * (cc + k * cp)) for k in ks]
+    for _depth in range(4):
+        nxt: list[tuple[tuple[int, ...], float]] = []
+        for chain, cost in frontier:
+            p_last = radius[chain[-1]]
+            best[chain] = cost + cells(p_last) * n * cp
+            for k in ks:
+                if k > chain[-1] and radius[k] < p_last:
+                    nxt.append((chain + (k,), cost + cells(p_last) * (cc + k * cp)))
+        frontier = nxt
+    chain = min(best, key=lambda c: best[c])
+    levels: list[tuple[int | None, int, int | None]] = []
+    prev: int | None = None
+    for k in chain:
+        levels.append((prev, k, radius[k]))
+        prev = radius[k]
+    levels.append((prev, n, None))
+    return tuple(levels), best[chain]
+
+
+_LAYOUTS: dict = {}
+
+
+def dense_plan(layout, window_shape, kind: str = "hard"):
+    """The dense form's levels for a beam layout and a window of (Lh, Lw) cells: a tuple of
+    (patch radius in cells around the origin's cell (None: the whole window), K candidate beams per
+    cell (N: every beam), radius beyond which K suffices) from the window inwards, each patch
+    overriding the level before it; chosen at trace time to minimise the estimated operations."""
+    _LAYOUTS[layout["key"]] = layout
+    return _plan_cached(layout["key"], layout["n"], int(window_shape[0]), int(window_shape[1]), kind)[0]
+
+
+@functools.lru_cache(maxsize=256)
+def _extent_cached(key: bytes, reach: float):
+    """Static (x, y) extents in cells of the cells a scan of this layout can reach (any heading)."""
+    a = np.frombuffer(key, np.float32).astype(np.float64)
+    th = np.linspace(0.0, 2 * np.pi, 4096, endpoint=False)[:, None] + a[None, :]
+    c, s = np.cos(th), np.sin(th)
+    ex = (np.maximum(c.max(1), 0.0) - np.minimum(c.min(1), 0.0)).max() * reach
+    ey = (np.maximum(s.max(1), 0.0) - np.minimum(s.min(1), 0.0)).max() * reach
+    slack = 2.0 * reach * 2 * np.pi / 4096
+    return float(ex + slack), float(ey + slack)
+
+
+def _scan_window(layout, reach_cells, shape, u, v, dx, dy, extent, pad: int = 1):
+    """(static (Lh, Lw), dynamic (i0, j0)): a window holding every cell within `extent` (N,) cells
+    along the beams from (u, v): its size the layout's largest extent over all headings for a
+    reach of `reach_cells`, placed at the scan's lower corner (whole grid for a traced range)."""
     h, w = shape
-    lh, i0 = _window(h, reach_cells, b["v"])
-    lw, j0 = _window(w, reach_cells, b["u"])
-    m, p = dense_plan(layout, lh * lw)
-    ii = (i0 + jnp.arange(lh, dtype=jnp.int32)).astype(jnp.float32)[:, None]
-    jj = (j0 + jnp.arange(lw, dtype=jnp.int32)).astype(jnp.float32)[None, :]
+    if reach_cells is None:
+        return (h, w), (jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32))
+    ex, ey = _extent_cached(layout["key"], float(reach_cells))
+    lw = min(w, int(math.ceil(ex)) + 2 + 2 * pad)
+    lh = min(h, int(math.ceil(ey)) + 2 + 2 * pad)
 
-    def reduce(vals):
-        return [red(x, axis=-1) for red, x in zip(reducers, vals)]
+    def start(length, dim, c, d):
+        if length == dim:
+            return jnp.zeros((), jnp.int32)
+        lo = jnp.minimum(c, jnp.min(c + extent * d))
+        lo = jnp.floor(jnp.where(jnp.isfinite(lo), lo, 0.0)).astype(jnp.int32) - pad
+        return jnp.clip(lo, 0, dim - length)
 
-    if m == 0:
-        return (i0, j0), (lh, lw), reduce(_cell_pairs(ii, jj, b, "all", layout, 0, fn))
-    out = reduce(_cell_pairs(ii, jj, b, "near", layout, m, fn))
-    ph, pw = min(2 * p + 1, lh), min(2 * p + 1, lw)
-    vi = jnp.floor(jnp.where(jnp.isfinite(b["v"]), b["v"], 0.0)).astype(jnp.int32)
-    uj = jnp.floor(jnp.where(jnp.isfinite(b["u"]), b["u"], 0.0)).astype(jnp.int32)
-    pi0 = jnp.clip(vi - p - i0, 0, lh - ph)
-    pj0 = jnp.clip(uj - p - j0, 0, lw - pw)
-    pii = (i0 + pi0 + jnp.arange(ph, dtype=jnp.int32)).astype(jnp.float32)[:, None]
-    pjj = (j0 + pj0 + jnp.arange(pw, dtype=jnp.int32)).astype(jnp.float32)[None, :]
-    near = reduce(_cell_pairs(pii, pjj, b, "all", layout, 0, fn))
-    out = [jax.lax.dynamic_update_slice(o, q.astype(o.dtype), (pi0, pj0)) for o, q in zip(out, near)]
-    return (i0, j0), (lh, lw), out
+    return (lh, lw), (start(lh, h, v, dy), start(lw, w, u, dx))
+
+
+def _front_safe(layout, k: int) -> bool:
+    """Whether K candidate beams from the table all lie within 90 deg of a cell's bearing (then a
+    cell of a patch level lies ahead of every candidate's origin): the widest circular span from a
+    beam to the K-th beam after it is below pi / 2."""
+    a = np.asarray(layout["sorted"], np.float64)
+    n = a.size
+    ext = np.concatenate([a, a + 2 * np.pi])
+    return bool(np.max(ext[np.arange(n) + k] - ext[np.arange(n)]) < 0.5 * np.pi)
+
+
+def _first_candidates(layout, theta, p: int):
+    """(bearing_bins(layout),) int32 per-scan table: for each pseudo-angle bin, the position (in the
+    circular beam order) of the first beam that can cross a cell of the bin lying more than p
+    cells from the origin's cell."""
+    n = layout["n"]
+    lo = (_bin_edges(bearing_bins(layout))[:-1] - _half_angle(p) - _MARGIN).astype(np.float32)
+    x = jnp.asarray(lo) - theta
+    if layout["uniform"] is not None:
+        a0, step = layout["uniform"]
+        k = jnp.ceil(jnp.mod(x - a0, 2 * math.pi) / step).astype(jnp.int32)
+    else:
+        k = jnp.searchsorted(jnp.asarray(layout["sorted"]), jnp.mod(x, 2 * math.pi)).astype(jnp.int32)
+    return jnp.where(k >= n, 0, k)
+
+
+def _dense_eval(shape, layout, reach_cells, theta, u, v, dx, dy, feats, extent, kind, consts, l_free, l_occ):
+    """Per-cell increments (or observed mask) of one scan over its window. Returns ((i0, j0) window
+    start, (Lh, Lw) array)."""
+    (lh, lw), (i0, j0) = _scan_window(layout, reach_cells, shape, u, v, dx, dy, extent)
+    n = layout["n"]
+    table = jnp.stack(feats, -1)  # (N, F)
+    if layout["uniform"] is None:
+        table = table[jnp.asarray(layout["order"])]  # circular order
+    vi = jnp.floor(jnp.where(jnp.isfinite(v), v, 0.0)).astype(jnp.int32)
+    uj = jnp.floor(jnp.where(jnp.isfinite(u), u, 0.0)).astype(jnp.int32)
+    out = None
+    for rad, k, beyond in dense_plan(layout, (lh, lw), kind):
+        if rad is None:
+            ph, pw, pi0, pj0 = lh, lw, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32)
+        else:
+            ph, pw = min(2 * rad + 1, lh), min(2 * rad + 1, lw)
+            pi0 = jnp.clip(vi - rad - i0, 0, lh - ph)
+            pj0 = jnp.clip(uj - rad - j0, 0, lw - pw)
+        cy = ((i0 + pi0 + jnp.arange(ph, dtype=jnp.int32)).astype(jnp.float32) + 0.5 - v)[:, None]
+        cx = ((j0 + pj0 + jnp.arange(pw, dtype=jnp.int32)).astype(jnp.float32) + 0.5 - u)[None, :]
+        if k >= n:
+            f = [table[None, None, :, c] for c in range(table.shape[1])]
+        else:
+            first = _first_candidates(layout, theta, beyond)
+            win = jnp.asarray((np.arange(n)[:, None] + np.arange(k)[None, :]) % n, jnp.int32)
+            tk = table[win]  # (N, K, F): the K beams from each starting position
+            cand = jnp.take(first, _bin_index(cx, cy, bearing_bins(layout)), mode="clip")
+            rows = jnp.take(tk, cand, axis=0, mode="clip")  # (ph, pw, K, F)
+            f = [rows[..., c] for c in range(table.shape[1])]
+        vals = _pair(kind, consts, cx[..., None], cy[..., None], f, front=k < n and _front_safe(layout, k))
+        if f[0].shape[-1] == 1:
+            inc = _cell_increment(kind, l_free, l_occ, [x[..., 0] for x in vals], axis=None)
+        else:
+            inc = _cell_increment(kind, l_free, l_occ, vals)
+        out = inc if out is None else jax.lax.dynamic_update_slice(out, inc, (pi0, pj0))
+    return (i0, j0), out
+
+
+def _window_update(grid: OccupancyGrid, i0, j0, inc):
+    """Add a window of increments at (i0, j0) to the grid's log-odds and clamp (cells with a zero
+    increment keep their stored value exactly)."""
+    lh, lw = inc.shape
+    stored = jax.lax.dynamic_slice(grid.log_odds, (i0, j0), (lh, lw))
+    new = jnp.clip(log_odds_value(grid, stored) + inc, grid.l_min, grid.l_max)
+    return jax.lax.dynamic_update_slice(grid.log_odds, encode_log_odds(grid, new), (i0, j0))
 
 
 def _dense_update(grid: OccupancyGrid, pose, ranges, angles, max_range, mode, softness, layout):
@@ -476,31 +580,15 @@ def _dense_update(grid: OccupancyGrid, pose, ranges, angles, max_range, mode, so
     res = grid.resolution
     h, w = grid.shape
     rmax, bound = range_and_bound(max_range, who, (h, w), res)
-    b = _beams(res, pose, ranges, angles, rmax, mode, softness, grid.l_free, grid.l_occ, h, w)
-    b["theta"] = pose[2]
-    extra = HIT_OFFSET / res + (2.0 if mode == "soft" else 0.0)  # the kernel: <= 1/2 + 3/2 cells past the hit
-    traced = isinstance(rmax, jax.Array)
-    reach_cells = None if traced else bound + extra
-    l_free, l_occ = grid.l_free, grid.l_occ
-    hit_occ = _hit_evidence(mode, l_occ)
-
-    def fn(t_in, t_out, ok, bb, i3, j3):
-        o, f = _pair_evidence(t_in, t_out, ok, bb, mode, l_free, l_occ, i3, j3)  # window cells lie in the grid
-        is_hit = bb["hok"] & (bb["hi"] == i3) & (bb["hj"] == j3)
-        o = jnp.where(is_hit, jnp.maximum(o, hit_occ), o)
-        f = jnp.where(is_hit, -_BIG, f)
-        return o, f
-
-    (i0, j0), (lh, lw), (o, fcode) = _dense_cells((h, w), res, b, layout, reach_cells, fn, (jnp.max, jnp.min), None)
-    if mode == "soft":  # the smooth occupied evidence: 4 cells per beam, one small scatter-max
-        kflat, kocc = _hit_kernel(b, l_occ, h, w, i0, j0, lh, lw)
-        o = o.reshape(-1).at[kflat.reshape(-1)].max(kocc.reshape(-1), mode="drop").reshape(lh, lw)
-    inc, touched = _combine(o, fcode)
-    lo = jax.lax.dynamic_slice(grid.log_odds, (i0, j0), (lh, lw))
-    new = jnp.where(touched, jnp.clip(lo + inc, grid.l_min, grid.l_max), lo)
-    out = jax.lax.dynamic_update_slice(grid.log_odds, new.astype(grid.log_odds.dtype), (i0, j0))
+    u, v, dx, dy, feats, extent, consts = _beam_setup(pose, ranges, angles, rmax, mode, softness, res)
+    extra = HIT_OFFSET / res + (_soft_extra(res, softness) if mode == "soft" else 0.0)
+    reach_cells = None if isinstance(rmax, jax.Array) else bound + extra
+    (i0, j0), inc = _dense_eval((h, w), layout, reach_cells, pose[2], u, v, dx, dy, feats, extent, mode, consts,
+                                grid.l_free, grid.l_occ)
+    out = _window_update(grid, i0, j0, inc)
     finite = jnp.all(jnp.isfinite(pose))
-    return grid.replace(log_odds=jnp.where(finite, out, jnp.nan))
+    return grid.replace(log_odds=jnp.where(finite, out, jnp.asarray(jnp.nan, out.dtype) if out.dtype != jnp.int8
+                                           else out))
 
 
 def update_method(method: str, angles) -> str:
@@ -526,23 +614,23 @@ def update(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode: str = 
     pose: (3,) (x, y, theta) metres / radians of the lidar. ranges: (N,) metres (>= max_range or
     non-finite: no hit). angles: (N,) radians relative to the heading. max_range: metres (a Python
     float fixes the static work per beam; a traced value costs a grid-diagonal's worth per beam).
-    mode: 'soft' (default, differentiable in pose, through the hits too) or 'hard' (cell indices).
-    softness: metres, width of the soft model's free-to-hit transition (default one resolution;
-    unused in hard mode).
+    mode: 'soft' (default: continuous and piecewise C1 in the pose and every range, differentiable
+    through the hits) or 'hard' (cell indicators). softness: metres, the soft model's length scale
+    (default one resolution; unused in hard mode); soft -> hard as softness -> 0.
 
-    Per scan and cell, with O = max over beams of the occupied evidence and F = min over beams of
-    the free evidence: a hit cell (the one holding the point 1 mm past some beam's hit) takes O, a
-    crossed cell F, a cell only reached past a hit (soft form, at most one cell from the hit) O.
+    Per scan and cell, with W = 1 - prod(1 - o) and S = 1 - prod(1 - s) over the beams' occupied
+    weights o and free strengths s (see the module docstring), the increment is
+    W l_occ + (1 - W) S l_free; cells no beam reaches get exactly 0.
 
-    method: 'dense' (every cell of the robot's window finds the beams that can cross it by index
-    arithmetic (uniform angles) or a binary search (others), tests them exactly and reduces: no
-    scatter, coalesced reads and writes), 'exact' (the traversal of each beam's cells, reduced by
-    scatters or a sort, see `dedup`) or 'auto' ('dense' on GPU / TPU when the angles are concrete at
-    trace time, as when closed over; 'exact' on the CPU and for traced angles, see
-    `update_method`). The two give the same map up to float rounding (<= 1e-4 in log-odds).
-    dedup ('exact' only): 'scatter', 'sort' or 'auto' (by backend).
-    A concrete non-finite pose raises ValueError; under jit a non-finite pose makes the whole map
-    NaN (never a silent no-op). jit / vmap / grad friendly.
+    method: 'dense' (every cell of a window bounded by the scan tests the beams that can cross it,
+    found from a pseudo-angle table; no scatter, coalesced reads and writes), 'exact' (the
+    traversal of each beam's cells, reduced by a sort or scatters, see `dedup`) or 'auto' ('dense'
+    on GPU / TPU when the angles are concrete at trace time, as when closed over; 'exact' on the CPU
+    and for traced angles, see `update_method`). Both evaluate the same function on the same
+    (cell, beam) pairs: the maps agree up to float rounding. dedup ('exact' only): 'scatter',
+    'sort' or 'auto' (by backend).
+    A concrete non-finite pose raises ValueError; under jit a non-finite pose makes a float map all
+    NaN (an int8 map cannot hold NaN and is left unchanged). jit / vmap / grad friendly.
     """
     who = "mapping.update"
     pose, ranges, angles_a = check_scan(pose, ranges, angles, who)
@@ -552,48 +640,78 @@ def update(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode: str = 
     if update_method(method, angles) == "dense":
         return _dense_update(grid, pose, ranges, angles_a, max_range, mode, softness, angle_layout(angles))
     out = _exact_update(grid, pose, ranges, angles_a, max_range, mode, softness, dedup)
+    if out.log_odds.dtype == jnp.int8:
+        return out
     return out.replace(log_odds=jnp.where(jnp.all(jnp.isfinite(pose)), out.log_odds, jnp.nan))
 
 
+def _exact_pairs(shape, res, pose, ranges, angles, max_range, kind, softness, who):
+    """The traversal's (cell, beam) pairs of one scan: (flat index (N*C,) int32, H*W for nothing;
+    the `_pair` values, each (N*C,))."""
+    h, w = shape
+    rmax, bound = range_and_bound(max_range, who, (h, w), res)
+    u, v, dx, dy, feats, extent, consts = _beam_setup(pose, ranges, angles, rmax, kind, softness, res)
+    extra = HIT_OFFSET / res + (_soft_extra(res, softness) if kind == "soft" else 0.0)
+    flat, _, _, ok, (ci, cj) = _traverse(u, v, dx, dy, extent, num_candidates(bound + extra), h, w)
+    vals = _pair(kind, consts, cj + 0.5 - u, ci + 0.5 - v, [x[:, None] for x in feats])
+    return jnp.where(ok, flat, h * w).reshape(-1), [x.reshape(-1) for x in vals]
+
+
+def scan_evidence(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode: str = "soft",
+                  softness: float | None = None):
+    """Per-(cell, beam) evidence of one scan by exact traversal, before it is combined per cell.
+
+    Returns (flat index (M,) int32 into the row-major (H*W) grid, H*W for nothing; occupied weight
+    o (M,) and free strength s (M,), float32 in [0, 1] (hard: 0 or 1)), M = N * candidates. See
+    `update` for the arguments.
+    """
+    who = "mapping.update"
+    pose, ranges, angles = check_scan(pose, ranges, angles, who)
+    _check_options(mode, softness, who)
+    flat, (o, s) = _exact_pairs(grid.shape, grid.resolution, pose, ranges, angles, max_range, mode, softness, who)
+    return flat, o.astype(jnp.float32), s.astype(jnp.float32)
+
+
 def _exact_update(grid, pose, ranges, angles, max_range, mode, softness, dedup):
-    flat, occ, free = scan_evidence(grid, pose, ranges, angles, max_range, mode=mode, softness=softness)
+    flat, o, s = scan_evidence(grid, pose, ranges, angles, max_range, mode=mode, softness=softness)
     h, w = grid.shape
     n = h * w
+    lo = log_odds_value(grid).reshape(n)
     if dedup_method(dedup) == "sort":
-        return _update_sorted(grid, flat, occ, free)
-    om = grid.scratch[0].at[flat].max(occ, mode="drop")
-    fm = grid.scratch[1].at[flat].min(free, mode="drop")
-    o = om.at[flat].get(mode="fill", fill_value=0.0)
-    f = fm.at[flat].get(mode="fill", fill_value=0.0)
-    inc, _ = _combine(o, f)
-    lo = grid.log_odds.reshape(n)
-    # every copy of a cell carries the same value, so the duplicate writes agree
-    val = jnp.clip(lo.at[flat].get(mode="fill", fill_value=0.0) + inc, grid.l_min, grid.l_max)
-    lo = lo.at[flat].set(val, mode="drop")
-    scratch = jnp.stack([om.at[flat].set(0.0, mode="drop"), fm.at[flat].set(0.0, mode="drop")])
-    return grid.replace(log_odds=lo.reshape(h, w), scratch=scratch)
+        key, o, s = jax.lax.sort((flat, o, s), num_keys=1)
+        if mode == "soft":  # per cell products of (1 - o) and (1 - s)
+            o, s = 1.0 - o, 1.0 - s
+        start = key != jnp.concatenate([jnp.full((1,), -1, key.dtype), key[:-1]])
 
+        def comb(a, b):
+            fa, oa, sa = a
+            fb, ob, sb = b
+            if mode == "soft":
+                return fa | fb, jnp.where(fb, ob, oa * ob), jnp.where(fb, sb, sa * sb)
+            return fa | fb, jnp.where(fb, ob, jnp.maximum(oa, ob)), jnp.where(fb, sb, jnp.maximum(sa, sb))
 
-def _update_sorted(grid: OccupancyGrid, flat, occ, free) -> OccupancyGrid:
-    """`update`'s per-cell combination by sorting: runs of equal cells reduced by a segmented scan."""
-    h, w = grid.shape
-    n = h * w
-    s, o, f = jax.lax.sort((flat, occ, free), num_keys=1)
-    start = s != jnp.concatenate([jnp.full((1,), -1, s.dtype), s[:-1]])
-
-    def comb(a, b):
-        fa, oa, la = a
-        fb, ob, lb = b
-        return fa | fb, jnp.where(fb, ob, jnp.maximum(oa, ob)), jnp.where(fb, lb, jnp.minimum(la, lb))
-
-    _, o, f = jax.lax.associative_scan(comb, (start, o, f))
-    last = (s != jnp.concatenate([s[1:], jnp.full((1,), n, s.dtype)])) & (s < n)
-    inc, _ = _combine(o, f)
-    lo = grid.log_odds.reshape(n)
-    idx = jnp.where(last, s, n)
+        _, o, s = jax.lax.associative_scan(comb, (start, o, s))
+        if mode == "soft":
+            o, s = 1.0 - o, 1.0 - s
+        idx = jnp.where((key != jnp.concatenate([key[1:], jnp.full((1,), n, key.dtype)])) & (key < n), key, n)
+    else:  # scatters into temporary buffers (per cell: max, or a sum of log(1 - x) for the product)
+        idx = flat
+        if mode == "soft":
+            def por(x):
+                acc = jnp.zeros((n,), jnp.float32).at[flat].add(jnp.log1p(-jnp.minimum(x, 1.0 - 1e-7)), mode="drop")
+                return 1.0 - jnp.exp(acc.at[flat].get(mode="fill", fill_value=0.0))
+            o, s = por(o), por(s)
+        else:
+            o = jnp.zeros((n,), jnp.float32).at[flat].max(o, mode="drop").at[flat].get(mode="fill", fill_value=0.0)
+            s = jnp.zeros((n,), jnp.float32).at[flat].max(s, mode="drop").at[flat].get(mode="fill", fill_value=0.0)
+    if mode == "hard":
+        inc = _cell_increment("hard", grid.l_free, grid.l_occ, (o > 0.5, s > 0.5), axis=None)
+    else:
+        inc = _cell_increment("soft", grid.l_free, grid.l_occ, (o, s), axis=None)
+    # every copy of a cell carries the same value, so duplicate writes agree
     val = jnp.clip(lo.at[idx].get(mode="fill", fill_value=0.0) + inc, grid.l_min, grid.l_max)
-    lo = lo.at[idx].set(val, mode="drop")
-    return grid.replace(log_odds=lo.reshape(h, w))
+    stored = grid.log_odds.reshape(n).at[idx].set(encode_log_odds(grid, val), mode="drop")
+    return grid.replace(log_odds=stored.reshape(h, w))
 
 
 def observed_cells(pose, ranges, angles, max_range, shape, resolution: float):
@@ -606,20 +724,12 @@ def observed_cells(pose, ranges, angles, max_range, shape, resolution: float):
     who = "observed_cells"
     pose, ranges, angles = check_scan(pose, ranges, angles, who)
     h, w = int(shape[0]), int(shape[1])
-    res = float(resolution)
-    rmax, bound = range_and_bound(max_range, who, (h, w), res)
-    u, v, dx, dy = _beam_frame(pose, angles, res)
-    r = jnp.clip(jnp.where(jnp.isfinite(ranges), ranges, rmax), 0.0, rmax)
-    hit = r < rmax
-    reach = jnp.where(hit, (r + HIT_OFFSET) / res, rmax / res)
-    flat, t_in, t_out, ok, _ = _traverse(u, v, dx, dy, reach, num_candidates(bound + HIT_OFFSET / res), h, w)
-    seg = jnp.minimum(t_out, reach[:, None]) - jnp.maximum(t_in, 0.0)
-    ok = ok & (seg > 0.5 * _TOL)
-    return jnp.where(ok, flat, h * w).reshape(-1)
+    flat, (obs,) = _exact_pairs((h, w), float(resolution), pose, ranges, angles, max_range, "observed", None, who)
+    return jnp.where(obs, flat, h * w)
 
 
 def observed_window(pose, ranges, angles, max_range, shape, resolution: float):
-    """The cells of `observed_cells` as a dense mask over the robot's window (no scatter).
+    """The cells of `observed_cells` as a dense mask over a window bounded by the scan (no scatter).
 
     pose (3,), ranges (N,), angles (N,) (concrete at trace time) as for `update`; shape (H, W);
     resolution metres. Returns ((i0, j0) () int32 window origin, (Lh, Lw) bool mask of the window)."""
@@ -631,17 +741,10 @@ def observed_window(pose, ranges, angles, max_range, shape, resolution: float):
     h, w = int(shape[0]), int(shape[1])
     res = float(resolution)
     rmax, bound = range_and_bound(max_range, who, (h, w), res)
-    b = _beams(res, pose, ranges, angles_a, rmax, "hard", None, -1.0, 1.0, h, w)
-    b["theta"] = pose[2]
-    b["reach"] = jnp.where(b["hit"], b["rc"] + HIT_OFFSET / res, b["rmc"])
+    u, v, dx, dy, feats, extent, consts = _beam_setup(pose, ranges, angles_a, rmax, "observed", None, res)
     reach_cells = None if isinstance(rmax, jax.Array) else bound + HIT_OFFSET / res
-
-    def fn(t_in, t_out, ok, bb, i3, j3):
-        seg = jnp.minimum(t_out, bb["reach"]) - jnp.maximum(t_in, 0.0)
-        return (ok & (seg > 0.5 * _TOL),)
-
-    (i0, j0), _, (obs,) = _dense_cells((h, w), res, b, layout, reach_cells, fn, (jnp.any,), None)
-    return (i0, j0), obs
+    return _dense_eval((h, w), layout, reach_cells, pose[2], u, v, dx, dy, feats, extent, "observed", consts,
+                       0.0, 0.0)
 
 
 def dedup_method(method: str = "auto") -> str:

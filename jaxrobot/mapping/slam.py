@@ -44,6 +44,22 @@ def _pyramid(prob, levels):
     return maps
 
 
+def solve3(a, b) -> jax.Array:
+    """Solution x (3,) of a x = b for a (3, 3) symmetric matrix and b (3,), in closed form (the
+    adjugate over the determinant: about 40 multiply-adds, no pivoting or batched LU); non-finite
+    for a singular matrix."""
+    a00, a01, a02, a11, a12, a22 = a[0, 0], a[0, 1], a[0, 2], a[1, 1], a[1, 2], a[2, 2]
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    return jnp.stack([c00 * b[0] + c01 * b[1] + c02 * b[2], c01 * b[0] + c11 * b[1] + c12 * b[2],
+                      c02 * b[0] + c12 * b[1] + c22 * b[2]]) / det
+
+
 def _bilinear(m, x, y, res):
     """Bilinear interpolation of cell-centre values m (H, W) at points (x, y) metres; 0 outside."""
     h, w = m.shape
@@ -104,7 +120,7 @@ def match_scan(grid: OccupancyGrid, ranges, angles, pose_guess, max_range, *, le
             jac = jax.jacfwd(residual)(p, m, lres)  # (N, 3)
             a = jac.T @ jac
             a = a + (lam * jnp.diag(a) + 1e-9) * jnp.eye(3)
-            step = -jnp.linalg.solve(a, jac.T @ rv)
+            step = -solve3(a, jac.T @ rv)
             step = jnp.clip(jnp.where(jnp.isfinite(step), step, 0.0), -lim * f, lim * f)
             new = p + step
             # Levenberg-Marquardt: accept improving steps and relax the damping, else damp harder
