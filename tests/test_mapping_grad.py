@@ -69,8 +69,8 @@ def agreement(a, b, tol=0.2):
 @pytest.mark.slow
 def test_pose_gradient_matches_central_differences():
     """jax.grad of the scores agrees with 1 mm / 1 mrad central differences within 20 % at >= 80
-    (wall) and >= 90 (free) of the 100 poses (measured 83, 93), and the 1 mm and 2 mm differences
-    agree within 40 % at >= 80 / 90 (measured 85, 92; within 20 %: 60, 69): the differences shrink
+    (wall) and >= 90 (free) of the 100 poses (measured 85, 96), and the 1 mm and 2 mm differences
+    agree within 40 % at >= 85 / 90 (measured 90, 95; within 20 %: 62, 72): the differences shrink
     with the step in theta, where a 1 mrad turn moves the hits 6 m away by 0.12 cell. Every
     gradient is finite and non-zero."""
     world, _ = jr.worlds.make_generator("apartment").make(7)
@@ -83,4 +83,4 @@ def test_pose_gradient_matches_central_differences():
     smooth40 = agreement(fd[1e-3], fd[2e-3], 0.4)
     print(f"grad vs FD (wall, free): {grad_ok.sum(0)} / 100; FD 1 mm vs 2 mm: {smooth.sum(0)} (20 %), "
           f"{smooth40.sum(0)} (40 %) / 100")
-    assert np.all(grad_ok.sum(0) >= [80, 90]) and np.all(smooth40.sum(0) >= [80, 90])
+    assert np.all(grad_ok.sum(0) >= [80, 90]) and np.all(smooth40.sum(0) >= [85, 90])

@@ -22,7 +22,7 @@ def np_increment(pose, ranges, angles, mode, softness=None, rmax=RMAX, res=RES, 
     """Float64 per-cell log-odds increment (H, W) of one scan, by brute force over (cell, beam).
 
     Per pair, with [t_in, t_out] the chord of the beam's line through the cell (cells from the
-    origin), R the range in cells and S(x) = x^3 (10 + x (6 x - 15)) on [0, 1]: hard: hit cell =
+    origin), R the range in cells and S(x) = x^2 (3 - 2 x) on [0, 1]: hard: hit cell =
     the chord holds R + 1 mm, crossed = the chord before R is longer than 1e-4 cells; soft, with
     c = softness / res, f = S(pen / (0.5 c)) (pen: the line's penetration of the cell), gap 0.1 c,
     occupied segment of 0.85 c from R + 1 mm + gap: o = f (S((t_out - r0) / k) - S((t_in - r0) / k)),
@@ -36,7 +36,7 @@ def np_increment(pose, ranges, angles, mode, softness=None, rmax=RMAX, res=RES, 
 
     def step(x):
         x = np.clip(x, 0.0, 1.0)
-        return x ** 3 * (10 + x * (6 * x - 15))
+        return x * x * (3 - 2 * x)
 
     keep_o, keep_s = np.ones((h, w)), np.ones((h, w))
     any_hit, any_cross = np.zeros((h, w), bool), np.zeros((h, w), bool)

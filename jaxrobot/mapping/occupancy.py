@@ -218,7 +218,7 @@ def _traverse(u, v, dx, dy, reach, ncand: int, h: int, w: int):
 def _step1(x):
     """C1 step from 0 (x <= 0) to 1 (x >= 1): 3 x^2 - 2 x^3 on [0, 1]."""
     x = jnp.clip(x, 0.0, 1.0)
-    return x * x * x * (10.0 + x * (6.0 * x - 15.0))
+    return x * x * (3.0 - 2.0 * x)
 
 
 def _check_options(mode, softness, who):
