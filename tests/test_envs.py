@@ -257,3 +257,12 @@ def test_pixels_variant_leaves_the_box_out_of_the_vector():
     np.testing.assert_array_equal(np.asarray(b["vector"]), np.asarray(a["vector"])[4:])
     np.testing.assert_array_equal(np.asarray(b["image"]), np.asarray(a["image"]))
     jr.envs.specs.validate(pix.observation_spec, b)
+
+
+def test_tmaze_map_mode_option():
+    """map_mode selects the SLAM map's update form; a bad value is refused, naming the option."""
+    from jaxrobot.envs.tmaze_search import TMazeSearchConfig
+
+    assert TMazeSearchConfig().map_mode == "hard" and TMazeSearchConfig(map_mode="soft").map_mode == "soft"
+    with pytest.raises(ValueError, match="map_mode"):
+        TMazeSearchConfig(map_mode="fuzzy")

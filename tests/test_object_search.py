@@ -252,3 +252,10 @@ def test_generated_bank_has_characteristic_views():
     assert ObjectSearch.from_world(CFG, room_world(), [[1.5, 1.5, 0.0]], obj_class=[0, -1, -1, -1]).obj_views.shape[2] == 0
     with pytest.raises(ValueError, match="search_mode"):
         ObjectSearchConfig(search_mode="both")
+
+
+def test_map_mode_option():
+    """map_mode selects the occupancy map's update form; a bad value is refused, naming the option."""
+    assert ObjectSearchConfig().map_mode == "hard" and ObjectSearchConfig(map_mode="soft").map_mode == "soft"
+    with pytest.raises(ValueError, match="map_mode"):
+        ObjectSearchConfig(map_mode="fuzzy")
