@@ -1,5 +1,6 @@
 """PPO: GAE / loss / distribution / normaliser against float64 numpy references, trainer semantics
 (chunked runs, compile-once, vmapped sweeps, auto-reset), learning on a tiny env, TMazeSearch."""
+import dataclasses
 import math
 import os
 import sys
@@ -216,11 +217,30 @@ def test_autoreset_matches_lead_wrapper_and_keeps_final_obs(TR):
     assert saw_trunc
 
 
+def test_trainer_starts_out_of_step_and_evaluates_whole_episodes():
+    """PPOConfig.out_of_step (default on): the trainer's first resets draw every env's step counter
+    start in [0, episode_length); `reset_env` (what `evaluate` runs) starts whole episodes at 0; off:
+    always 0. (The init itself is checked in the slow `test_chunked_runs_...`.)"""
+    cfg = PPOConfig(num_envs=64, rollout_length=2, num_minibatches=1, update_epochs=1, hidden_sizes=(4,),
+                    episode_length=6)
+    assert cfg.out_of_step
+    keys = jax.random.split(jax.random.PRNGKey(0), 64)
+    tr = make_train(cfg, PointGoal())
+    t0 = np.asarray(jax.vmap(tr.episode_env.first_reset)(keys).info["t_start"])  # eager: no compile
+    assert t0.min() >= 0 and t0.max() <= 5 and len(np.unique(t0)) == 6
+    assert int(tr.reset_env(keys[0]).info["t_start"]) == 0
+    off = make_train(dataclasses.replace(cfg, out_of_step=False), PointGoal())
+    np.testing.assert_array_equal(np.asarray(jax.vmap(off.episode_env.first_reset)(keys).info["t_start"]), 0)
+
+
 @pytest.mark.slow
 def test_chunked_runs_equal_one_program_and_run_compiles_once(TR):
     key = jax.random.PRNGKey(0)
     s4, m4 = TR.train(key, HP0)  # init + 4 iterations in one program
-    s_a, m_a = TR.run(TR.init(key, HP0), 2)
+    s0 = TR.init(key, HP0)
+    t_start = np.asarray(s0.env_state.info["t_start"])  # out of step (the default): not all 0
+    assert t_start.max() > 0 and t_start.max() < SMALL.episode_length
+    s_a, m_a = TR.run(s0, 2)
     s_b, m_b = TR.run(s_a, 2)  # same length: no new trace (chex would raise)
     for x, y in zip(_leaves(s4.params) + _leaves(s4.env_state) + _leaves(s4.opt_state),
                     _leaves(s_b.params) + _leaves(s_b.env_state) + _leaves(s_b.opt_state)):

@@ -39,6 +39,7 @@ def test_packaged_default_validates():
     (["run.video=3"], "run.video"),
     (["env.lidar_max_range=-2"], "lidar_max_range"),
     (["ppo.episode_length=10"], "env.episode_length"),
+    (["ppo.out_of_step=3"], "ppo.out_of_step"),
 ])
 def test_bad_config_errors_name_the_key(sets, needle):
     with pytest.raises(C.ConfigError, match=needle):
@@ -51,6 +52,8 @@ def test_set_parses_dotted_yaml_values():
     assert spec.ppo.learning_rate == pytest.approx(1e-3)
     assert spec.ppo.hidden_sizes == (8, 4)
     assert spec.env_overrides["episode_length"] == 77 and spec.run["video"] is False
+    assert C.load(None).ppo.out_of_step is True  # training starts its episodes out of step by default
+    assert C.load(None, ["ppo.out_of_step=false"]).raw["ppo"]["out_of_step"] is False
     with pytest.raises(C.ConfigError, match="key=value"):
         C.apply_sets({}, ["novalue"])
 

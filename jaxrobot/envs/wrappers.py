@@ -1,7 +1,7 @@
 """Our wrappers: episode length, auto-reset to a *fresh* random world and start, and vmap.
 
 They keep Brax's interface (each is a `Wrapper`, Brax's `brax.envs.base.Wrapper` interface) but write only our own `info`
-keys (`truncated`), never Brax's (`steps`, `truncation`, `first_*`, `episode_*`), so Brax's own
+keys (`truncated`, `t_start`), never Brax's (`steps`, `truncation`, `first_*`, `episode_*`), so Brax's own
 training wrappers can still be stacked on top.
 """
 from __future__ import annotations
@@ -12,6 +12,7 @@ from .base import raw_key
 from .core import Env, State, Wrapper
 
 _RESET_SALT = 0x5EED
+_OUT_OF_STEP_SALT = 0x0FF5
 
 
 def _reset(env: Env, rng, params):
@@ -24,25 +25,53 @@ def _reset(env: Env, rng, params):
 class EpisodeWrapper(Wrapper):
     """Ends an episode after `episode_length` steps (info['truncated'] = 1 when cut by time).
 
-    Unbatched (apply before `VmapWrapper`). Uses the env's own step counter `info['t']`.
+    Unbatched (apply before `VmapWrapper`). Uses the env's own step counter `info['t']` plus
+    `info['t_start']` (int32, steps), the count the episode's step counter started from: an episode
+    is cut when t + t_start >= episode_length. `reset` always starts at t_start = 0. With
+    `out_of_step`, `first_reset` (the reset of a batch's first episodes; `VmapAutoResetWrapper.reset`
+    and the PPO trainer's init use it) draws t_start uniformly from {0, ..., episode_length - 1}
+    with a key folded from `rng`, so that a batch's time-outs spread evenly over the first
+    `episode_length` steps instead of arriving together; every later (auto-)reset starts at 0. The
+    env's own reset (its world and start) is the same with and without the option.
     """
 
-    def __init__(self, env: Env, episode_length: int):
+    def __init__(self, env: Env, episode_length: int, out_of_step: bool = False):
         super().__init__(env)
-        if episode_length < 1:
-            raise ValueError(f"episode_length must be >= 1, got {episode_length}")
+        if isinstance(episode_length, bool) or int(episode_length) != episode_length or episode_length < 1:
+            raise ValueError(f"episode_length must be an integer >= 1, got {episode_length!r}")
         self.episode_length = int(episode_length)
+        self.out_of_step = bool(out_of_step)
 
     def reset(self, rng, params=None) -> State:
         s = _reset(self.env, rng, params)
         s.info["truncated"] = jnp.zeros((), jnp.float32)
+        s.info["t_start"] = jnp.zeros((), jnp.int32)
+        return s
+
+    def first_reset(self, rng, params=None) -> State:
+        """`reset`, and with `out_of_step` a step counter started at t_start ~ U{0, ...,
+        episode_length - 1} (drawn from `fold_in(rng, salt)`; the env's reset itself uses `rng`)."""
+        s = self.reset(rng, params)
+        if self.out_of_step:
+            k = jax.random.fold_in(raw_key(rng), _OUT_OF_STEP_SALT)
+            s.info["t_start"] = jax.random.randint(k, (), 0, self.episode_length, jnp.int32)
         return s
 
     def step(self, state: State, action) -> State:
         s = self.env.step(state, action)
-        out_of_time = s.info["t"] >= self.episode_length
+        out_of_time = s.info["t"] + state.info["t_start"] >= self.episode_length
         s.info["truncated"] = (out_of_time & (s.done == 0)).astype(jnp.float32)
+        s.info["t_start"] = state.info["t_start"]
         return s.replace(done=jnp.maximum(s.done, out_of_time.astype(s.done.dtype)))
+
+
+def first_reset(env: Env, rng, params=None) -> State:
+    """The first reset of an unbatched env: `env.first_reset` where it has one (an `EpisodeWrapper`,
+    see its `out_of_step`), else `env.reset`; `params` as for `reset`."""
+    f = getattr(env, "first_reset", None)
+    if f is None:
+        return _reset(env, rng, params)
+    return f(rng) if params is None else f(rng, params)
 
 
 class AutoResetWrapper(Wrapper):
@@ -71,7 +100,7 @@ class AutoResetWrapper(Wrapper):
 
         info = dict(s.info)
         for k in r.info:
-            if k not in ("truncated",):
+            if k not in ("truncated",):  # t_start comes from the fresh episode (0)
                 info[k] = pick(r.info[k], s.info[k])
         return s.replace(pipeline_state=jax.tree_util.tree_map(pick, r.pipeline_state, s.pipeline_state),
                          obs=jax.tree_util.tree_map(pick, r.obs, s.obs), info=info)
@@ -166,18 +195,25 @@ class VmapAutoResetWrapper(Wrapper):
         self.reset_slots = reset_slots
 
     def reset(self, rng, params=None) -> State:
-        return VmapWrapper(self.env, self.batch_size).reset(rng, params)
+        """The batch's first episodes (`first_reset` of the wrapped env: out of step when it is an
+        `EpisodeWrapper` with `out_of_step`); keys and `params` as `VmapWrapper.reset`."""
+        if self.batch_size is not None:
+            rng = jax.random.split(rng, self.batch_size)
+        return jax.vmap(lambda k: first_reset(self.env, k, params))(rng)
 
     def step(self, state: State, action) -> State:
         return auto_reset_batch(self.env, jax.vmap(self.env.step)(state, action), self.reset_slots)
 
 
 def wrap(env: Env, episode_length: int | None = None, batch_size: int | None = None,
-         reset_slots: int | None = None) -> Env:
+         reset_slots: int | None = None, out_of_step: bool = False) -> Env:
     """Episode length (default: the env config's `episode_length`), fresh auto-reset, then vmap.
 
     The auto-reset computes up to `reset_slots` fresh resets per step (default: batch / 16; see
-    `auto_reset_batch`), with the results of `VmapWrapper(AutoResetWrapper(...))`."""
+    `auto_reset_batch`), with the results of `VmapWrapper(AutoResetWrapper(...))`. `out_of_step`:
+    the first episodes' step counters start uniformly in [0, episode_length) (`EpisodeWrapper`), so
+    time-outs do not come in waves; off by default (evaluation wants whole episodes)."""
     if episode_length is None:
         episode_length = env.config.episode_length  # type: ignore[attr-defined]  # jaxrobot envs carry a config
-    return VmapAutoResetWrapper(EpisodeWrapper(env, episode_length), batch_size=batch_size, reset_slots=reset_slots)
+    return VmapAutoResetWrapper(EpisodeWrapper(env, episode_length, out_of_step), batch_size=batch_size,
+                                reset_slots=reset_slots)

@@ -8,8 +8,8 @@
     state, metrics = trainer.train(key, hparams)        # init + cfg.num_iterations, one program
     jax.vmap(trainer.train)(keys, hparams)              # seeds x settings sweep in one program
 
-`trainer.episode_env` is the env with its step limit (`EpisodeWrapper`), `trainer.reset_env(key,
-env_params)` one fresh episode of it, and `trainer.shard_env(tree)` the device sharding of an
+`trainer.episode_env` is the env with its step limit (`EpisodeWrapper`, out of step at init with
+`cfg.out_of_step`), `trainer.reset_env(key, env_params)` one fresh whole episode of it, and `trainer.shard_env(tree)` the device sharding of an
 env-batched tree (what `evaluate` uses to run fresh episodes).
 
 Episodes: the trainer wraps the env with `jaxrobot.envs.wrappers.EpisodeWrapper` and auto-resets
@@ -107,6 +107,7 @@ class PPOConfig:
     reward_scale: float = 1.0  # rewards are multiplied by it before GAE (episode returns stay unscaled)
     value_norm: bool = False  # critic predicts value targets normalised by their running mean / std
     loss_convention: str = "default"  # "default" | "sb3": SB3's value loss, advantage std and grad clip (see Trainer)
+    out_of_step: bool = True  # first episodes start at a uniform step in [0, episode_length) (envs.wrappers.EpisodeWrapper)
 
     def __post_init__(self):
         object.__setattr__(self, "hidden_sizes", tuple(int(h) for h in self.hidden_sizes))
@@ -238,7 +239,7 @@ class Trainer:
                              f"num_minibatches={cfg.num_minibatches}")
         self.mesh = Mesh(np.asarray(self.devices), ("env",)) if nd > 1 else None
         self.action_size = int(env.action_size)
-        self.episode_env = EpisodeWrapper(env, cfg.episode_length)
+        self.episode_env = EpisodeWrapper(env, cfg.episode_length, out_of_step=cfg.out_of_step)
         self.actor = nets.Actor(self.action_size, cfg.hidden_sizes, cfg.activation, cfg.init_log_std)
         self.critic = nets.Critic(cfg.hidden_sizes, cfg.activation)
         self._opt = optimizer_transform(cfg)
@@ -315,7 +316,9 @@ class Trainer:
     # ------------------------------------------------------------------ init
     def init(self, key, hparams=None) -> TrainState:
         """A fresh TrainState: networks initialised, `num_envs` envs reset (with
-        hparams["env_params"] if given), normaliser primed with the reset observations."""
+        hparams["env_params"] if given; with `out_of_step`, each env's step counter starts at a
+        uniform step of its episode, `EpisodeWrapper.first_reset`), normaliser primed with the reset
+        observations."""
         return self._init_jit(raw_key(key), hparams)
 
     def _init(self, key, hparams) -> TrainState:
@@ -326,9 +329,9 @@ class Trainer:
         env_keys = self.shard_env(jax.random.split(k_env, cfg.num_envs))
         env_params = hp["env_params"]
         if env_params is None:
-            env_state = jax.vmap(lambda k: self.reset_env(k, None))(env_keys)
+            env_state = jax.vmap(lambda k: self.episode_env.first_reset(k, None))(env_keys)
         else:
-            env_state = jax.vmap(lambda k: self.reset_env(k, env_params))(env_keys)
+            env_state = jax.vmap(lambda k: self.episode_env.first_reset(k, env_params))(env_keys)
         env_state = self.shard_env(env_state)
         obs0 = jax.tree_util.tree_map(lambda x: x[0], env_state.obs)
         params = {"actor": self.actor.init(k_actor, obs0), "critic": self.critic.init(k_critic, obs0)}
