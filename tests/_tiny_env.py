@@ -83,5 +83,5 @@ class PointGoal(JaxRobotEnv):
         reward = ps.params["progress_scale"] * (d0 - d1) / (c.speed * c.dt) + ps.params["goal_bonus"] * success
         ps = ps.replace(pos=pos, t=ps.t + 1)
         return state.replace(pipeline_state=ps, obs=self._obs(ps), reward=reward.astype(jnp.float32),
-                             done=success, metrics={"success": success, "distance": d1},
+                             done=success, metrics={**state.metrics, "success": success, "distance": d1},
                              info={**state.info, "t": ps.t})

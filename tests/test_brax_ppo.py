@@ -1,5 +1,8 @@
-"""Brax's own PPO trainer on every registered env (TMazeSearch in the fast tier, all envs at small configs
-in the slow tier) through the scoped jax compatibility shim."""
+"""Brax's own PPO trainer through the scoped jax compatibility shim: it runs on TMazeSearch and on
+every registered env at small configs (shapes, jax restored), and it learns the tiny point-goal env
+(return up on fresh evaluation episodes)."""
+import os
+import sys
 import threading
 
 import jax
@@ -10,9 +13,15 @@ import pytest
 import jaxrobot as jr
 from jaxrobot.agents import brax_ppo
 
+sys.path.insert(0, os.path.dirname(__file__))
+from _tiny_env import PointGoal  # noqa: E402
+
 
 @pytest.mark.slow
-def test_brax_ppo_trains_on_tmaze_and_restores_jax():
+def test_brax_ppo_runs_on_tmaze_and_restores_jax():
+    """A short Brax PPO run on TMazeSearch (too short to learn): the shim is gone afterwards, the
+    trainer took gradient steps (its training losses are reported), the policy maps observations to
+    actions in [-1, 1] and depends on the observation."""
     assert not hasattr(jax, "device_put_replicated")
     env = jr.make("TMazeSearch")
     make_policy, params, metrics = brax_ppo.train(
@@ -21,6 +30,7 @@ def test_brax_ppo_trains_on_tmaze_and_restores_jax():
         seed=0)
     assert not hasattr(jax, "device_put_replicated")
     assert "eval/episode_reward" in metrics and np.isfinite(metrics["eval/episode_reward"])
+    assert np.isfinite(metrics["training/policy_loss"]) and metrics["training/total_loss"] != 0
     policy = make_policy(params, deterministic=True)
     obs = env.reset(jax.random.PRNGKey(0)).obs
     action, _ = policy(obs, jax.random.PRNGKey(1))
@@ -30,6 +40,22 @@ def test_brax_ppo_trains_on_tmaze_and_restores_jax():
     obs_b = jnp.stack([obs, obs.at[3:16].set(0.1)])
     act_b, _ = policy(obs_b, jax.random.PRNGKey(1))
     assert act_b.shape == (2, env.action_size)
+    assert not np.allclose(np.asarray(act_b[0]), np.asarray(act_b[1]))
+
+
+@pytest.mark.slow
+def test_brax_ppo_learns_the_tiny_env():
+    """Brax's PPO on the point-goal env (dense progress reward): the mean return of Brax's own
+    evaluation episodes (deterministic policy, fresh episodes) rises from about 0 (the untrained
+    policy at step 0) by more than 3 (a learned policy earns about 10 x the start-goal distance)."""
+    seen = []
+    brax_ppo.train(environment=PointGoal(), num_timesteps=30_000, episode_length=40, num_envs=64, batch_size=64,
+                   num_minibatches=4, unroll_length=10, num_updates_per_batch=4, learning_rate=3e-3,
+                   num_evals=3, num_eval_envs=64, normalize_observations=True, seed=0,
+                   progress_fn=lambda step, m: seen.append((step, float(m["eval/episode_reward"]))))
+    (s0, r0), (s1, r1) = seen[0], seen[-1]
+    assert s0 == 0 and s1 >= 30_000
+    assert r1 > r0 + 3.0, seen
 
 
 def test_shim_is_scoped_and_restored_on_error():
@@ -76,13 +102,15 @@ def test_env_is_passed_to_brax_as_it_is(monkeypatch):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", jr.envs.registered() + ["TMazeSearch@mjx", "ObjectSearch@mjx"])
-def test_brax_ppo_trains_on_every_env(name, contract_env):
+def test_brax_ppo_runs_on_every_env(name, contract_env):
+    """128 env steps of Brax PPO on every env (too few to learn): it runs through the shim, reports
+    its training losses and gives a policy of the env's action shape in [-1, 1]."""
     env = contract_env(name)
     make_policy, params, metrics = brax_ppo.train(
         environment=env, num_timesteps=128, episode_length=8, num_envs=8, batch_size=8, num_minibatches=2,
         unroll_length=4, num_updates_per_batch=1, num_evals=2, num_eval_envs=4, normalize_observations=True,
         seed=0)
-    assert np.isfinite(metrics["eval/episode_reward"])
+    assert np.isfinite(metrics["eval/episode_reward"]) and np.isfinite(metrics["training/total_loss"])
     policy = make_policy(params, deterministic=True)
     action, _ = policy(env.reset(jax.random.PRNGKey(0)).obs, jax.random.PRNGKey(1))
     assert action.shape == (env.action_size,) and np.all(np.abs(np.asarray(action)) <= 1)

@@ -67,6 +67,62 @@ def test_train_loop_stops_early_and_resumes_to_the_same_end():
     assert (state, it, finished) == (10, 10, True) and ck.saved[-1][2]["wall_s"] >= 100.0
 
 
+def test_train_loop_evaluates_at_multiples_of_eval_every_outside_the_wall_clock():
+    """evaluate_fn runs after the chunks that reach a multiple of eval_every (chunks of 3: at 6, 9 ->
+    multiples 4 (in 4..6) and 8 (in 7..9)), gets the state after the chunk, its result rides on the
+    Chunk, and its (slow) seconds are left out of wall_s."""
+    import time as _time
+
+    calls, seen = [], []
+
+    def slow_eval(state, it):
+        calls.append((state, it))
+        _time.sleep(0.3)
+        return {"it": it}
+
+    runner.train_loop(_count_chunk, 0, 0, 10, 3, [seen.append], None, evaluate_fn=slow_eval, eval_every=4)
+    assert calls == [(6, 6), (9, 9)]
+    assert [c.eval for c in seen] == [None, {"it": 6}, {"it": 9}, None]
+    assert seen[-1].wall_s < 0.3  # two 0.3 s evaluations, none of it on the clock
+    calls.clear()
+    runner.train_loop(_count_chunk, 0, 0, 4, 1, (), None, evaluate_fn=slow_eval, eval_every=0)  # 0: never
+    assert calls == []
+
+
+def test_episode_pool_weights_by_episodes_and_needs_64():
+    """Training rates pooled over consecutive rows until >= 64 episodes (hand-computed means); rows
+    with no ended episode (rate null) add nothing; a row alone with >= 64 episodes is its own point."""
+    rows = [{"env_steps": 1, "episodes": 0, "success_rate": None, "mean_return": None},
+            {"env_steps": 2, "episodes": 10, "success_rate": 1.0, "mean_return": 2.0},
+            {"env_steps": 3, "episodes": 50, "success_rate": 0.5, "mean_return": 1.0},
+            {"env_steps": 4, "episodes": 30, "success_rate": 0.0, "mean_return": -1.0},
+            {"env_steps": 5, "episodes": 100, "success_rate": 0.25, "mean_return": 4.0},
+            {"env_steps": 6, "episodes": 63, "success_rate": 1.0, "mean_return": 1.0}]
+    x, y, n = LG.pool_episode_stats(rows, "success_rate")
+    np.testing.assert_array_equal(x, [4, 5])
+    np.testing.assert_array_equal(n, [90, 100])
+    np.testing.assert_allclose(y, [(10 * 1.0 + 50 * 0.5 + 30 * 0.0) / 90, 0.25])
+    _, r, _ = LG.pool_episode_stats(rows, "mean_return")
+    np.testing.assert_allclose(r, [(10 * 2.0 + 50 * 1.0 - 30 * 1.0) / 90, 4.0])
+    assert all(k >= LG.MIN_EPISODES for k in n)
+    with pytest.raises(ValueError, match="min_episodes"):
+        LG.EpisodePool(0)
+
+
+def test_plot_curves_writes_a_png_with_eval_headline_and_pooled_training(tmp_path):
+    rows = [{"env_steps": 100 * i, "iteration": i, "episodes": 20.0 * (i % 3), "success_rate": 0.1 * (i % 5),
+             "mean_return": float(i), "mean_episode_length": 50.0} for i in range(1, 21)]
+    rows[9].update(runner.eval_row({"success_rate": 0.5, "mean_return": 1.0, "mean_episode_length": 70.0,
+                                    "num_episodes": 256.0}, 0.1))
+    path = runner.plot_curves(rows, str(tmp_path / "c.png"), "t",
+                              final={"env_steps": 2000, "success_rate": 0.9, "mean_return": 2.0,
+                                     "mean_episode_length": 40.0, "num_episodes": 1024.0})
+    from PIL import Image
+
+    with Image.open(path) as im:
+        assert im.size[0] > 1000 and im.size[1] > 300
+
+
 def test_progress_callback_is_brax_style():
     calls = []
     cb = LG.progress_callback(lambda step, m: calls.append((step, m)), steps_per_iteration=32)
@@ -108,6 +164,37 @@ def test_tensorboard_log_writes_events(tmp_path):
         for v in ev.summary.value:
             scalars[v.tag] = (ev.step, v.simple_value)
     assert scalars == {"env_steps": (64, 64.0), "mean_return": (64, 1.0)}
+
+
+def _scalars(d):
+    import struct
+
+    from tensorboardX.proto import event_pb2
+
+    out: dict = {}
+    for path in sorted(d.iterdir()):
+        data = path.read_bytes()
+        while data:  # TFRecord: u64 length, u32 crc, payload, u32 crc
+            (n,) = struct.unpack("<Q", data[:8])
+            ev = event_pb2.Event.FromString(data[12:12 + n])
+            data = data[12 + n + 4:]
+            for v in ev.summary.value:
+                out.setdefault(v.tag, []).append((ev.step, v.simple_value))
+    return out
+
+
+def test_tensorboard_eval_headline_and_pooled_training_rates(tmp_path):
+    """eval_* keys become eval/<name>; training rates of rows with an episode count are written only
+    pooled to >= 64 episodes, as train/<name> with train/episodes."""
+    tb = LG.TensorBoardLog(str(tmp_path / "tb"))
+    tb.write([{"iteration": 1, "env_steps": 10, "episodes": 40.0, "success_rate": 1.0, "loss": 0.5},
+              {"iteration": 2, "env_steps": 20, "episodes": 40.0, "success_rate": 0.0, "loss": 0.25,
+               "eval_success_rate": 0.75, "eval_episodes": 256.0}])
+    tb.close()
+    sc = _scalars(tmp_path / "tb")
+    assert "success_rate" not in sc and sc["loss"] == [(10, 0.5), (20, 0.25)]
+    assert sc["train/success_rate"] == [(20, 0.5)] and sc["train/episodes"] == [(20, 80.0)]
+    assert sc["eval/success_rate"] == [(20, 0.75)] and sc["eval/episodes"] == [(20, 256.0)]
 
 
 # ------------------------------------------------------------------------------- checkpoints

@@ -234,6 +234,29 @@ def test_trainer_starts_out_of_step_and_evaluates_whole_episodes():
 
 
 @pytest.mark.slow
+def test_evaluation_program_is_compiled_once_for_any_episode_count():
+    """evaluate runs one compiled program per batch size: 8, 20 and 3 episodes in batches of 4
+    reuse it (one trace), and the per-episode results equal the traced `episodes` (lax.map over the
+    same batch keys) cut to the count."""
+    from jaxrobot.agents.ppo import evaluate_episodes
+    from jaxrobot.agents.ppo.evaluate import episodes
+
+    cfg = PPOConfig(num_envs=4, rollout_length=2, num_minibatches=1, update_epochs=1, hidden_sizes=(4,),
+                    episode_length=5)
+    tr = make_train(cfg, PointGoal())
+    st_ = tr.traced_init(jax.random.PRNGKey(0))
+    key = jax.random.PRNGKey(7)
+    for n in (8, 20, 3):
+        evaluate_episodes(tr, st_, key, num_episodes=n, batch_size=4)
+    assert list(tr.eval_cache) == [(4, True)] and tr.eval_cache[(4, True)]._cache_size() == 1
+    got = evaluate_episodes(tr, st_, key, num_episodes=10, batch_size=4)
+    ref = jax.jit(lambda s, k: episodes(tr, s, k, 10, 4, True))(st_, key)
+    for a, b in zip(jax.tree_util.tree_leaves(got), jax.tree_util.tree_leaves(ref)):
+        assert a.shape == (10,)
+        np.testing.assert_allclose(a, np.asarray(b), rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.slow
 def test_chunked_runs_equal_one_program_and_run_compiles_once(TR):
     key = jax.random.PRNGKey(0)
     s4, m4 = TR.train(key, HP0)  # init + 4 iterations in one program
@@ -321,6 +344,11 @@ def test_image_observations_train_one_iteration():
     assert v.shape == (2,) and act.shape == (2, 2) and np.all(np.abs(np.asarray(act)) <= 1)
     assert np.isfinite(float(m["policy_loss"][0])) and float(m["grad_norm"][0]) > 0
     assert s.normalizer.mean.shape == (4,)
+    # the iteration trained: both networks' parameters moved from their initial values
+    s0 = tr.init(jax.random.PRNGKey(0))
+    for net in ("actor", "critic"):
+        moved = [not np.allclose(a, b) for a, b in zip(_leaves(s.params[net]), _leaves(s0.params[net]))]
+        assert any(moved), net
 
 
 @pytest.mark.slow
@@ -335,4 +363,7 @@ def test_integration_tmaze_search_few_iterations():
         assert np.all(np.isfinite(np.asarray(m[k]))), k
     np.testing.assert_allclose(np.asarray(m["env/r_step"]), -env.config.step_penalty, rtol=1e-6)
     assert float(m["episodes"].sum()) >= 8  # episodes of 16 steps end within 2 * 8 steps
-    assert np.all((np.asarray(m["success_rate"]) >= 0) | np.isnan(np.asarray(m["success_rate"])))
+    # the success rate is a rate over the ended episodes where there are some, and null where none
+    sr, n_ep = np.asarray(m["success_rate"]), np.asarray(m["episodes"])
+    np.testing.assert_array_equal(np.isnan(sr), n_ep == 0)
+    assert np.all((sr[n_ep > 0] >= 0) & (sr[n_ep > 0] <= 1))

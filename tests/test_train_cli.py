@@ -40,6 +40,8 @@ def test_packaged_default_validates():
     (["env.lidar_max_range=-2"], "lidar_max_range"),
     (["ppo.episode_length=10"], "env.episode_length"),
     (["ppo.out_of_step=3"], "ppo.out_of_step"),
+    (["run.eval_every=-1"], "run.eval_every"),
+    (["run.eval_every_episodes=63"], "run.eval_every_episodes"),
 ])
 def test_bad_config_errors_name_the_key(sets, needle):
     with pytest.raises(C.ConfigError, match=needle):
@@ -80,7 +82,7 @@ def _final_params(out):
 
 @pytest.mark.slow
 def test_train_writes_run_dir_and_resume_matches_uninterrupted(tmp_path):
-    sets = TINY + ["ppo.num_iterations=4", "run.chunk_iterations=1"]
+    sets = TINY + ["ppo.num_iterations=4", "run.chunk_iterations=1", "run.eval_every=2", "run.eval_every_episodes=64"]
     a = tmp_path / "a"
     os.makedirs(a)  # an existing empty directory is accepted
     progress = []
@@ -97,6 +99,12 @@ def test_train_writes_run_dir_and_resume_matches_uninterrupted(tmp_path):
     rows = [json.loads(x) for x in (a / "metrics.jsonl").read_text().splitlines()]
     assert [r["iteration"] for r in rows] == [1, 2, 3, 4]
     assert [r["mean_reward"] for r in rows] == [m["mean_reward"] for _, m in progress]
+    # a fresh-episode evaluation at iteration 2 (not at 4: eval.json is the last point), every row
+    # says how many training episodes its rates rest on
+    assert [r.get("eval_episodes") for r in rows] == [None, 64, None, None]
+    assert 0 <= rows[1]["eval_success_rate"] <= 1 and rows[1]["eval_mean_episode_length"] <= 40
+    assert all(r["train_episodes"] == r["episodes"] for r in rows)
+    assert on_disk["eval_curve_s"] > 0 and on_disk["train_wall_s"] + on_disk["eval_curve_s"] <= on_disk["wall_s"]
     # the recorded config is the fully resolved one and reads back equal
     again = runner.load_run(str(a))
     spec = C.load(None, sets)

@@ -3,13 +3,17 @@ reaches a target success rate on fresh episodes, for several batch sizes and see
 
     python3 train/time_to_success.py --batch 256 1024 4096 16384 65536 --seeds 0 1 2 \
         [--config configs/slayo_gpu.yaml] [--set env.pose_source=slam ...] [--recipe scaled --minibatch 32768] \
-        [--target 0.95] [--eval-episodes 4096] [--chunk 2] [--max-wall 120] [--out DIR]
+        [--target 0.95] [--eval-episodes 4096] [--chunk 2] [--max-wall 120] [--max-iterations N] \
+        [--out-of-step on off] [--keep-going K] [--out DIR]
 
 Every batch size uses the same env (the config's `env` section). Per (B, seed): build the trainer,
 then alternate `trainer.run(state, chunk)` (timed: the first call includes compilation) and an
 evaluation on `--eval-episodes` fresh episodes (not timed: its time is left out of the wall clock),
-until the success rate reaches `--target` or the timed wall exceeds `--max-wall` seconds (at least
-one chunk runs).
+until the success rate reaches `--target`, the timed wall exceeds `--max-wall` seconds or
+`--max-iterations` iterations are done (at least one chunk runs). `--keep-going K` runs K more
+chunks (and evaluations) after the target is reached, to see whether success stays there.
+`--out-of-step on off` runs every (B, seed) with `PPOConfig.out_of_step` on and off (default: the
+config's value): the first episodes start at a uniform step of the episode, or all at step 0.
 
 Recipes (`--recipe`): `config` uses the config's `ppo` section as written, with only `num_envs`
 changed (a config with `minibatch_size` keeps its SGD batch fixed); `scaled` sets
@@ -54,20 +58,26 @@ def recipe(ppo, batch: int, name: str, minibatch: int):
                                lr_ref_minibatch=ppo.samples_per_minibatch)
 
 
-def time_to_success(spec, batch: int, seed: int, args, log=print) -> dict:
-    """One run: {"batch", "seed", "reached", "wall_s" (timed: init + training), "init_s" (init, its
-    compile included), "compile_s" (the training program's compile), "env_steps", "evals": [...]}."""
+def time_to_success(spec, batch: int, seed: int, args, log=print, out_of_step: bool | None = None) -> dict:
+    """One run: {"batch", "seed", "out_of_step", "reached", "wall_s" (timed: init + training), "init_s"
+    (init, its compile included), "compile_s" (the training program's compile), "env_steps",
+    "iterations" (to the target, or done), "evals": [...]}."""
     env = spec.make_env()
     ppo = recipe(dataclasses.replace(spec.ppo, episode_length=int(env.config.episode_length)), batch,
                  args.recipe, args.minibatch)
+    if out_of_step is not None:
+        ppo = dataclasses.replace(ppo, out_of_step=bool(out_of_step))
     trainer = make_train(ppo, env)
     t0 = time.perf_counter()
     state = trainer.init(jax.random.PRNGKey(seed))
     jax.block_until_ready(state)
     init_s = time.perf_counter() - t0  # compiles and runs the batched reset
     wall, compile_s, evals = init_s, None, []
-    reached = False
-    while not evals or wall < args.max_wall:
+    reached, hit, extra = False, None, 0
+    max_it = getattr(args, "max_iterations", 0) or 0
+    keep = getattr(args, "keep_going", 0) or 0
+    while not evals or (hit is not None and extra < keep) or (
+            hit is None and wall < args.max_wall and not (max_it and int(state.iteration) >= max_it)):
         t = time.perf_counter()
         state, _ = trainer.run(state, args.chunk)
         jax.block_until_ready(state)
@@ -82,16 +92,22 @@ def time_to_success(spec, batch: int, seed: int, args, log=print) -> dict:
         wall += dt
         steps = int(state.iteration) * ppo.steps_per_iteration
         ev = evaluate(trainer, state, jax.random.PRNGKey(10_000 + seed), num_episodes=args.eval_episodes)
-        evals.append({"wall_s": wall, "env_steps": steps, "success_rate": ev["success_rate"]})
-        log(f"  B={batch} seed={seed} it={int(state.iteration)} steps={steps:.3g} wall={wall:.1f}s "
-            f"success={ev['success_rate']:.3f}")
-        if ev["success_rate"] >= args.target:
-            reached = True
-            break
-    last = evals[-1] if evals else {"wall_s": wall, "env_steps": 0}
-    return {"batch": batch, "seed": seed, "reached": reached, "wall_s": last["wall_s"],
-            "init_s": init_s, "compile_s": compile_s, "env_steps": last["env_steps"], "evals": evals,
-            "ppo": dataclasses.asdict(ppo), "device": jax.devices()[0].device_kind}
+        evals.append({"wall_s": wall, "env_steps": steps, "iteration": int(state.iteration),
+                      "success_rate": ev["success_rate"], "mean_return": ev["mean_return"],
+                      "mean_episode_length": ev["mean_episode_length"]})
+        log(f"  B={batch} seed={seed} out_of_step={ppo.out_of_step} it={int(state.iteration)} steps={steps:.3g} "
+            f"wall={wall:.1f}s success={ev['success_rate']:.3f}", flush=True)
+        if hit is not None:
+            extra += 1
+        elif ev["success_rate"] >= args.target:
+            reached, hit = True, len(evals) - 1
+            if not keep:
+                break
+    last = evals[hit if hit is not None else -1] if evals else {"wall_s": wall, "env_steps": 0, "iteration": 0}
+    return {"batch": batch, "seed": seed, "out_of_step": ppo.out_of_step, "reached": reached,
+            "wall_s": last["wall_s"], "init_s": init_s, "compile_s": compile_s, "env_steps": last["env_steps"],
+            "iterations": last["iteration"], "evals": evals, "ppo": dataclasses.asdict(ppo),
+            "device": jax.devices()[0].device_kind}
 
 
 def main(argv=None):
@@ -106,38 +122,53 @@ def main(argv=None):
     ap.add_argument("--eval-episodes", type=int, default=4096)
     ap.add_argument("--chunk", type=int, default=2, help="iterations between evaluations")
     ap.add_argument("--max-wall", type=float, default=120.0, help="timed seconds per run before giving up")
+    ap.add_argument("--max-iterations", type=int, default=0, help="iterations per run before giving up (0: no cap)")
+    ap.add_argument("--keep-going", type=int, default=0, help="chunks to run on after reaching the target")
+    ap.add_argument("--out-of-step", nargs="+", choices=["on", "off"], default=None,
+                    help="PPOConfig.out_of_step settings to run (default: the config's)")
     ap.add_argument("--out", default=os.environ.get("OUT", "runs/time_to_success"))
     args = ap.parse_args(argv)
     for name in ("chunk", "eval_episodes", "minibatch"):
         if getattr(args, name) < 1:
             ap.error(f"--{name.replace('_', '-')} must be >= 1")
+    for name in ("max_iterations", "keep_going"):
+        if getattr(args, name) < 0:
+            ap.error(f"--{name.replace('_', '-')} must be >= 0")
     if not 0 < args.target <= 1:
         ap.error("--target must be in (0, 1]")
     spec = C.load(args.config, args.set)
     print(f"device {jax.devices()[0].device_kind}; env {spec.env_name} {spec.env_overrides}; recipe {args.recipe}")
     runs = []
+    options = [None] if args.out_of_step is None else [o == "on" for o in args.out_of_step]
+    os.makedirs(args.out, exist_ok=True)
     for b in args.batch:
         for s in args.seeds:
-            r = time_to_success(spec, b, s, args)
-            runs.append(r)
-            print(f"B={b:6d} seed={s} reached={r['reached']} wall={r['wall_s']:.1f}s "
-                  f"init={r['init_s']:.1f}s compile={r['compile_s'] or 0:.1f}s env_steps={r['env_steps']:.3g}", flush=True)
-            emit("wall to target" if r["reached"] else "wall, target not reached", r["wall_s"], "s", batch=b,
-                 variant=f"seed {s} target {args.target} recipe {args.recipe}", compile_s=r["compile_s"],
-                 seed=s, reached=r["reached"], init_s=r["init_s"], env_steps=r["env_steps"],
-                 iterations=r["evals"][-1]["env_steps"] // max(r["ppo"]["num_envs"] * r["ppo"]["rollout_length"], 1)
-                 if r["evals"] else 0, final_success=r["evals"][-1]["success_rate"] if r["evals"] else None)
-    print("\n| B | seeds reached | median wall to target (s) | median compile (s) | median env steps |")
-    print("|---|---|---|---|---|")
+            for oos in options:
+                r = time_to_success(spec, b, s, args, out_of_step=oos)
+                runs.append(r)
+                print(f"B={b:6d} seed={s} out_of_step={r['out_of_step']} reached={r['reached']} "
+                      f"iterations={r['iterations']} wall={r['wall_s']:.1f}s init={r['init_s']:.1f}s "
+                      f"compile={r['compile_s'] or 0:.1f}s env_steps={r['env_steps']:.3g}", flush=True)
+                variant = f"seed {s} target {args.target} recipe {args.recipe}" + (
+                    "" if oos is None else f" out_of_step {'on' if oos else 'off'}")
+                emit("wall to target" if r["reached"] else "wall, target not reached", r["wall_s"], "s", batch=b,
+                     variant=variant, compile_s=r["compile_s"], seed=s, reached=r["reached"], init_s=r["init_s"],
+                     env_steps=r["env_steps"], iterations=r["iterations"], out_of_step=r["out_of_step"],
+                     final_success=r["evals"][-1]["success_rate"] if r["evals"] else None)
+                with open(os.path.join(args.out, "time_to_success.json"), "w") as f:  # after every run
+                    json.dump({"args": vars(args), "runs": runs}, f, indent=1,
+                              default=lambda o: np.asarray(o).tolist())
+    print("\n| B | out_of_step | seeds reached | median iterations | median wall to target (s) | median compile (s) "
+          "| median env steps |")
+    print("|---|---|---|---|---|---|---|")
     for b in args.batch:
-        rs = [r for r in runs if r["batch"] == b]
-        ok = [r for r in rs if r["reached"]]
-        med = (lambda k: statistics.median(r[k] for r in ok)) if ok else (lambda k: float("nan"))
-        comp = statistics.median(r["compile_s"] or 0.0 for r in rs)
-        print(f"| {b} | {len(ok)}/{len(rs)} | {med('wall_s'):.1f} | {comp:.1f} | {med('env_steps'):.3g} |")
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "time_to_success.json"), "w") as f:
-        json.dump({"args": vars(args), "runs": runs}, f, indent=1, default=lambda o: np.asarray(o).tolist())
+        for oos in sorted({r["out_of_step"] for r in runs}):
+            rs = [r for r in runs if r["batch"] == b and r["out_of_step"] == oos]
+            ok = [r for r in rs if r["reached"]]
+            med = (lambda k: statistics.median(r[k] for r in ok)) if ok else (lambda k: float("nan"))
+            comp = statistics.median(r["compile_s"] or 0.0 for r in rs)
+            print(f"| {b} | {oos} | {len(ok)}/{len(rs)} | {med('iterations'):.0f} | {med('wall_s'):.1f} | {comp:.1f} "
+                  f"| {med('env_steps'):.3g} |")
 
 
 if __name__ == "__main__":

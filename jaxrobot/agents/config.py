@@ -41,6 +41,8 @@ class RunConfig:
     max_checkpoints: int = 2  # checkpoints kept on disk
     eval_episodes: int = 1024  # fresh episodes for DIR/eval.json
     eval_seed: int = 12345
+    eval_every: int = 10  # iterations between fresh-episode evaluations during training (the curves' headline; 0: none)
+    eval_every_episodes: int = 256  # fresh episodes per such evaluation (>= 64; also the final evaluation's batch)
     video: bool = True  # GIF of the trained policy (DIR/policy.gif)
     video_steps: int = 400
     plots: bool = True  # DIR/curves.png
@@ -53,9 +55,12 @@ class RunConfig:
         for k in ("chunk_iterations", "eval_episodes", "video_steps", "max_checkpoints"):
             if getattr(self, k) < 1:
                 raise ValueError(f"run.{k} must be >= 1, got {getattr(self, k)}")
-        for k in ("checkpoint_every", "stop_after_chunks", "seed", "eval_seed"):
+        for k in ("checkpoint_every", "stop_after_chunks", "seed", "eval_seed", "eval_every"):
             if getattr(self, k) < 0:
                 raise ValueError(f"run.{k} must be >= 0, got {getattr(self, k)}")
+        if self.eval_every_episodes < 64:
+            raise ValueError(f"run.eval_every_episodes must be >= 64 (no success rate over fewer episodes), "
+                             f"got {self.eval_every_episodes}")
 
 
 # run: section as a dict (the defaults of RunConfig)

@@ -55,19 +55,22 @@ class Chunk(NamedTuple):
     """What a `train_loop` callback receives after each chunk: iteration (iterations done after
     it), n (iterations in it), metrics (host numpy dict, leaves (..., n): (n,) for one run, (R, n)
     for a batch), wall_s (seconds since the run started, resumed time included), index (chunks
-    done in this call, from 1)."""
+    done in this call, from 1), eval (the result of `train_loop`'s `evaluate_fn` after this chunk,
+    or None)."""
 
     iteration: int
     n: int
     metrics: dict
     wall_s: float
     index: int  # type: ignore[assignment]  # a field named like tuple.index (public name, kept)
+    eval: dict | None = None  # what `evaluate_fn` returned after this chunk (None: no evaluation)
 
 
 def train_loop(run_chunk: Callable, state, iteration: int, total_iterations: int, chunk_iterations: int,
                callbacks: Sequence[Callable[[Chunk], Any]] = (), ckpt: Checkpointer | None = None,
                checkpoint_every: int = 1, stop_after_chunks: int = 0,
-               meta: Callable[[int, float], dict] | None = None, wall_s: float = 0.0):
+               meta: Callable[[int, float], dict] | None = None, wall_s: float = 0.0,
+               evaluate_fn: Callable[[Any, int], dict | None] | None = None, eval_every: int = 0):
     """The chunked training loop: `run_chunk(state, n) -> (state, metrics)` (one compiled call of n
     iterations, e.g. `trainer.run` or `trainer.run_batch`) until `total_iterations` are done, from
     `iteration`. After each chunk: the metrics are fetched to the host, every callback gets a
@@ -75,6 +78,9 @@ def train_loop(run_chunk: Callable, state, iteration: int, total_iterations: int
     {"iteration", "wall_s"}) after every `checkpoint_every` chunks (0: only the last) and after the
     last one. With `stop_after_chunks` > 0 the loop stops early after that many chunks (as if
     killed; for tests of resuming). `wall_s`: seconds already spent (a resumed run).
+    `evaluate_fn(state, iteration) -> dict | None` (e.g. fresh-episode evaluations), with
+    `eval_every` > 0, runs after each chunk that reaches a multiple of `eval_every` iterations,
+    before the callbacks (its result is `Chunk.eval`); its seconds are left out of every `wall_s`.
     Returns (state, iteration, finished: bool)."""
     meta = meta or (lambda it, wall: {"iteration": it, "wall_s": wall})
     t0 = time.perf_counter() - wall_s
@@ -86,6 +92,10 @@ def train_loop(run_chunk: Callable, state, iteration: int, total_iterations: int
         iteration += n
         chunks += 1
         chunk = Chunk(iteration, n, metrics, time.perf_counter() - t0, chunks)
+        if evaluate_fn is not None and eval_every > 0 and iteration // eval_every > (iteration - n) // eval_every:
+            t_eval = time.perf_counter()
+            chunk = chunk._replace(eval=evaluate_fn(state, iteration))
+            t0 += time.perf_counter() - t_eval  # not training time
         for cb in callbacks:
             cb(chunk)
         final = iteration >= total_iterations

@@ -4,15 +4,21 @@ bar, `metrics.jsonl`, TensorBoard logs, orbax checkpoints, `--resume`, evaluatio
 
     DIR/config.yaml      the fully resolved config of the run, every field (what `--resume` and
                          `jaxrobot eval` read; `load_run` gives back an equal TrainSpec)
-    DIR/metrics.jsonl    one JSON object per PPO iteration (env steps, wall seconds, losses, env metrics)
+    DIR/metrics.jsonl    one JSON object per PPO iteration (env steps, wall seconds, losses, env metrics,
+                         training-episode means over `train_episodes` (= `episodes`) episodes; every
+                         `run.eval_every` iterations also eval_success_rate, eval_mean_return,
+                         eval_mean_episode_length, eval_episodes, eval_wall_s of fresh episodes)
     DIR/tb/              TensorBoard event files (tensorboardX)
     DIR/checkpoints/     orbax checkpoints of the whole TrainState, numbered by iteration
     DIR/eval.json        success_rate, mean_return, mean_episode_length, episode_length, env_steps
                          (+ every env metric), on fresh episodes; wall_s (with the evaluation),
                          train_wall_s (to the end of training), init_s (env build and batched reset),
                          compile_s (the training program's compile, estimated from the chunk times;
-                         null with a single chunk), env_steps_per_s (env_steps / train_wall_s)
-    DIR/curves.png       return, success and episode length against env steps
+                         null with a single chunk), env_steps_per_s (env_steps / train_wall_s),
+                         eval_curve_s (seconds of the evaluations during training, outside
+                         train_wall_s, inside wall_s)
+    DIR/curves.png       success, return and episode length against env steps: fresh-episode
+                         evaluations (the headline) and training episodes (>= 64 a point)
     DIR/policy.gif       one fresh episode of the deterministic trained policy
 
 Training runs in chunks of `run.chunk_iterations` PPO iterations, each one compiled call; chunking
@@ -20,6 +26,12 @@ does not change the result (the TrainState carries every key), so a run resumed 
 ends with the same parameters as an uninterrupted one with the same seed. `train_loop` is that
 chunked loop (callbacks after each chunk, checkpoints, early stop); `train_run` and
 `agents.sweep.sweep_run` both use it, with `agents.checkpoint` and `agents.logging`.
+
+Every `run.eval_every` iterations (at the end of the chunk that reaches a multiple; not after the
+last, which eval.json covers) `train_run` evaluates the deterministic policy on
+`run.eval_every_episodes` fresh whole episodes (the same episodes each time: key
+fold_in(eval_seed, 1)), outside the timed region. Those evaluations and the final one run in batches
+of min(eval_every_episodes, eval_episodes) episodes through one compiled program.
 """
 from __future__ import annotations
 
@@ -36,34 +48,70 @@ import numpy as np
 from .. import config as _cfg
 from .. import viz
 from .config import ConfigError, TrainSpec, load
-from .logging import MetricsLog, ProgressBar, TensorBoardLog, jsonable, metric_rows, progress_callback
+from .logging import (MIN_EPISODES, MetricsLog, ProgressBar, TensorBoardLog, jsonable, metric_rows,
+                      pool_episode_stats, progress_callback)
 from .loop import (Chunk, RunError, compile_estimate, enable_compile_cache, checkpointer, load_run, prepare_dir, restore_checkpoint, save_checkpoint,
                    train_loop)
 from .ppo import evaluate, make_train
 from .sweep import sweep_run
 
 __all__ = ["train_run", "eval_run", "load_run", "load_trained", "TrainedRun", "RunError", "train_loop", "Chunk",
-           "prepare_dir", "build", "checkpointer", "restore_checkpoint", "save_checkpoint", "jsonable", "plot_curves"]
+           "prepare_dir", "build", "checkpointer", "restore_checkpoint", "save_checkpoint", "jsonable", "plot_curves",
+           "eval_row"]
 
 
-def plot_curves(rows: list[dict], path: str, title: str = "") -> str:
-    """Learning curves (return, success rate, episode length against env steps) as a PNG."""
+def eval_row(ev: dict, wall_s: float | None = None) -> dict:
+    """The metrics-row keys of a fresh-episode evaluation `ev` (`ppo.evaluate`'s dict):
+    eval_success_rate, eval_mean_return, eval_mean_episode_length, eval_episodes (and eval_wall_s,
+    its seconds, when given)."""
+    out = {"eval_success_rate": ev["success_rate"], "eval_mean_return": ev["mean_return"],
+           "eval_mean_episode_length": ev["mean_episode_length"], "eval_episodes": ev["num_episodes"]}
+    if wall_s is not None:
+        out["eval_wall_s"] = wall_s
+    return out
+
+
+def plot_curves(rows: list[dict], path: str, title: str = "", final: dict | None = None) -> str:
+    """Learning curves against env steps as a PNG: success rate, episode return and episode length
+    of the fresh-episode evaluations in `rows` (`eval_*` keys; `final`, an eval.json dict with
+    `env_steps`, adds the last point) as the headline, the training-episode statistics pooled to
+    >= 64 episodes a point (`logging.pool_episode_stats`) beside them, and a fourth panel with the
+    number of episodes behind every point."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    x = np.array([r.get("env_steps", i) for i, r in enumerate(rows)], float)
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
-    for ax, key, lab in zip(axes, ("mean_return", "success_rate", "mean_episode_length"),
-                            ("episode return", "success rate", "episode length (steps)")):
-        y = np.array([np.nan if r.get(key) is None else r.get(key) for r in rows], float)
-        ax.plot(x, y, lw=1.2)
+    ev = [(r.get("env_steps", 0), r["eval_success_rate"], r["eval_mean_return"], r["eval_mean_episode_length"],
+           r["eval_episodes"]) for r in rows if r.get("eval_success_rate") is not None]
+    if final is not None and final.get("env_steps") is not None:
+        ev.append((final["env_steps"], final["success_rate"], final["mean_return"], final["mean_episode_length"],
+                   final.get("num_episodes", np.nan)))
+    e = np.array(ev, float).reshape(-1, 5)
+    fig, axes = plt.subplots(1, 4, figsize=(17, 3.8))
+    for ax, key, col, lab in zip(axes, ("success_rate", "mean_return", "mean_episode_length"), (1, 2, 3),
+                                 ("success rate", "episode return", "episode length (steps)")):
+        x, y, n = pool_episode_stats(rows, key)
+        if len(x):
+            ax.plot(x, y, lw=0.9, color="0.6", label=f"training episodes (>= {MIN_EPISODES} per point)")
+        if len(e):
+            ax.plot(e[:, 0], e[:, col], "o-", lw=1.8, ms=4, color="C0", label="fresh-episode evaluation")
         ax.set_xlabel("env steps")
         ax.set_ylabel(lab)
         ax.grid(alpha=0.3)
-    if title:
-        fig.suptitle(title)
+    axes[0].legend(fontsize=7, loc="best")
+    x, _, n = pool_episode_stats(rows, "mean_return")
+    axes[3].plot(x, n, lw=0.9, color="0.6", label="training episodes per pooled point")
+    raw = np.array([(r.get("env_steps", 0), r.get("episodes") or 0) for r in rows], float).reshape(-1, 2)
+    axes[3].plot(raw[:, 0], raw[:, 1], lw=0.6, color="C1", alpha=0.7, label="training episodes ended per iteration")
+    if len(e):
+        axes[3].plot(e[:, 0], e[:, 4], "o", ms=4, color="C0", label="episodes per evaluation")
+    axes[3].set_xlabel("env steps")
+    axes[3].set_ylabel("episodes behind a point")
+    axes[3].legend(fontsize=7, loc="best")
+    axes[3].grid(alpha=0.3)
+    fig.suptitle((title + ": " if title else "") + "headline = fresh-episode evaluations; grey = training episodes",
+                 fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -122,23 +170,43 @@ def train_run(spec: TrainSpec, out: str, resume: bool = False, log=print, progre
     it = int(state.iteration)
     prog = ProgressBar(run["progress"], ppo.num_iterations, it)
     t_loop = time.perf_counter()
+    wall_at_loop = prior_wall + t_loop - t_start
     steps_at_loop = it * ppo.steps_per_iteration
+    eval_batch = _eval_batch(run, trainer)
+    eval_key = jax.random.fold_in(jax.random.PRNGKey(run["eval_seed"]), 1)  # the same episodes every time
+    eval_s = [0.0]
+
+    def curve_eval(st, iteration: int) -> dict | None:
+        if iteration >= ppo.num_iterations:
+            return None  # the final evaluation (eval.json) is the last point
+        t = time.perf_counter()
+        ev = evaluate(trainer, st, eval_key, num_episodes=run["eval_every_episodes"], batch_size=eval_batch)
+        dt = time.perf_counter() - t
+        eval_s[0] += dt
+        return eval_row(ev, dt)
 
     chunk_times: list[tuple[int, float]] = []  # (iterations, seconds) of this call's chunks
-    last_wall = [prior_wall + time.perf_counter() - t_start]
+    last_wall = [wall_at_loop]
+    last_eval: list[Any] = [None]
 
     def on_chunk(c) -> None:
         chunk_times.append((c.n, c.wall_s - last_wall[0]))
         last_wall[0] = c.wall_s
         new = metric_rows(c.metrics, c.wall_s, c.iteration - c.n + 1)
+        for r in new:
+            r["train_episodes"] = r.get("episodes")
+        if c.eval is not None:
+            new[-1].update(c.eval)
+            last_eval[0] = c.eval["eval_success_rate"]
         rows.extend(new)
         mlog.append(new)
         if tb is not None:
             tb.write(new)
-        sps = (c.iteration * ppo.steps_per_iteration - steps_at_loop) / max(time.perf_counter() - t_loop, 1e-9)
+        sps = (c.iteration * ppo.steps_per_iteration - steps_at_loop) / max(c.wall_s - wall_at_loop, 1e-9)
         last = new[-1]
-        prog.update(c.iteration, f"{sps:,.0f} env steps/s  return {last.get('mean_return')}  "
-                                 f"success {last.get('success_rate')}")
+        ev = "" if last_eval[0] is None else f"  eval success {last_eval[0]:.3f}"
+        prog.update(c.iteration, f"{sps:,.0f} env steps/s  train return {last.get('mean_return')}  "
+                                 f"train success {last.get('success_rate')}{ev}")
 
     callbacks = [on_chunk] + ([progress_callback(progress_fn, ppo.steps_per_iteration)] if progress_fn else [])
     with prog:
@@ -146,26 +214,40 @@ def train_run(spec: TrainSpec, out: str, resume: bool = False, log=print, progre
             trainer.run, state, it, ppo.num_iterations, run["chunk_iterations"], callbacks, ck,
             run["checkpoint_every"], run["stop_after_chunks"],
             meta=lambda i, wall: {"iteration": i, "wall_s": wall, "env_steps": i * ppo.steps_per_iteration},
-            wall_s=prior_wall + time.perf_counter() - t_start)
+            wall_s=wall_at_loop, evaluate_fn=curve_eval, eval_every=run["eval_every"])
     if not finished:
         log(f"stopped after {run['stop_after_chunks']} chunk(s) at iteration {it} (run.stop_after_chunks)")
         if tb is not None:
             tb.close()
         return {"stopped_at_iteration": it}
-    train_wall = prior_wall + time.perf_counter() - t_start
-    timing = {"init_s": t_loop - t_start, "compile_s": compile_estimate(chunk_times)}
-    result = _evaluate(trainer, state, env, ppo, run, out, train_wall, t_start, prior_wall, rows, log, timing)
+    train_wall = prior_wall + time.perf_counter() - t_start - eval_s[0]
+    timing = {"init_s": t_loop - t_start, "compile_s": compile_estimate(chunk_times), "eval_curve_s": eval_s[0]}
+    result = _evaluate(trainer, state, env, ppo, run, out, train_wall, t_start, prior_wall, rows, log, timing,
+                       eval_batch)
     if tb is not None:
+        tb.write([{"env_steps": result["env_steps"], **eval_row(result)}])
         tb.close()
     return result
+
+
+def _eval_batch(run: dict, trainer) -> int:
+    """Episodes per call of the evaluation program shared by the curve and the final evaluation."""
+    b = min(int(run["eval_every_episodes"]), int(run["eval_episodes"]))
+    nd = len(trainer.devices)
+    if b % nd:
+        raise RunError(f"run.eval_episodes / run.eval_every_episodes: evaluation batches of {b} episodes must be a "
+                       f"multiple of the {nd} devices")
+    return b
 
 
 def _fmt_s(x) -> str:
     return "n/a" if x is None else f"{x:.1f} s"
 
 
-def _evaluate(trainer, state, env, ppo, run, out, train_wall, t_start, prior_wall, rows, log, timing=None) -> dict:
-    ev = evaluate(trainer, state, jax.random.PRNGKey(run["eval_seed"]), num_episodes=run["eval_episodes"])
+def _evaluate(trainer, state, env, ppo, run, out, train_wall, t_start, prior_wall, rows, log, timing=None,
+              batch_size=None) -> dict:
+    ev = evaluate(trainer, state, jax.random.PRNGKey(run["eval_seed"]), num_episodes=run["eval_episodes"],
+                  batch_size=batch_size)
     env_steps = int(state.iteration) * ppo.steps_per_iteration
     wall = prior_wall + time.perf_counter() - t_start
     result = {**ev, "env_steps": env_steps, "wall_s": wall, "train_wall_s": train_wall,
@@ -173,7 +255,7 @@ def _evaluate(trainer, state, env, ppo, run, out, train_wall, t_start, prior_wal
     with open(os.path.join(out, "eval.json"), "w") as f:
         json.dump(jsonable(result), f, indent=2)
     if run["plots"] and rows:
-        plot_curves(rows, os.path.join(out, "curves.png"), title=f"{type(env).__name__} PPO")
+        plot_curves(rows, os.path.join(out, "curves.png"), title=f"{type(env).__name__} PPO", final=result)
     if run["video"]:
         summ = _policy_video(trainer, state, env, os.path.join(out, "policy.gif"), run["video_steps"],
                              run["eval_seed"])

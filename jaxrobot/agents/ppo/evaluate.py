@@ -9,14 +9,23 @@ import numpy as np
 
 from ...envs.base import raw_key
 
-__all__ = ["evaluate", "evaluate_episodes", "episodes"]
+__all__ = ["evaluate", "evaluate_episodes", "episodes", "episode_batch"]
 
 
 def episodes(trainer, state, key, num_episodes: int, batch_size: int, deterministic: bool):
     """Traceable (call it under jit / vmap): per-episode arrays (num_episodes,) of fresh episodes of
-    at most cfg.episode_length steps, `batch_size` at a time (see `evaluate_episodes` for the keys)."""
-    cfg = trainer.cfg
+    at most cfg.episode_length steps, `batch_size` at a time: `episode_batch` on each key of
+    `split(key, ceil(num_episodes / batch_size))`, concatenated and cut to num_episodes."""
     n_chunks = math.ceil(num_episodes / batch_size)
+    out = jax.lax.map(lambda k: episode_batch(trainer, state, k, batch_size, deterministic),
+                      jax.random.split(key, n_chunks))
+    return jax.tree_util.tree_map(lambda x: x.reshape((-1,) + x.shape[2:])[:num_episodes], out)
+
+
+def episode_batch(trainer, state, key, batch_size: int, deterministic: bool):
+    """Traceable: per-episode arrays (batch_size,) of `batch_size` fresh whole episodes (step
+    counters from 0) run side by side for cfg.episode_length steps, from one key (2,) uint32."""
+    cfg = trainer.cfg
     env_params = state.hparams["env_params"] if isinstance(state.hparams, dict) else None
     pp = state.policy_params
     T = cfg.episode_length
@@ -48,8 +57,7 @@ def episodes(trainer, state, key, num_episodes: int, batch_size: int, determinis
         (_, _, ret, length, msum, mfinal, success), _ = jax.lax.scan(step, init, jax.random.split(k_act, T))
         return {"return": ret, "length": length, "success": success, "sum": msum, "final": mfinal}
 
-    out = jax.lax.map(chunk, jax.random.split(key, n_chunks))
-    return jax.tree_util.tree_map(lambda x: x.reshape((-1,) + x.shape[2:])[:num_episodes], out)
+    return chunk(key)
 
 
 def evaluate_episodes(trainer, state, key, num_episodes: int = 4096, batch_size: int | None = None,
@@ -58,7 +66,9 @@ def evaluate_episodes(trainer, state, key, num_episodes: int = 4096, batch_size:
     (0/1: the env's `success` metric was 1 at some step; 0 if the env has none), and dicts "sum"
     (each env metric summed over the episode) and "final" (its value at the episode's last step).
     Episodes start fresh (`env.reset` with the state's env_params), last at most
-    cfg.episode_length steps and run `batch_size` (default min(num_episodes, 4096)) at a time."""
+    cfg.episode_length steps and run `batch_size` (default min(num_episodes, 4096)) at a time: one
+    compiled program per (batch_size, deterministic), cached in `trainer.eval_cache` and called
+    once per batch (keys as `episodes`), so evaluations of any episode count reuse it."""
     if isinstance(num_episodes, bool) or not isinstance(num_episodes, (int, np.integer)) or num_episodes < 1:
         raise ValueError(f"evaluate: num_episodes must be an integer >= 1, got {num_episodes!r}")
     if batch_size is None:
@@ -68,12 +78,14 @@ def evaluate_episodes(trainer, state, key, num_episodes: int = 4096, batch_size:
     if batch_size < 1 or batch_size % len(trainer.devices):
         raise ValueError(f"evaluate: batch_size must be a positive multiple of the {len(trainer.devices)} "
                          f"devices, got {batch_size}")
-    sig = (int(num_episodes), int(batch_size), bool(deterministic))
+    sig = (int(batch_size), bool(deterministic))
     fn = trainer.eval_cache.get(sig)
     if fn is None:
-        fn = jax.jit(lambda st, k: episodes(trainer, st, k, *sig))
+        fn = jax.jit(lambda st, k: episode_batch(trainer, st, k, *sig))
         trainer.eval_cache[sig] = fn
-    return jax.tree_util.tree_map(np.asarray, fn(state, raw_key(key)))
+    keys = jax.random.split(raw_key(key), math.ceil(num_episodes / batch_size))
+    parts = [jax.tree_util.tree_map(np.asarray, fn(state, k)) for k in keys]
+    return jax.tree_util.tree_map(lambda *x: np.concatenate(x)[:num_episodes], *parts)
 
 
 def evaluate(trainer, state, key, num_episodes: int = 4096, batch_size: int | None = None,

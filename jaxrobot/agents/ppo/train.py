@@ -292,7 +292,7 @@ class Trainer:
     # ------------------------------------------------------------------ public pieces (traceable)
     @property
     def eval_cache(self) -> dict:
-        """Compiled evaluation functions of this trainer, by (episodes, batch size, deterministic)."""
+        """Compiled evaluation functions of this trainer, by (batch size, deterministic)."""
         return self._eval_cache
 
     def traced_init(self, key, hparams=None) -> TrainState:
