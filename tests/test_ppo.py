@@ -367,3 +367,70 @@ def test_integration_tmaze_search_few_iterations():
     sr, n_ep = np.asarray(m["success_rate"]), np.asarray(m["episodes"])
     np.testing.assert_array_equal(np.isnan(sr), n_ep == 0)
     assert np.all((sr[n_ep > 0] >= 0) & (sr[n_ep > 0] <= 1))
+
+
+# ------------------------------------------------------------------ value normalisation and obs scaling
+from jaxrobot.agents.ppo.losses import (OBS_VAR_MIN, obs_var_for_scaling, popart_rescale,  # noqa: E402
+                                        value_moments_update)
+
+
+@settings(max_examples=examples(12), deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from([0.0, 0.1, 0.5, 1.0]))
+def test_value_moments_all_history_and_ema_match_hand_loops(seed, decay):
+    """decay 0: exact moments of every target seen; decay d: the EMA loop of mean and second moment
+    (numpy float64 reference), the first batch taken as it is."""
+    rng = np.random.default_rng(seed)
+    batches = [rng.normal(loc=rng.uniform(-5, 5), scale=rng.uniform(0.1, 3), size=(4, 3)) for _ in range(4)]
+    s = nets.normalizer_init(1)
+    for b in batches:
+        s = value_moments_update(s, jnp.asarray(b, jnp.float32), decay)
+    if decay == 0.0:
+        allx = np.concatenate([b.ravel() for b in batches])
+        ref_m, ref_v = allx.mean(), allx.var()
+    else:
+        ref_m, ref_sq = batches[0].mean(), (batches[0] ** 2).mean()
+        for b in batches[1:]:
+            ref_m, ref_sq = (1 - decay) * ref_m + decay * b.mean(), (1 - decay) * ref_sq + decay * (b ** 2).mean()
+        ref_v = ref_sq - ref_m ** 2
+    np.testing.assert_allclose(float(s.mean[0]), ref_m, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(float(s.var[0]), ref_v, rtol=1e-3, atol=1e-4)
+    assert float(s.count) == 48
+
+
+def test_popart_rescale_preserves_the_return_unit_output():
+    # hand example: v = 2 h + 1 under (mean 0, std 1) is the return 2 h + 1; under (mean 1, std 2)
+    # the layer must give (2 h + 1 - 1) / 2 = h: kernel 1, bias 0
+    k, b = popart_rescale(jnp.array([[2.0]]), jnp.array([1.0]), 0.0, 1.0, 1.0, 2.0)
+    np.testing.assert_allclose(np.asarray(k), [[1.0]])
+    np.testing.assert_allclose(np.asarray(b), [0.0])
+
+
+@pytest.mark.slow
+def test_trainer_popart_keeps_the_critic_value_when_moments_move():
+    """V(obs) in return units is unchanged by a moment change with the rescale, and moves without it."""
+    cfg = PPOConfig(num_envs=4, rollout_length=2, num_minibatches=1, update_epochs=1, hidden_sizes=(8, 8),
+                    episode_length=5, value_norm=True)
+    tr = make_train(cfg, PointGoal())
+    nobs = jnp.asarray(np.random.default_rng(0).normal(size=(6, 4)), jnp.float32)
+    params = {"critic": tr.critic.init(jax.random.PRNGKey(1), nobs[0])}
+    old = nets.normalizer_init(1).replace(mean=jnp.array([0.5]), var=jnp.array([4.0]), count=jnp.float32(10))
+    new = value_moments_update(old, jnp.array([10.0, 20.0, 30.0]))
+    v_old = tr.value(params["critic"], nobs, old)
+    v_new = tr.value(tr._popart(params, old, new)["critic"], nobs, new)
+    np.testing.assert_allclose(np.asarray(v_new), np.asarray(v_old), rtol=1e-5, atol=1e-5)
+    assert not np.allclose(np.asarray(tr.value(params["critic"], nobs, new)), np.asarray(v_old), atol=1e-2)
+
+
+def test_observation_dims_without_spread_are_not_blown_up():
+    """A dim constant over the priming (reset) observations is divided by 1, not sqrt(1e-8): obs 0.5
+    there normalises to 0.5 - mean (hand-computed), not the clip 10; spread dims are normalised."""
+    np.testing.assert_allclose(np.asarray(obs_var_for_scaling(jnp.array([0.0, 1e-7, OBS_VAR_MIN, 4.0]))),
+                               [1.0, 1.0, OBS_VAR_MIN, 4.0])
+    tr = make_train(PPOConfig(num_envs=4, rollout_length=2, num_minibatches=1, update_epochs=1, hidden_sizes=(4,),
+                              episode_length=5), PointGoal())
+    reset_obs = jnp.array([[0.0, 1.0, 3.0, 0.2], [0.0, 3.0, 3.0, 0.2]])  # dims 0, 2, 3 constant
+    norm = nets.normalizer_update(nets.normalizer_init(4), reset_obs)
+    z = np.asarray(tr.normalize_obs(norm, jnp.array([0.5, 2.0, 3.5, 0.2])))
+    np.testing.assert_allclose(z, [0.5, 0.0, 0.5, 0.0], atol=1e-6)  # dim 1: (2 - 2) / 1
+    z = np.asarray(tr.normalize_obs(norm, jnp.array([0.0, 4.0, 3.0, 0.2])))
+    np.testing.assert_allclose(z, [0.0, 2.0, 0.0, 0.0], atol=1e-5)  # dim 1: (4 - 2) / sqrt(1)

@@ -18,7 +18,10 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-__all__ = ["gae", "next_values", "ppo_loss_terms"]
+__all__ = ["gae", "next_values", "ppo_loss_terms", "value_moments_update", "popart_rescale", "obs_var_for_scaling",
+           "OBS_VAR_MIN"]
+
+OBS_VAR_MIN = 1e-6  # observation dims with a running variance below this are not rescaled (divided by 1)
 
 
 def gae(rewards, values, next_values, terminated, done, gamma, gae_lambda):
@@ -79,3 +82,41 @@ def ppo_loss_terms(logp, logp_old, advantages, values, values_old, targets, entr
            "approx_kl": jnp.mean((ratio - 1.0) - log_ratio),
            "clip_fraction": jnp.mean((jnp.abs(ratio - 1.0) > clip_eps).astype(jnp.float32))}
     return total, aux
+
+
+def value_moments_update(state, targets, decay: float = 0.0):
+    """Moments of the value targets for `value_norm`: `state` a size-1 NormalizerState (mean (1,),
+    var (1,), count ()), `targets` any shape (all samples). decay 0: the exact mean / population
+    variance of every target seen (Chan's merge); decay in (0, 1]: exponential moving moments, mean
+    <- (1 - d) mean + d m_b and second moment <- (1 - d) (var + mean^2) + d (v_b + m_b^2) with the
+    batch's mean m_b and variance v_b (the first batch, count 0, is taken as it is). count adds the
+    samples either way."""
+    x = jnp.asarray(targets, jnp.float32).reshape(-1)
+    n = jnp.float32(x.shape[0])
+    bm, bv = jnp.mean(x), jnp.var(x)
+    if decay == 0.0:
+        tot = state.count + n
+        delta = bm - state.mean
+        mean = state.mean + delta * (n / tot)
+        m2 = state.var * state.count + bv * n + jnp.square(delta) * (state.count * n / tot)
+        return state.replace(mean=mean, var=m2 / tot, count=tot)
+    d = jnp.where(state.count > 0, jnp.float32(decay), 1.0)
+    mean = (1.0 - d) * state.mean + d * bm
+    sq = (1.0 - d) * (state.var + jnp.square(state.mean)) + d * (bv + jnp.square(bm))
+    return state.replace(mean=mean, var=jnp.maximum(sq - jnp.square(mean), 0.0), count=state.count + n)
+
+
+def popart_rescale(kernel, bias, old_mean, old_std, new_mean, new_std):
+    """PopArt (van Hasselt et al. 2016, "preserving outputs precisely"): the critic's linear output
+    layer (kernel (H, 1), bias (1,)) whose output v stands for the return v * std + mean, rescaled so
+    that its return-unit output is unchanged when the moments move from (old_mean, old_std) to
+    (new_mean, new_std) (scalars, std > 0): kernel * old_std / new_std and
+    (old_std * bias + old_mean - new_mean) / new_std. Returns (kernel, bias)."""
+    return kernel * (old_std / new_std), (old_std * bias + old_mean - new_mean) / new_std
+
+
+def obs_var_for_scaling(var):
+    """The variances (D,) an observation normaliser divides by (their square roots): `var` where it
+    is at least OBS_VAR_MIN, else 1, so that a dimension with no spread yet (e.g. a detector box that
+    has been 0 in every observation so far) is not blown up to x / 1e-4 when it first moves."""
+    return jnp.where(var >= OBS_VAR_MIN, var, 1.0)

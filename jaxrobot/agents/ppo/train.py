@@ -55,7 +55,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 from ...envs.base import raw_key
 from ...envs.wrappers import EpisodeWrapper, auto_reset_batch, default_reset_slots
 from . import networks as nets
-from .losses import gae, next_values, ppo_loss_terms
+from .losses import gae, next_values, obs_var_for_scaling, popart_rescale, ppo_loss_terms, value_moments_update
 
 __all__ = ["PPOConfig", "TrainState", "Trainer", "make_train", "HPARAM_NAMES", "optimizer_transform",
            "clip_coefficient"]
@@ -105,7 +105,8 @@ class PPOConfig:
     lr_scale: str = "none"  # "none" | "sqrt" | "linear": learning rate times (minibatch / lr_ref_minibatch)^(0, 1/2, 1)
     lr_ref_minibatch: int = 4096  # the minibatch size at which learning_rate is used as given
     reward_scale: float = 1.0  # rewards are multiplied by it before GAE (episode returns stay unscaled)
-    value_norm: bool = False  # critic predicts value targets normalised by their running mean / std
+    value_norm: bool = False  # critic predicts value targets normalised by their running mean / std (PopArt-rescaled)
+    value_norm_decay: float = 0.0  # 0: the value moments of all targets seen; in (0, 1]: EMA weight per iteration
     loss_convention: str = "default"  # "default" | "sb3": SB3's value loss, advantage std and grad clip (see Trainer)
     out_of_step: bool = True  # first episodes start at a uniform step in [0, episode_length) (envs.wrappers.EpisodeWrapper)
 
@@ -128,6 +129,8 @@ class PPOConfig:
             raise ValueError(f"PPOConfig: lr_scale must be one of {sorted(LR_SCALES)}, got {self.lr_scale!r}")
         if not self.reward_scale > 0:
             raise ValueError(f"PPOConfig: reward_scale must be > 0, got {self.reward_scale}")
+        if not 0.0 <= self.value_norm_decay <= 1.0:
+            raise ValueError(f"PPOConfig: value_norm_decay must be in [0, 1], got {self.value_norm_decay}")
         for name in ("num_envs", "rollout_length", "num_minibatches", "update_epochs", "num_iterations",
                      "episode_length"):
             v = getattr(self, name)
@@ -317,8 +320,8 @@ class Trainer:
     def init(self, key, hparams=None) -> TrainState:
         """A fresh TrainState: networks initialised, `num_envs` envs reset (with
         hparams["env_params"] if given; with `out_of_step`, each env's step counter starts at a
-        uniform step of its episode, `EpisodeWrapper.first_reset`), normaliser primed with the reset
-        observations."""
+        uniform step of its episode, `EpisodeWrapper.first_reset`), observation normaliser empty (the
+        identity for the first rollout; each iteration then merges its rollout's observations)."""
         return self._init_jit(raw_key(key), hparams)
 
     def _init(self, key, hparams) -> TrainState:
@@ -335,9 +338,9 @@ class Trainer:
         env_state = self.shard_env(env_state)
         obs0 = jax.tree_util.tree_map(lambda x: x[0], env_state.obs)
         params = {"actor": self.actor.init(k_actor, obs0), "critic": self.critic.init(k_critic, obs0)}
+        # empty moments (the identity) for the first rollout: reset observations alone are a poor
+        # sample (start poses barely spread), so the normaliser learns from the rollouts' observations
         norm = nets.normalizer_init(_obs_vector(obs0).shape[-1])
-        if cfg.normalize_obs:
-            norm = nets.normalizer_update(norm, _obs_vector(env_state.obs))
         zeros = jnp.zeros((cfg.num_envs,), jnp.float32)
         ts = TrainState(params=params, opt_state=self._opt.init(params), normalizer=norm, env_state=env_state,
                         episode_return=zeros, episode_length=zeros, key=key,
@@ -346,8 +349,14 @@ class Trainer:
         return self._constrain_state(ts)
 
     # ------------------------------------------------------------------ policy
+    def normalize_obs(self, norm, obs):
+        """obs (..., D) (or dict) normalised by the running moments `norm` and clipped to
+        +-obs_clip; dims whose variance is still below `losses.OBS_VAR_MIN` are divided by 1."""
+        norm = norm.replace(var=obs_var_for_scaling(norm.var))
+        return nets.normalize(norm, obs, self.cfg.obs_clip, self.cfg.normalize_obs)
+
     def _dist(self, actor_params, norm, obs):
-        nobs = nets.normalize(norm, obs, self.cfg.obs_clip, self.cfg.normalize_obs)
+        nobs = self.normalize_obs(norm, obs)
         return self.actor.apply(actor_params, nobs), nobs
 
     def policy(self, policy_params, obs, key=None, deterministic: bool = True):
@@ -391,8 +400,7 @@ class Trainer:
             truncated = nxt.info["truncated"].astype(jnp.float32)
             done = nxt.done.astype(jnp.float32)
             if cfg.bootstrap_on_truncation:
-                final_value = self.value(
-                    params["critic"], nets.normalize(norm, final_obs, cfg.obs_clip, cfg.normalize_obs), vnorm)
+                final_value = self.value(params["critic"], self.normalize_obs(norm, final_obs), vnorm)
             else:
                 final_value = jnp.zeros_like(value)
             reward = nxt.reward.astype(jnp.float32)
@@ -405,8 +413,7 @@ class Trainer:
 
         (env_state, ep_ret, ep_len), traj = jax.lax.scan(
             one, (ts.env_state, ts.episode_return, ts.episode_length), step_keys)
-        last_value = self.value(params["critic"], nets.normalize(norm, env_state.obs, cfg.obs_clip,
-                                                                 cfg.normalize_obs), vnorm)
+        last_value = self.value(params["critic"], self.normalize_obs(norm, env_state.obs), vnorm)
         return env_state, ep_ret, ep_len, traj, last_value
 
     def _minibatches(self, key, tree):
@@ -448,11 +455,14 @@ class Trainer:
                           hp["gamma"], hp["gae_lambda"])
         vnorm = ts.value_normalizer
         old_value = traj["value"]
+        params0 = ts.params
         if vnorm is not None:  # the critic learns targets in the updated moments' units
-            vnorm = nets.normalizer_update(vnorm, target[..., None])
+            old_v = vnorm
+            vnorm = value_moments_update(vnorm, target, cfg.value_norm_decay)
             scale = jnp.sqrt(vnorm.var[0] + 1e-8)
             target = (target - vnorm.mean[0]) / scale
             old_value = (old_value - vnorm.mean[0]) / scale
+            params0 = self._popart(params0, old_v, vnorm)
         data = {"obs": traj["obs"], "u": traj["u"], "logp": traj["logp"], "value": old_value, "adv": adv,
                 "target": target}
 
@@ -478,7 +488,7 @@ class Trainer:
             return jax.lax.scan(sgd_step, carry, self._minibatches(k, data))
 
         count0 = ts.iteration * n_updates
-        (params, opt_state, _), aux = jax.lax.scan(epoch, (ts.params, ts.opt_state, count0),
+        (params, opt_state, _), aux = jax.lax.scan(epoch, (params0, ts.opt_state, count0),
                                                    jax.random.split(k_sgd, cfg.update_epochs))
         norm = ts.normalizer
         if cfg.normalize_obs:
@@ -508,6 +518,18 @@ class Trainer:
                          value_normalizer=vnorm,
                          episode_return=ep_ret, episode_length=ep_len, key=key, iteration=ts.iteration + 1)
         return self._constrain_state(out), metrics
+
+    def _popart(self, params, old, new):
+        """params with the critic's output layer rescaled (`losses.popart_rescale`) so that V(obs) in
+        return units is the same under the value moments `new` as it was under `old`."""
+        head = f"Dense_{len(self.cfg.hidden_sizes)}"
+        trunk = params["critic"]["params"]["_Trunk_0"]
+        layer = trunk["MLP_0"][head]
+        kernel, bias = popart_rescale(layer["kernel"], layer["bias"], old.mean[0], jnp.sqrt(old.var[0] + 1e-8),
+                                      new.mean[0], jnp.sqrt(new.var[0] + 1e-8))
+        trunk = {**trunk, "MLP_0": {**trunk["MLP_0"], head: {**layer, "kernel": kernel, "bias": bias}}}
+        critic = {**params["critic"], "params": {**params["critic"]["params"], "_Trunk_0": trunk}}
+        return {**params, "critic": critic}
 
     # ------------------------------------------------------------------ loops
     def _run(self, ts: TrainState, num_iterations: int):
