@@ -20,4 +20,5 @@ run:
   chunk_iterations: 5
   checkpoint_every: 0
   eval_episodes: 4096
+  eval_every_episodes: 4096  # the curve's evaluations and eval.json share one 4,096-episode program
   video: false
