@@ -66,7 +66,7 @@ def _rollout(out_of_step: bool):
 @functools.lru_cache(maxsize=None)
 def _rollout_jit():
     """(the wrapped env, its jitted rollout), built and compiled once for both uses."""
-    w = W.wrap(_TINY, out_of_step=True)
+    w = W.wrap(_TINY, out_of_step=True, reset_slots=B)  # whole-batch resets: the smallest program
 
     @jax.jit
     def run(s, key):
