@@ -1,5 +1,6 @@
 """PPO: GAE / loss / distribution / normaliser against float64 numpy references, trainer semantics
 (chunked runs, compile-once, vmapped sweeps, auto-reset), learning on a tiny env, TMazeSearch."""
+import dataclasses
 import math
 import os
 import sys
@@ -216,11 +217,53 @@ def test_autoreset_matches_lead_wrapper_and_keeps_final_obs(TR):
     assert saw_trunc
 
 
+def test_trainer_starts_out_of_step_and_evaluates_whole_episodes():
+    """PPOConfig.out_of_step (default on): the trainer's first resets draw every env's step counter
+    start in [0, episode_length); `reset_env` (what `evaluate` runs) starts whole episodes at 0; off:
+    always 0. (The init itself is checked in the slow `test_chunked_runs_...`.)"""
+    cfg = PPOConfig(num_envs=64, rollout_length=2, num_minibatches=1, update_epochs=1, hidden_sizes=(4,),
+                    episode_length=6)
+    assert cfg.out_of_step
+    keys = jax.random.split(jax.random.PRNGKey(0), 64)
+    tr = make_train(cfg, PointGoal())
+    t0 = np.asarray(jax.vmap(tr.episode_env.first_reset)(keys).info["t_start"])  # eager: no compile
+    assert t0.min() >= 0 and t0.max() <= 5 and len(np.unique(t0)) == 6
+    assert int(tr.reset_env(keys[0]).info["t_start"]) == 0
+    off = make_train(dataclasses.replace(cfg, out_of_step=False), PointGoal())
+    np.testing.assert_array_equal(np.asarray(jax.vmap(off.episode_env.first_reset)(keys).info["t_start"]), 0)
+
+
+@pytest.mark.slow
+def test_evaluation_program_is_compiled_once_for_any_episode_count():
+    """evaluate runs one compiled program per batch size: 8, 20 and 3 episodes in batches of 4
+    reuse it (one trace), and the per-episode results equal the traced `episodes` (lax.map over the
+    same batch keys) cut to the count."""
+    from jaxrobot.agents.ppo import evaluate_episodes
+    from jaxrobot.agents.ppo.evaluate import episodes
+
+    cfg = PPOConfig(num_envs=4, rollout_length=2, num_minibatches=1, update_epochs=1, hidden_sizes=(4,),
+                    episode_length=5)
+    tr = make_train(cfg, PointGoal())
+    st_ = tr.traced_init(jax.random.PRNGKey(0))
+    key = jax.random.PRNGKey(7)
+    for n in (8, 20, 3):
+        evaluate_episodes(tr, st_, key, num_episodes=n, batch_size=4)
+    assert list(tr.eval_cache) == [(4, True)] and tr.eval_cache[(4, True)]._cache_size() == 1
+    got = evaluate_episodes(tr, st_, key, num_episodes=10, batch_size=4)
+    ref = jax.jit(lambda s, k: episodes(tr, s, k, 10, 4, True))(st_, key)
+    for a, b in zip(jax.tree_util.tree_leaves(got), jax.tree_util.tree_leaves(ref)):
+        assert a.shape == (10,)
+        np.testing.assert_allclose(a, np.asarray(b), rtol=1e-6, atol=1e-6)
+
+
 @pytest.mark.slow
 def test_chunked_runs_equal_one_program_and_run_compiles_once(TR):
     key = jax.random.PRNGKey(0)
     s4, m4 = TR.train(key, HP0)  # init + 4 iterations in one program
-    s_a, m_a = TR.run(TR.init(key, HP0), 2)
+    s0 = TR.init(key, HP0)
+    t_start = np.asarray(s0.env_state.info["t_start"])  # out of step (the default): not all 0
+    assert t_start.max() > 0 and t_start.max() < SMALL.episode_length
+    s_a, m_a = TR.run(s0, 2)
     s_b, m_b = TR.run(s_a, 2)  # same length: no new trace (chex would raise)
     for x, y in zip(_leaves(s4.params) + _leaves(s4.env_state) + _leaves(s4.opt_state),
                     _leaves(s_b.params) + _leaves(s_b.env_state) + _leaves(s_b.opt_state)):
@@ -301,6 +344,11 @@ def test_image_observations_train_one_iteration():
     assert v.shape == (2,) and act.shape == (2, 2) and np.all(np.abs(np.asarray(act)) <= 1)
     assert np.isfinite(float(m["policy_loss"][0])) and float(m["grad_norm"][0]) > 0
     assert s.normalizer.mean.shape == (4,)
+    # the iteration trained: both networks' parameters moved from their initial values
+    s0 = tr.init(jax.random.PRNGKey(0))
+    for net in ("actor", "critic"):
+        moved = [not np.allclose(a, b) for a, b in zip(_leaves(s.params[net]), _leaves(s0.params[net]))]
+        assert any(moved), net
 
 
 @pytest.mark.slow
@@ -315,4 +363,74 @@ def test_integration_tmaze_search_few_iterations():
         assert np.all(np.isfinite(np.asarray(m[k]))), k
     np.testing.assert_allclose(np.asarray(m["env/r_step"]), -env.config.step_penalty, rtol=1e-6)
     assert float(m["episodes"].sum()) >= 8  # episodes of 16 steps end within 2 * 8 steps
-    assert np.all((np.asarray(m["success_rate"]) >= 0) | np.isnan(np.asarray(m["success_rate"])))
+    # the success rate is a rate over the ended episodes where there are some, and null where none
+    sr, n_ep = np.asarray(m["success_rate"]), np.asarray(m["episodes"])
+    np.testing.assert_array_equal(np.isnan(sr), n_ep == 0)
+    assert np.all((sr[n_ep > 0] >= 0) & (sr[n_ep > 0] <= 1))
+
+
+# ------------------------------------------------------------------ value normalisation and obs scaling
+from jaxrobot.agents.ppo.losses import (OBS_VAR_MIN, obs_var_for_scaling, popart_rescale,  # noqa: E402
+                                        value_moments_update)
+
+
+@settings(max_examples=examples(12), deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from([0.0, 0.1, 0.5, 1.0]))
+def test_value_moments_all_history_and_ema_match_hand_loops(seed, decay):
+    """decay 0: exact moments of every target seen; decay d: the EMA loop of mean and second moment
+    (numpy float64 reference), the first batch taken as it is."""
+    rng = np.random.default_rng(seed)
+    batches = [rng.normal(loc=rng.uniform(-5, 5), scale=rng.uniform(0.1, 3), size=(4, 3)) for _ in range(4)]
+    s = nets.normalizer_init(1)
+    for b in batches:
+        s = value_moments_update(s, jnp.asarray(b, jnp.float32), decay)
+    if decay == 0.0:
+        allx = np.concatenate([b.ravel() for b in batches])
+        ref_m, ref_v = allx.mean(), allx.var()
+    else:
+        ref_m, ref_sq = batches[0].mean(), (batches[0] ** 2).mean()
+        for b in batches[1:]:
+            ref_m, ref_sq = (1 - decay) * ref_m + decay * b.mean(), (1 - decay) * ref_sq + decay * (b ** 2).mean()
+        ref_v = ref_sq - ref_m ** 2
+    np.testing.assert_allclose(float(s.mean[0]), ref_m, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(float(s.var[0]), ref_v, rtol=1e-3, atol=1e-4)
+    assert float(s.count) == 48
+
+
+def test_popart_rescale_preserves_the_return_unit_output():
+    # hand example: v = 2 h + 1 under (mean 0, std 1) is the return 2 h + 1; under (mean 1, std 2)
+    # the layer must give (2 h + 1 - 1) / 2 = h: kernel 1, bias 0
+    k, b = popart_rescale(jnp.array([[2.0]]), jnp.array([1.0]), 0.0, 1.0, 1.0, 2.0)
+    np.testing.assert_allclose(np.asarray(k), [[1.0]])
+    np.testing.assert_allclose(np.asarray(b), [0.0])
+
+
+@pytest.mark.slow
+def test_trainer_popart_keeps_the_critic_value_when_moments_move():
+    """V(obs) in return units is unchanged by a moment change with the rescale, and moves without it."""
+    cfg = PPOConfig(num_envs=4, rollout_length=2, num_minibatches=1, update_epochs=1, hidden_sizes=(8, 8),
+                    episode_length=5, value_norm=True)
+    tr = make_train(cfg, PointGoal())
+    nobs = jnp.asarray(np.random.default_rng(0).normal(size=(6, 4)), jnp.float32)
+    params = {"critic": tr.critic.init(jax.random.PRNGKey(1), nobs[0])}
+    old = nets.normalizer_init(1).replace(mean=jnp.array([0.5]), var=jnp.array([4.0]), count=jnp.float32(10))
+    new = value_moments_update(old, jnp.array([10.0, 20.0, 30.0]))
+    v_old = tr.value(params["critic"], nobs, old)
+    v_new = tr.value(tr._popart(params, old, new)["critic"], nobs, new)
+    np.testing.assert_allclose(np.asarray(v_new), np.asarray(v_old), rtol=1e-5, atol=1e-5)
+    assert not np.allclose(np.asarray(tr.value(params["critic"], nobs, new)), np.asarray(v_old), atol=1e-2)
+
+
+def test_observation_dims_without_spread_are_not_blown_up():
+    """A dim constant over the priming (reset) observations is divided by 1, not sqrt(1e-8): obs 0.5
+    there normalises to 0.5 - mean (hand-computed), not the clip 10; spread dims are normalised."""
+    np.testing.assert_allclose(np.asarray(obs_var_for_scaling(jnp.array([0.0, 1e-7, OBS_VAR_MIN, 4.0]))),
+                               [1.0, 1.0, OBS_VAR_MIN, 4.0])
+    tr = make_train(PPOConfig(num_envs=4, rollout_length=2, num_minibatches=1, update_epochs=1, hidden_sizes=(4,),
+                              episode_length=5), PointGoal())
+    reset_obs = jnp.array([[0.0, 1.0, 3.0, 0.2], [0.0, 3.0, 3.0, 0.2]])  # dims 0, 2, 3 constant
+    norm = nets.normalizer_update(nets.normalizer_init(4), reset_obs)
+    z = np.asarray(tr.normalize_obs(norm, jnp.array([0.5, 2.0, 3.5, 0.2])))
+    np.testing.assert_allclose(z, [0.5, 0.0, 0.5, 0.0], atol=1e-6)  # dim 1: (2 - 2) / 1
+    z = np.asarray(tr.normalize_obs(norm, jnp.array([0.0, 4.0, 3.0, 0.2])))
+    np.testing.assert_allclose(z, [0.0, 2.0, 0.0, 0.0], atol=1e-5)  # dim 1: (4 - 2) / sqrt(1)

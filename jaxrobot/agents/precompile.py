@@ -22,24 +22,24 @@ from typing import Any, Sequence
 import jax
 import jax.numpy as jnp
 
-from .ppo.evaluate import episodes
+from .ppo.evaluate import episode_batch
 
 __all__ = ["Precompiler", "eval_signature", "precompile_run"]
 
 
 def eval_signature(trainer, num_episodes: int, batch_size: int | None = None,
-                   deterministic: bool = True) -> tuple[int, int, bool]:
+                   deterministic: bool = True) -> tuple[int, bool]:
     """The key of `trainer.eval_cache` that `evaluate(trainer, ..., num_episodes, batch_size,
-    deterministic)` uses: (episodes, batch size, deterministic)."""
+    deterministic)` uses: (batch size, deterministic); the batch defaults as in `evaluate`."""
     if batch_size is None:
         nd = len(trainer.devices)
         batch_size = max(nd, (min(int(num_episodes), 4096) + nd - 1) // nd * nd)
-    return int(num_episodes), int(batch_size), bool(deterministic)
+    return int(batch_size), bool(deterministic)
 
 
 class Precompiler:
     """Compiles `trainer.run(state, n)` for every n in `chunks` and the evaluation programs of
-    `eval_sigs` ((episodes, batch size, deterministic) keys, see `eval_signature`) in one
+    `eval_sigs` ((batch size, deterministic) keys, see `eval_signature`) in one
     background thread, started at construction (see the module docstring)."""
 
     def __init__(self, trainer, chunks: Sequence[int] = (), eval_sigs: Sequence[tuple[int, int, bool]] = (),
@@ -77,9 +77,9 @@ class Precompiler:
                 if sig in tr.eval_cache:
                     continue
                 t0 = time.perf_counter()
-                fn = jax.jit(lambda st, k, sig=sig: episodes(tr, st, k, *sig))
+                fn = jax.jit(lambda st, k, sig=sig: episode_batch(tr, st, k, *sig))
                 tr.eval_cache[sig] = fn.lower(state, key).compile()
-                self.seconds[f"eval/{sig[0]}"] = time.perf_counter() - t0
+                self.seconds[f"eval/{sig[0]}"] = time.perf_counter() - t0  # by batch size
         except Exception as e:  # noqa: BLE001  # a failed precompile falls back to the ordinary jit path
             self.error = e
         finally:
@@ -103,11 +103,12 @@ class Precompiler:
             self._thread.join()
 
 
-def precompile_run(trainer, ppo, run: dict, iteration: int = 0) -> Precompiler:
+def precompile_run(trainer, ppo, run: dict, iteration: int = 0, eval_batch: int | None = None) -> Precompiler:
     """The Precompiler of a `jaxrobot train` run: its chunk lengths (`run["chunk_iterations"]` and
     the last, shorter chunk, from `iteration` to `ppo.num_iterations`) and its evaluation program
-    (`run["eval_episodes"]` fresh episodes, deterministic)."""
+    (deterministic, `eval_batch` episodes per call; default as `evaluate` picks for
+    `run["eval_episodes"]`)."""
     left = max(int(ppo.num_iterations) - int(iteration), 0)
     chunk = int(run["chunk_iterations"])
     chunks = [n for n in dict.fromkeys((min(chunk, left), left % chunk)) if n > 0]
-    return Precompiler(trainer, chunks, [eval_signature(trainer, int(run["eval_episodes"]))])
+    return Precompiler(trainer, chunks, [eval_signature(trainer, int(run["eval_episodes"]), eval_batch)])
