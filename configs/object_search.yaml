@@ -30,5 +30,7 @@ run:
   chunk_iterations: 4
   checkpoint_every: 1
   eval_episodes: 8
+  eval_every: 12            # fresh-episode curve points (64 episodes each): this env's episodes are costly on a CPU
+  eval_every_episodes: 64
   video: false
   progress: false

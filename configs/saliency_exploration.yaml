@@ -28,5 +28,7 @@ run:
   seed: 0
   chunk_iterations: 10
   eval_episodes: 16
+  eval_every: 50            # fresh-episode curve points (64 episodes each): this env's episodes are costly on a CPU
+  eval_every_episodes: 64
   video: false
   tensorboard: false

@@ -42,7 +42,7 @@ class Precompiler:
     `eval_sigs` ((batch size, deterministic) keys, see `eval_signature`) in one
     background thread, started at construction (see the module docstring)."""
 
-    def __init__(self, trainer, chunks: Sequence[int] = (), eval_sigs: Sequence[tuple[int, int, bool]] = (),
+    def __init__(self, trainer, chunks: Sequence[int] = (), eval_sigs: Sequence[tuple[int, bool]] = (),
                  hparams: Any = None):
         self.trainer = trainer
         self.seconds: dict[str, float] = {}

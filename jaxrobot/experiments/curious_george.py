@@ -42,6 +42,7 @@ import dataclasses
 import functools
 import math
 import time
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -209,7 +210,7 @@ def run_experiment(cfg: CuriousGeorgeConfig, log=print) -> tuple[dict, dict]:
     obj_xy = np.asarray(env.bank.worlds.obj_xy)
     results = {"runs": cfg.runs, "time_budget_s": budget, "steps": steps, "comparison": COMPARISON,
                "config": dataclasses.asdict(cfg), "variants": list(cfg.variants)}
-    extra = {"env": env, "paths": {}, "views": {}, "objects": None}
+    extra: dict[str, Any] = {"env": env, "paths": {}, "views": {}, "objects": None}
     last_frames = None
     for name in cfg.variants:
         e, beh = make[name]()
