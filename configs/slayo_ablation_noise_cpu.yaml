@@ -55,6 +55,7 @@ env:
   slam_iters: [3, 3]
   slam_gate: 0.3
   map_method: auto
+  map_mode: hard             # the occupancy map's form (counts as the paper's SLAM map; soft: differentiable)
   # "the camera image was processed using the YoLo object detection model to provide the coordinates
   # of the target in the image": here the exact (geometric) box of the target; YOLO's errors are the
   # noise model of configs/slayo_ablation_noise.yaml
@@ -127,6 +128,8 @@ ppo:
   lr_ref_minibatch: 4096
   reward_scale: 1.0
   value_norm: false
+  value_norm_decay: 0.0
+  out_of_step: false         # every episode starts at step 0, as in SB3's vectorised envs
 run:
   seed: 0
   chunk_iterations: 10
@@ -142,6 +145,8 @@ run:
   stop_after_chunks: 0
   compile_cache: ""           # no persistent compilation cache
   xla_gpu_autotune_level: -1  # XLA's own GPU autotuning
+  eval_every: 10             # fresh-episode curve points (not used by a sweep)
+  eval_every_episodes: 256
 sweep:
   seeds: 3
   settings:

@@ -188,6 +188,24 @@ def bench_env(batches, steps):
             del state, out
 
 
+def step_cost(batch: int = 64):
+    """XLA's cost analysis of one batched TMazeSearch step (SLAM and true pose): bytes accessed and
+    FLOPs per robot per step, beside the state bytes per robot the step reads and writes."""
+    from jaxrobot.envs.tmaze_search import TMazeSearch, TMazeSearchConfig
+
+    for name in ("slam", "true"):
+        env = TMazeSearch(TMazeSearchConfig(pose_source=name))
+        st = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), batch))
+        c = jax.jit(jax.vmap(env.step)).lower(st, jnp.zeros((batch, env.action_size))).compile()
+        ca = c.cost_analysis()
+        ca = (ca[0] if isinstance(ca, (list, tuple)) else ca) or {}
+        acc, fl, sb = ca.get("bytes accessed", 0.0) / batch, ca.get("flops", 0.0) / batch, tree_bytes(st, batch)
+        print(f"step TMazeSearch pose_source={name}: {sb} state bytes/robot, {acc:.4g} bytes accessed and "
+              f"{fl:.4g} FLOP per robot per step (XLA cost analysis, B = {batch})", flush=True)
+        emit("step bytes accessed per robot", acc, "bytes", batch=batch, variant=f"TMazeSearch {name}",
+             flops_per_robot=fl, state_bytes_per_robot=sb)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("batch", type=int, nargs="*", default=[1024, 16384])
@@ -197,13 +215,15 @@ def main():
     ap.add_argument("--env-steps", type=int, default=100, help="env steps inside one lax.scan")
     ap.add_argument("--no-env", action="store_true")
     ap.add_argument("--dtype", default="float32", choices=list(occ.LOG_ODDS_DTYPES), help="log-odds storage")
-    ap.add_argument("--cost", action="store_true", help="print XLA cost analysis per robot and exit")
+    ap.add_argument("--cost", action="store_true", help="print XLA cost analysis per robot (map update, SLAM step, "
+                    "whole env step) and exit")
     a = ap.parse_args()
     print(f"device {jax.devices()[0].device_kind}, mode {a.mode}, {BEAMS} beams, {RMAX} m, {H}x{W} @ {RES} m, "
           f"{a.dtype}", flush=True)
     state_bytes()
     if a.cost:
         bench_cost(a.dtype)
+        step_cost()
         return
     bench_updates(a.batch, a.mode, a.steps, a.dtype)
     if not a.no_env and a.env_batch:
