@@ -67,6 +67,7 @@ class Step:
     argv: tuple[str, ...]
     dry: tuple[str, ...]
     collect: Callable[[str, bool], list[dict]] | None = None
+    label: str = ""  # appended to the variant of every figure the command emits
 
 
 @dataclasses.dataclass(frozen=True)
@@ -225,10 +226,10 @@ PARTS: tuple[Part, ...] = (
     Part("compile", (
         Step(("{py}", "eval/compile_report.py", "--config", CFG, "--compile-cache", "{out}/xla"),
              ("{py}", "eval/compile_report.py", "--config", CFG, "--batch", "8", "--programs", "init",
-              "--compile-cache", "{out}/xla")),
+              "--compile-cache", "{out}/xla"), label="empty cache"),
         Step(("{py}", "eval/compile_report.py", "--config", CFG, "--compile-cache", "{out}/xla"),
              ("{py}", "eval/compile_report.py", "--config", CFG, "--batch", "8", "--programs", "init",
-              "--compile-cache", "{out}/xla"))),
+              "--compile-cache", "{out}/xla"), label="warm cache")),
          timeout_s=300, estimate_s=200, dry_estimate_s=60,
          figures="eval/compile_report.py on configs/slayo_gpu.yaml: lowering and compile seconds, HLO instructions "
                  "of the init, train and eval programs, first with an empty persistent cache, then warm"),
@@ -467,7 +468,8 @@ def run_part(part: Part, out: str, args, budget_left: float) -> dict:
             break
         print(f"[{part.name}] $ {' '.join(argv)}  (timeout {left:.0f} s)", flush=True)
         s0 = time.monotonic()
-        proc = subprocess.Popen(argv, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        proc = subprocess.Popen(argv, cwd=REPO, env=dict(env, JR_FIGURES_LABEL=st.label), stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT,
                                 text=True, start_new_session=True)
         lines: list[str] = []
         th = threading.Thread(target=_stream, args=(proc, lines, f"[{part.name}] "), daemon=True)

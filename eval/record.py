@@ -3,7 +3,8 @@
 When the environment variable `JR_FIGURES` names a file (eval/gpu.py sets it for each part it runs),
 each call appends one JSON line to it at once, so a part that is killed at its timeout still leaves
 every figure it measured before. Without `JR_FIGURES` the call does nothing, and the benchmark's
-printed output is unchanged.
+printed output is unchanged. `JR_FIGURES_LABEL`, when set, is appended to every row's variant (the
+runner labels two runs of one script apart, e.g. an empty and a warm compilation cache).
 """
 from __future__ import annotations
 
@@ -30,6 +31,8 @@ def emit(figure: str, value: Any, unit: str, *, batch: int | None = None, varian
          compile_s: float | None = None, **extra: Any) -> dict:
     """Record one figure (name, value, unit; batch size, variant, compile seconds and any extra
     fields) and return the row; appended as one JSON line to `$JR_FIGURES` when that is set."""
+    label = os.environ.get("JR_FIGURES_LABEL")  # the runner's label of the command (e.g. "warm cache")
+    variant = f"{variant}, {label}" if label and variant else (label or variant)
     row = {"figure": figure, "variant": variant, "batch": batch, "value": _plain(value), "unit": unit,
            "compile_s": _plain(compile_s), **{k: _plain(v) for k, v in extra.items()}}
     path = os.environ.get("JR_FIGURES")
