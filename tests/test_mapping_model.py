@@ -113,7 +113,7 @@ def test_dense_and_exact_equal_float64_reference(name):
             for m in (2, 3):
                 assert np.sum(np.abs(out[k, m] - hard) > 1e-6) <= 1, (name, k, m)
             touched += int(np.sum(hard != 0))
-        assert touched > 300
+        assert touched > {"uniform": 300, "sorted": 250}[name]  # enough cells compared (15 beams touch fewer)
 
 
 @pytest.mark.parametrize("method,full", [("dense", False), pytest.param("dense", True, marks=pytest.mark.slow),
