@@ -236,7 +236,8 @@ PARTS: tuple[Part, ...] = (
     Part("tts-small", (_tts((256, 1024, 4096), "tts_small", 60),), timeout_s=560, estimate_s=540, dry_estimate_s=30,
          figures="time to 0.95 success on 4,096 fresh episodes, B = 256 / 1,024 / 4,096, seeds 0 / 1 / 2 "
                  "(train/time_to_success.py, config recipe)"),
-    Part("tts-large", (_tts((16384, 65536), "tts_large", 80),), timeout_s=560, estimate_s=540, dry_estimate_s=30,
+    Part("tts-large", (dataclasses.replace(_tts((16384, 65536), "tts_large", 80), dry=()),),  # tts-small's code path
+         timeout_s=560, estimate_s=540, dry_estimate_s=1,
          figures="time to 0.95 success on 4,096 fresh episodes, B = 16,384 / 65,536, seeds 0 / 1 / 2"),
     Part("pixels", tuple(
         Step(("{py}", "eval/ppo_bench.py", "4096", "--config", f"configs/{c}.yaml", "--iters", "3"),

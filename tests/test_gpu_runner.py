@@ -194,4 +194,5 @@ def test_dry_run_every_part(tmp_path):
     assert set(recs) == set(gpu.BY_NAME)
     bad = {p: r["error"] for p, r in recs.items() if r["status"] not in ("ok", "skipped")}
     assert rc == 0 and not bad, bad
-    assert all(r["figures"] for r in recs.values() if r["status"] == "ok")
+    dry_parts = [p for p in gpu.PARTS if any(st.dry for st in p.steps)]  # tts-large repeats tts-small's path
+    assert all(recs[p.name]["figures"] for p in dry_parts if recs[p.name]["status"] == "ok")
