@@ -691,11 +691,17 @@ def main(argv: list[str] | None = None) -> int:
                     "regenerate docs/benchmarks.md's GPU tables")
     ap.add_argument("--dry-run", action="store_true", help="every part's code path on tiny sizes on the CPU; "
                     "writes the same JSON and a scratch copy of the tables (OUT/benchmarks.md)")
+    ap.add_argument("--jobs", type=int, default=None, help="parts run side by side in a dry run (default: 2); a "
+                    "GPU call runs one part at a time")
     ap.add_argument("--work", default=None, help="scratch folder for run directories (default: a temporary "
                     "folder; OUT/work in a dry run)")
     ap.add_argument("--ledger", default=LEDGER, help=argparse.SUPPRESS)
     ap.add_argument("--docs", default=DOCS, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.jobs is None:
+        args.jobs = 2 if args.dry_run else 1
+    if args.jobs < 1 or (args.jobs > 1 and not args.dry_run):
+        ap.error(f"--jobs must be >= 1, and above 1 only with --dry-run (one GPU, one part at a time); got {args.jobs}")
     if args.budget is None:
         args.budget = 1e9 if args.dry_run else 540.0
     if args.budget <= 0:
@@ -726,10 +732,20 @@ def main(argv: list[str] | None = None) -> int:
           flush=True)
     t0 = time.monotonic()
     done: list[dict] = []
+    if args.dry_run and args.jobs > 1:  # CPU only: parts side by side (XLA:CPU compiles on one core)
+        from concurrent.futures import ThreadPoolExecutor
+
+        fits = [p for p in parts if p.dry_estimate_s <= args.budget]
+        for p in parts:
+            if p not in fits:
+                print(f"[{p.name}] not started: estimate {p.dry_estimate_s:.0f} s > {args.budget:.0f} s budget")
+        with ThreadPoolExecutor(args.jobs) as ex:
+            done = list(ex.map(lambda p: run_part(p, out, args, args.budget - (time.monotonic() - t0)), fits))
+        parts = []
     for p in parts:
         left = args.budget - (time.monotonic() - t0)
         est = p.dry_estimate_s if args.dry_run else p.estimate_s
-        if len(done) >= MAX_FILES:
+        if len(done) >= MAX_FILES and not args.dry_run:
             print(f"[{p.name}] not started: {MAX_FILES} part records already written (the device returns 8 files)")
             continue
         if est > left:
