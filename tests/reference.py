@@ -239,3 +239,18 @@ def random_free_points(rng, occupancy, resolution, n, margin=0.0, objects=None):
             if len(out) == n:
                 return np.array(out)
     raise RuntimeError("no free points found")
+
+
+def clear_poses(world, n: int, rng: np.random.Generator, clearance: int, margin: float) -> np.ndarray:
+    """n random poses (n, 3) float32 (metres, radians) at least `margin` metres inside the grid with
+    no solid cell of `world` within `clearance` cells (rejection sampling on the occupancy grid)."""
+    res = world.resolution
+    solid = np.asarray(world.occupancy)
+    out: list[list[float]] = []
+    while len(out) < n:
+        x = rng.uniform(margin, world.shape[1] * res - margin)
+        y = rng.uniform(margin, world.shape[0] * res - margin)
+        i, j = int(y / res), int(x / res)
+        if not solid[max(i - clearance, 0):i + clearance + 1, max(j - clearance, 0):j + clearance + 1].any():
+            out.append([x, y, rng.uniform(-np.pi, np.pi)])
+    return np.asarray(out, np.float32)

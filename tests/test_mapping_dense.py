@@ -119,16 +119,8 @@ def plan_of(world):
 
 def office_poses(world, n, seed, clearance=6, rng=None):
     """n random poses (n, 3) in the office with no wall cell within `clearance` cells."""
-    res = world.resolution
-    occg = np.asarray(world.occupancy)
     rng = np.random.default_rng(seed) if rng is None else rng
-    out = []
-    while len(out) < n:
-        x, y = rng.uniform(0.5, world.shape[1] * res - 0.5), rng.uniform(0.5, world.shape[0] * res - 0.5)
-        i, j = int(y / res), int(x / res)
-        if not occg[max(i - clearance, 0):i + clearance + 1, max(j - clearance, 0):j + clearance + 1].any():
-            out.append([x, y, rng.uniform(-np.pi, np.pi)])
-    return jnp.asarray(out, jnp.float32)
+    return jnp.asarray(ref.clear_poses(world, n, rng, clearance, 0.5))
 
 
 @pytest.fixture(scope="module")

@@ -13,6 +13,7 @@ import pytest
 import jaxrobot as jr
 from jaxrobot.mapping import occupancy as occ
 from jaxrobot.sensors.lidar import lidar, uniform_angles
+from reference import clear_poses
 
 ANG = uniform_angles(180)
 RMAX = 6.0
@@ -21,16 +22,7 @@ STEPS = (1e-3, 2e-3)  # metres (x, y) and radians (theta)
 
 def free_poses(world, n, seed, clearance=4):
     """n random poses (n, 3) with no solid cell within `clearance` cells."""
-    res = world.resolution
-    solid = np.asarray(world.occupancy)
-    rng = np.random.default_rng(seed)
-    out = []
-    while len(out) < n:
-        x, y = rng.uniform(0.3, world.shape[1] * res - 0.3), rng.uniform(0.3, world.shape[0] * res - 0.3)
-        i, j = int(y / res), int(x / res)
-        if not solid[max(i - clearance, 0):i + clearance + 1, max(j - clearance, 0):j + clearance + 1].any():
-            out.append([x, y, rng.uniform(-np.pi, np.pi)])
-    return jnp.asarray(out, jnp.float32)
+    return jnp.asarray(clear_poses(world, n, np.random.default_rng(seed), clearance, 0.3))
 
 
 def scores_and_differences(world, poses, scans):
