@@ -93,17 +93,21 @@ def _read_json(path: str) -> dict:
 
 
 def _train_rows(run_dir: str, variant: str) -> list[dict]:
-    """Rows from a `jaxrobot train` run directory's eval.json: success on fresh episodes, wall, init,
-    compile and train seconds, env steps."""
+    """Rows from a `jaxrobot train` run directory: success on fresh episodes (eval.json) with its wall,
+    init, compile and train seconds and env steps, at the batch of the run's resolved config.yaml."""
+    import yaml
+
     path = os.path.join(run_dir, "eval.json")
     if not os.path.exists(path):
         raise FileNotFoundError(f"no eval.json in {run_dir}: the training run did not finish")
     d = _read_json(path)
-    batch = (d.get("config") or {}).get("ppo", {}).get("num_envs") if isinstance(d.get("config"), dict) else None
-    keep = {k: d.get(k) for k in ("wall_s", "train_wall_s", "init_s", "compile_s", "env_steps", "env_steps_per_s",
-                                  "episodes", "mean_return", "mean_length") if k in d}
+    with open(os.path.join(run_dir, "config.yaml")) as f:
+        batch = ((yaml.safe_load(f) or {}).get("ppo") or {}).get("num_envs")
+    keep = {k: d[k] for k in ("wall_s", "train_wall_s", "init_s", "compile_s", "precompile_s", "eval_curve_s",
+                              "env_steps", "env_steps_per_s", "num_episodes", "mean_return", "mean_episode_length")
+            if k in d}
     return [{"figure": "success on fresh episodes", "variant": variant, "batch": batch,
-             "value": d.get("success_rate"), "unit": "fraction", "compile_s": d.get("compile_s"), **keep}]
+             "value": d.get("success_rate"), "unit": "fraction", **keep}]
 
 
 def _train_collector(sub: str, variant: str) -> Callable[[str, bool], list[dict]]:
