@@ -22,7 +22,7 @@ from typing import Any, Sequence
 import jax
 import jax.numpy as jnp
 
-from .ppo.evaluate import episode_batch
+from .ppo.evaluate import episode_batch, eval_batch_size
 
 __all__ = ["Precompiler", "eval_signature", "precompile_run"]
 
@@ -31,10 +31,7 @@ def eval_signature(trainer, num_episodes: int, batch_size: int | None = None,
                    deterministic: bool = True) -> tuple[int, bool]:
     """The key of `trainer.eval_cache` that `evaluate(trainer, ..., num_episodes, batch_size,
     deterministic)` uses: (batch size, deterministic); the batch defaults as in `evaluate`."""
-    if batch_size is None:
-        nd = len(trainer.devices)
-        batch_size = max(nd, (min(int(num_episodes), 4096) + nd - 1) // nd * nd)
-    return int(batch_size), bool(deterministic)
+    return eval_batch_size(trainer, num_episodes, batch_size), bool(deterministic)
 
 
 class Precompiler:

@@ -9,7 +9,7 @@ import numpy as np
 
 from ...envs.base import raw_key
 
-__all__ = ["evaluate", "evaluate_episodes", "episodes", "episode_batch"]
+__all__ = ["evaluate", "evaluate_episodes", "episodes", "episode_batch", "eval_batch_size"]
 
 
 def episodes(trainer, state, key, num_episodes: int, batch_size: int, deterministic: bool):
@@ -60,6 +60,18 @@ def episode_batch(trainer, state, key, batch_size: int, deterministic: bool):
     return chunk(key)
 
 
+def eval_batch_size(trainer, num_episodes: int, batch_size: int | None = None) -> int:
+    """Episodes per call of the evaluation program: `batch_size`, or by default min(num_episodes,
+    4096) rounded up to a multiple of the trainer's devices; ValueError unless a positive multiple."""
+    if batch_size is None:
+        nd = len(trainer.devices)
+        batch_size = max(nd, (min(int(num_episodes), 4096) + nd - 1) // nd * nd)
+    if batch_size < 1 or batch_size % len(trainer.devices):
+        raise ValueError(f"evaluate: batch_size must be a positive multiple of the {len(trainer.devices)} "
+                         f"devices, got {batch_size}")
+    return int(batch_size)
+
+
 def evaluate_episodes(trainer, state, key, num_episodes: int = 4096, batch_size: int | None = None,
                       deterministic: bool = True):
     """Per-episode results as numpy arrays (num_episodes,): "return", "length" (steps), "success"
@@ -71,14 +83,8 @@ def evaluate_episodes(trainer, state, key, num_episodes: int = 4096, batch_size:
     once per batch (keys as `episodes`), so evaluations of any episode count reuse it."""
     if isinstance(num_episodes, bool) or not isinstance(num_episodes, (int, np.integer)) or num_episodes < 1:
         raise ValueError(f"evaluate: num_episodes must be an integer >= 1, got {num_episodes!r}")
-    if batch_size is None:
-        batch_size = min(int(num_episodes), 4096)
-        nd = len(trainer.devices)
-        batch_size = max(nd, (batch_size + nd - 1) // nd * nd)
-    if batch_size < 1 or batch_size % len(trainer.devices):
-        raise ValueError(f"evaluate: batch_size must be a positive multiple of the {len(trainer.devices)} "
-                         f"devices, got {batch_size}")
-    sig = (int(batch_size), bool(deterministic))
+    batch_size = eval_batch_size(trainer, num_episodes, batch_size)
+    sig = (batch_size, bool(deterministic))
     fn = trainer.eval_cache.get(sig)
     if fn is None:
         fn = jax.jit(lambda st, k: episode_batch(trainer, st, k, *sig))
