@@ -71,7 +71,7 @@ def test_precompiled_run_and_evaluation_equal_the_jitted_ones():
                     hidden_sizes=(8,), episode_length=10)
     tr = make_train(cfg, PointGoal())
     sig = eval_signature(tr, 16)
-    assert sig == (16, 16, True)
+    assert sig == (16, True)
     pre = Precompiler(tr, chunks=[2], eval_sigs=[sig])
     s_pre, m_pre = pre.run(tr.init(jax.random.PRNGKey(0)), 2)
     pre.wait()

@@ -196,3 +196,24 @@ def test_policy_compiles_once_and_vmaps():
         np.testing.assert_allclose(np.asarray(act[k, :2]), np.asarray(ref), atol=1e-5)
     # facing +x with the path going up-left: turns left (positive angular)
     assert float(act[0, 1]) > 0
+
+
+@pytest.mark.parametrize("dtype", ["float32", "bfloat16", "int8"])
+def test_percept_reads_the_probability_in_every_storage_dtype(dtype):
+    """percept's prob is sigmoid of the decoded log-odds (int8 stores fixed point: 4/127 per unit)."""
+    import types
+    from jaxrobot.mapping import occupancy as occ
+
+    lo = np.array([[-4.0, -0.4, 0.0], [0.85, 2.0, 4.0]], np.float32)
+    g = occ.init(lo.shape, RES, dtype=dtype)
+    scale = 4.0 / 127.0
+    stored = np.round(lo / scale).astype(np.int8) if dtype == "int8" else lo
+    g = g.replace(log_odds=jnp.asarray(stored).astype(g.log_odds.dtype))
+    z = jnp.zeros(())
+    st_ = types.SimpleNamespace(robot=types.SimpleNamespace(pose=jnp.zeros(3)), occupancy=g,
+                                coverage=types.SimpleNamespace(counts=jnp.zeros(lo.shape)), pan=z, t=z,
+                                depth=z, rgb=z, busy=jnp.zeros((), jnp.int32))
+    prob = np.asarray(F.percept(st_).prob)
+    want = 1.0 / (1.0 + np.exp(-(stored.astype(np.float64) * (scale if dtype == "int8" else 1.0))))
+    np.testing.assert_allclose(prob, want, atol=2e-3 if dtype == "bfloat16" else 1e-6)
+    assert prob[0, 2] == 0.5

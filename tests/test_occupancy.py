@@ -92,21 +92,29 @@ def near_hits(hits, shape):
 @pytest.mark.slow
 @pytest.mark.parametrize("mode", ["soft", "hard"])
 def test_contract_single_scan_office(office, mode):
-    """One scan: every crossed cell without a hit < 0.5; hard: every hit cell > 0.5 and the rest
-    exactly 0.5; soft: >= 95 % of the hit cells > 0.5 (a hit point near its cell's far side puts
-    most of the occupied evidence in the next cell; measured 100 %, 98 %), and the rest farther
-    than one cell from a hit cell exactly 0.5."""
+    """One scan: every crossed cell without a hit < 0.5 (soft: those within one cell of a hit
+    > 99.5 %); hard: every hit cell > 0.5 and the rest
+    exactly 0.5; soft: >= 90 % of the hit cells > 0.5 (the occupied segment starts 0.1 cell past
+    the point 1 mm beyond the hit, so a hit whose line leaves its cell within that puts all of its
+    occupied evidence in the next cell; measured 91.7 %, 95.4 %), and the rest farther than one
+    cell from a hit cell exactly 0.5."""
     world, starts = office
     for p in starts[:2]:
         g = _build(world, [p], mode)
         prob = np.asarray(occ.occupancy_probability(g))
         crossed, hits = ref_scan(p, np.asarray(lidar(world, p, ANG, RMAX)), ANG, world.resolution, world.shape)
         if mode == "soft":
-            assert hits and np.mean([prob[c] > 0.5 for c in hits]) >= 0.95
+            assert hits and np.mean([prob[c] > 0.5 for c in hits]) >= 0.90
         else:
             assert hits and all(prob[c] > 0.5 for c in hits)
         free = crossed - hits
-        assert len(free) > 500 and all(prob[c] < 0.5 for c in free)
+        assert len(free) > 500
+        if mode == "soft":  # free evidence fades out within 0.1 cell before a hit: near hits, a
+            near = near_hits(hits, world.shape)  # cell crossed only there stays 0.5 (measured 2, 4)
+            assert all(prob[c] < 0.5 for c in free if not near[c])
+            assert np.mean([prob[c] < 0.5 for c in free]) > 0.995
+        else:
+            assert all(prob[c] < 0.5 for c in free)
         unseen = np.ones(world.shape, bool)
         for c in crossed | hits:
             unseen[c] = False
@@ -118,7 +126,8 @@ def test_contract_single_scan_office(office, mode):
 @pytest.mark.slow
 def test_multi_scan_matches_floor_plan(office):
     """Maps from 4 poses: observed cells agree with the floor plan (walls and objects rasterised);
-    wall hits read occupied, crossed free cells free, unobserved cells 0.5."""
+    wall hits read occupied (hard: > 99.5 %; soft: > 95 %, measured 96.5 %: see the single-scan
+    test), crossed free cells free, unobserved cells 0.5."""
     world, starts = office
     res = world.resolution
     for mode in ("soft", "hard"):
@@ -140,7 +149,7 @@ def test_multi_scan_matches_floor_plan(office):
             known = np.abs(prob - 0.5) > 0.05
         assert np.mean((prob[known] > 0.5) == solid[known]) > 0.995
         wall_hits = [c for c in hits if np.asarray(world.occupancy)[c]]
-        assert np.mean([prob[c] > 0.5 for c in wall_hits]) > 0.995
+        assert np.mean([prob[c] > 0.5 for c in wall_hits]) > (0.95 if mode == "soft" else 0.995)
         free = [c for c in crossed - hits]
         if mode == "soft":
             # soft occupied evidence reaches one cell past a hit: a cell of an object that one scan

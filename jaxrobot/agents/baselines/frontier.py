@@ -31,6 +31,7 @@ from flax import struct
 
 from ..._geometry import world_to_cell, wrap_angle
 from ...mapping.frontiers import Frontiers, frontiers
+from ...mapping.occupancy import occupancy_probability
 from ...planning.wavefront import follow, inflate, wavefront
 from .runner import Behaviour
 
@@ -74,7 +75,7 @@ class Percept:
 def percept(env_state) -> Percept:
     """The `Percept` of an env state: a `Percept` is returned as is; an `ObjectSearch` env `State` or
     its `pipeline_state` (`jaxrobot.envs.object_search.ObjectSearchState`) is read field by field:
-    pose = robot.pose, prob = sigmoid(occupancy.log_odds), counts = coverage.counts, pan, t, depth,
+    pose = robot.pose, prob = occupancy probability (any log-odds storage dtype), counts = coverage.counts, pan, t, depth,
     rgb, busy, res = occupancy.resolution."""
     if isinstance(env_state, Percept):
         return env_state
@@ -84,7 +85,7 @@ def percept(env_state) -> Percept:
             raise ValueError(f"percept: env state {type(ps).__name__} has no field {name!r} (expected an "
                              "ObjectSearch state or a Percept)")
     occ = ps.occupancy
-    return Percept(pose=ps.robot.pose, prob=jax.nn.sigmoid(occ.log_odds), counts=ps.coverage.counts, pan=ps.pan,
+    return Percept(pose=ps.robot.pose, prob=occupancy_probability(occ), counts=ps.coverage.counts, pan=ps.pan,
                    t=ps.t, depth=ps.depth, rgb=ps.rgb, busy=ps.busy, res=occ.resolution)
 
 
