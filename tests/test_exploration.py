@@ -104,6 +104,16 @@ def test_coverage_counts_visible_cells(tmaze):
     mine = np.asarray(state.counts)
     assert np.sum(mine != ref) <= 2 and ref.max() == 4
     assert float(cov.coverage_fraction(state)) == pytest.approx(np.mean(mine > 0))
+    assert int(state.seen) == np.sum(mine > 0) and float(state.fraction) == pytest.approx(np.mean(mine > 0))
+    # the dense window and the sort / scatter traversals count the same cells
+    angj = jnp.asarray(ang)
+    for method, dedup in (("dense", "auto"), ("exact", "scatter"), ("exact", "sort")):
+        f = jax.jit(lambda s, p: cov.update(s, p, lidar(world, p, angj, vr), angj, vr, method=method, dedup=dedup))
+        s2 = cov.init(world.shape, world.resolution)
+        for k in range(4):
+            s2 = f(s2, jnp.asarray(start + np.array([0.0, 0.4 * k, 0.2 * k]), jnp.float32))
+        np.testing.assert_array_equal(np.asarray(s2.counts), mine, err_msg=f"{method}/{dedup}")
+        assert int(s2.seen) == int(state.seen)
     free = ~np.asarray(world.occupancy)
     assert float(cov.coverage_fraction(state, free)) == pytest.approx(np.sum((mine > 0) & free) / free.sum())
     # cells behind the first wall are never counted

@@ -295,7 +295,7 @@ class ObjectSearchState:
     busy: jax.Array  # () int32 steps of the running classification left (0: free to move)
     ranges: jax.Array  # (B,) float32 last mapping-lidar scan, metres, beams at env.lidar_angles
     occupancy: mp.OccupancyGrid  # log_odds (Hm, Wm) float32 (0 unknown)
-    coverage: cv.CoverageState  # counts (Hm, Wm) int32 camera sightings per cell, scratch (Hm*Wm,)
+    coverage: cv.CoverageState  # counts (Hm, Wm) int32 camera sightings per cell, seen () int32
     seam: sm.SeamMaps  # colour, surface, on_plane (Hm, Wm) float32 in [0, 1], 0.5 unknown, low = attention
     depth: jax.Array  # (h, w) float32 last camera z-depth, metres (0 = nothing)
     rgb: jax.Array  # (h, w, 3) uint8 last camera image
@@ -554,7 +554,7 @@ class ObjectSearch(JaxRobotEnv):
                 "false_positives": ps.false_positives.astype(jnp.float32),
                 "viewpoints": ps.viewpoints.astype(jnp.float32),
                 "classifications": ps.classifications.astype(jnp.float32),
-                "coverage": jnp.mean((ps.coverage.counts > 0).astype(jnp.float32)),
+                "coverage": ps.coverage.fraction,
                 "t": ps.t.astype(jnp.float32), "success": success, "collision": collision,
                 "overflow": overflow}
 
