@@ -17,7 +17,7 @@ from reference import clear_poses
 
 ANG = uniform_angles(180)
 RMAX = 6.0
-STEPS = (1e-3, 2e-3)  # metres (x, y) and radians (theta)
+STEPS = (1e-3, 2e-3, 1e-4)  # metres (x, y) and radians (theta)
 
 
 def free_poses(world, n, seed, clearance=4):
@@ -38,11 +38,11 @@ def scores_and_differences(world, poses, scans):
         return jnp.stack([jnp.sum((occ.occupancy_probability(g) - 0.5) * wall), jnp.sum(g.log_odds * free)])
 
     eye = jnp.eye(3, dtype=jnp.float32)
-    shifts = jnp.concatenate([eye * (s * h) for h in STEPS for s in (1.0, -1.0)])  # (12, 3)
+    shifts = jnp.concatenate([eye * (s * h) for h in STEPS for s in (1.0, -1.0)])  # (6 len(STEPS), 3)
 
     def one(p, r):
         jac, val = jax.jacfwd(lambda q: (scores(q, r), scores(q, r)), has_aux=True)(p)
-        around = jax.vmap(lambda d: scores(p + d, r))(shifts)  # (12, 2)
+        around = jax.vmap(lambda d: scores(p + d, r))(shifts)  # (6 len(STEPS), 2)
         return val, jac, around
 
     val, jac, around = (np.asarray(x, np.float64) for x in jax.jit(jax.vmap(one))(poses, scans))
@@ -63,8 +63,10 @@ def test_pose_gradient_matches_central_differences():
     """jax.grad of the scores agrees with 1 mm / 1 mrad central differences within 20 % at >= 80
     (wall) and >= 90 (free) of the 100 poses (measured 85, 96), and the 1 mm and 2 mm differences
     agree within 40 % at >= 85 / 90 (measured 90, 95; within 20 %: 62, 72): the differences shrink
-    with the step in theta, where a 1 mrad turn moves the hits 6 m away by 0.12 cell. Every
-    gradient is finite and non-zero."""
+    with the step in theta, where a 1 mrad turn moves the hits 6 m away by 0.12 cell. At 0.1 mm /
+    0.1 mrad, where the score is smooth, jax.grad agrees within 10 % at >= 98 of the 100 poses for
+    both scores (measured 100, 100; within 5 %: 100, 99): the misses at 1 mrad are the differences'
+    truncation error, not a wrong gradient. Every gradient is finite and non-zero."""
     world, _ = jr.worlds.make_generator("apartment").make(7)
     poses = free_poses(world, 100, 7)
     scans = jax.jit(jax.vmap(lambda p: lidar(world, p, ANG, RMAX)))(poses)
@@ -75,4 +77,7 @@ def test_pose_gradient_matches_central_differences():
     smooth40 = agreement(fd[1e-3], fd[2e-3], 0.4)
     print(f"grad vs FD (wall, free): {grad_ok.sum(0)} / 100; FD 1 mm vs 2 mm: {smooth.sum(0)} (20 %), "
           f"{smooth40.sum(0)} (40 %) / 100")
+    fine = agreement(jac, fd[1e-4], 0.1)
+    print(f"grad vs 0.1 mm / 0.1 mrad FD within 10 %: {fine.sum(0)} / 100")
     assert np.all(grad_ok.sum(0) >= [80, 90]) and np.all(smooth40.sum(0) >= [85, 90])
+    assert np.all(fine.sum(0) >= 98)
