@@ -1,4 +1,6 @@
 """TMazeSearch, the registry and the wrappers: Brax interface, compile-once, determinism, success."""
+import re
+
 import chex
 import jax
 import jax.numpy as jnp
@@ -149,6 +151,16 @@ def test_registry_errors_name_the_problem():
         jr.make("TMazeSearch", lidar_max_range=-1.0)
     with pytest.raises(KeyError, match="nosuch"):
         jr.make("TMazeSearch", world="nosuch")
+    # a misspelt world option: the config system's UnknownKeyError, listing the generator's keys
+    with pytest.raises(jr.config.UnknownKeyError, match=r"\['widht'\] in world_options of world generator "
+                       r"'t_maze'; known keys: \[.*'corridor'.*'stem'"):
+        jr.make("TMazeSearch", world_options={"widht": 3.0})
+    # physics options on the kinematic backend would be ignored: refused, naming the options set
+    for name in ("TMazeSearch", "ObjectSearch"):
+        with pytest.raises(jr.config.ConfigError, match=r"physics options \{'friction': 0.0\} are used only by "
+                           r"backend='mjx', got backend='kinematic'"):
+            jr.make(name, physics={"friction": 0.0})
+    assert jr.make("TMazeSearch", physics={}, bank_size=1).config.backend == "kinematic"  # the defaults: fine
     env = jr.make("TMazeSearch", config_overrides={"lidar_max_range": 6.0}, bank_size=2)
     assert env.config.lidar_max_range == 6.0 and env.bank.size == 2
     assert "TMazeSearch" in jr.registered()
@@ -266,3 +278,52 @@ def test_tmaze_map_mode_option():
     assert TMazeSearchConfig().map_mode == "hard" and TMazeSearchConfig(map_mode="soft").map_mode == "soft"
     with pytest.raises(ValueError, match="map_mode"):
         TMazeSearchConfig(map_mode="fuzzy")
+
+
+def test_batched_env_names_the_expected_action_and_param_shapes(contract_env):
+    """A batched env given one unbatched action, or params whose leaves are neither shared (the default's
+    shape) nor one per env ((B,) + that shape), raises a ValueError naming both shapes (at trace time);
+    so does an unbatched env given a batch of params."""
+    env = contract_env("TMazeSearch")
+    keys = jax.ShapeDtypeStruct((4, 2), jnp.uint32)
+    for wrapped in (jr.envs.VmapWrapper(env), jr.envs.wrap(env, episode_length=8)):
+        s = jax.eval_shape(wrapped.reset, keys)
+        for bad in [(2,), (3, 2), (4, 3), (4, 2, 1)]:
+            with pytest.raises(ValueError, match=re.escape(f"action must have shape (B, ...) = (4, 2), one action "
+                                                           f"(2,) per env, got shape {bad}")):
+                jax.eval_shape(wrapped.step, s, jax.ShapeDtypeStruct(bad, jnp.float32))
+        for bad in [(3,), (4, 4), (1,)]:
+            w = jr.rewards.SlayoWeights.make(exp=jnp.ones(bad))
+            with pytest.raises(ValueError, match=re.escape(f"params field 'exp' must have shape () (shared by the "
+                                                           f"batch) or (4,) (one setting per env, batch of 4), "
+                                                           f"got shape {bad}")):
+                jax.eval_shape(wrapped.reset, keys, w)
+        # one setting per env (and shared scalars): rewards (B,), each env keeps its own setting
+        sp = jax.eval_shape(wrapped.reset, keys, jr.rewards.SlayoWeights.make(exp=jnp.ones(4)))
+        assert sp.pipeline_state.params.exp.shape == sp.pipeline_state.params.hit.shape == (4,)
+        assert jax.eval_shape(wrapped.step, sp, jax.ShapeDtypeStruct((4, 2), jnp.float32)).reward.shape == (4,)
+        with pytest.raises(ValueError, match=r"params must be a SlayoWeights pytree with fields \['exp', 'hit', "
+                                             r"'step', 'yolo'\], got dict"):
+            jax.eval_shape(wrapped.reset, keys, {"exp": 1.0})
+    with pytest.raises(ValueError, match=re.escape("params field 'step' must have shape () (one setting per env")):
+        jax.eval_shape(env.reset, jax.random.PRNGKey(0), jr.rewards.SlayoWeights.make(step=jnp.ones(4)))
+
+
+@pytest.mark.slow
+def test_batched_env_takes_one_param_setting_per_env(contract_env):
+    """reset(keys (B, 2), params) with (B,) leaves gives env b the setting b (rewards (B,), not (B, B)); a
+    scalar leaf is shared. Reference: the env vmapped by hand over (key, setting) pairs, and r_step = -step."""
+    env = contract_env("TMazeSearch")
+    keys = jax.random.split(jax.random.PRNGKey(3), 4)
+    steps = jnp.array([0.001, 0.01, 0.1, 1.0], jnp.float32)
+    w = jr.rewards.SlayoWeights.make(step=steps, hit=5.0)
+    wrapped = jr.envs.wrap(env, episode_length=8)
+    step = jax.jit(wrapped.step)
+    a = jnp.zeros((4, 2))
+    s = step(jax.jit(wrapped.reset)(keys, w), a)
+    assert s.reward.shape == (4,) and s.pipeline_state.params.hit.shape == (4,)
+    np.testing.assert_array_equal(np.asarray(s.metrics["r_step"]), -np.asarray(steps))
+    full = jr.rewards.SlayoWeights.make(step=steps, hit=jnp.full(4, 5.0), exp=jnp.ones(4), yolo=jnp.ones(4))
+    ref = step(jax.jit(jax.vmap(lambda k, p: wrapped.env.reset(k, p)))(keys, full), a)
+    np.testing.assert_array_equal(np.asarray(s.reward), np.asarray(ref.reward))
+    np.testing.assert_array_equal(np.asarray(s.obs), np.asarray(ref.obs))

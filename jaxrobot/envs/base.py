@@ -2,6 +2,7 @@
 params, world and viewer hooks, action-shape checks), and config handling."""
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import Any
 
@@ -12,7 +13,8 @@ from .. import config as _config
 from . import specs
 from .core import Env, State
 
-__all__ = ["JaxRobotEnv", "State", "raw_key", "apply_overrides", "check_action"]
+__all__ = ["JaxRobotEnv", "State", "raw_key", "apply_overrides", "check_action", "check_params", "param_shapes",
+           "check_physics_used"]
 
 
 def raw_key(key) -> jax.Array:
@@ -44,6 +46,64 @@ def check_action(env, action) -> None:
                          f"action_size {env.action_size}), got shape {got}")
 
 
+def check_physics_used(where: str, backend: str, physics) -> None:
+    """Raise ValueError naming `where` when `physics` (a dataclass of the mjx backend's parameters,
+    e.g. `PhysicsConfig`) differs from its defaults while `backend` is not "mjx": the kinematic
+    backend would ignore those settings. The message lists the fields set."""
+    if backend == "mjx" or physics is None:
+        return
+    default = type(physics)()
+    changed = {f.name: getattr(physics, f.name) for f in dataclasses.fields(physics)
+               if getattr(physics, f.name) != getattr(default, f.name)}
+    if changed:
+        raise ValueError(f"{where}: physics options {changed} are used only by backend='mjx', got "
+                         f"backend={backend!r} (set backend: mjx, or leave physics out)")
+
+
+def _checked_reset(reset):
+    """`reset` that first checks its params (`check_params`)."""
+    @functools.wraps(reset)
+    def checked_reset(self, rng, params=None, *args, **kw):
+        check_params(self, params)
+        return reset(self, rng, params, *args, **kw) if params is not None or args or kw else reset(self, rng)
+
+    checked_reset.checks_params = True
+    return checked_reset
+
+
+def param_shapes(params) -> dict[str, tuple[int, ...]]:
+    """{field path ("exp", "a.b"): shape} of every leaf of a dynamic params pytree (in tree order)."""
+    flat, _ = jax.tree_util.tree_flatten_with_path(params)
+    return {jax.tree_util.keystr(path).lstrip(".").replace("['", "").replace("']", ""): tuple(jnp.shape(v))
+            for path, v in flat}
+
+
+def check_params(env, params, batch: int | None = None) -> None:
+    """Raise ValueError unless `params` fits the env's dynamic params `env.default_params()`: the same
+    pytree structure, each leaf of the default's shape (unbatched: `batch` None), or of that shape or
+    (batch,) + that shape (one setting per env of a batch of `batch`). The message names the env, the
+    field, the expected and the given shape. Nothing is checked when `params` is None or the env
+    declares no default params (None)."""
+    default = getattr(env, "default_params", None)
+    default = default() if callable(default) else None
+    if params is None or default is None:
+        return
+    name = type(getattr(env, "unwrapped", env)).__name__
+    want, got = param_shapes(default), param_shapes(params)
+    if jax.tree_util.tree_structure(default) != jax.tree_util.tree_structure(params):
+        raise ValueError(f"{name}.reset: params must be a {type(default).__name__} pytree with fields "
+                         f"{sorted(want)}, got {type(params).__name__} with {sorted(got)}")
+    for k, shape in want.items():
+        g = got[k]
+        if g == shape or (batch is not None and g == (batch,) + shape):
+            continue
+        if batch is None:
+            raise ValueError(f"{name}.reset: params field {k!r} must have shape {shape} (one setting per env; "
+                             f"vmap reset, or use a batched env, for a batch of settings), got shape {g}")
+        raise ValueError(f"{name}.reset: params field {k!r} must have shape {shape} (shared by the batch) or "
+                         f"{(batch,) + shape} (one setting per env, batch of {batch}), got shape {g}")
+
+
 class JaxRobotEnv(Env):
     """A jaxrobot environment: Brax's `Env` interface (`reset(key) -> State`, `step(state, action)`)
     and the env contract every registered env fulfils:
@@ -54,7 +114,8 @@ class JaxRobotEnv(Env):
       in [-1, 1].
     - `step` rejects an action whose shape is not `action_spec.shape` with a ValueError naming the
       expected shape, at trace time (every subclass's `step` is wrapped by `check_action`).
-    - `default_params()`: the dynamic params pytree `reset(key, params)` takes (None: none).
+    - `default_params()`: the dynamic params pytree `reset(key, params)` takes (None: none);
+      `reset` rejects params of another structure or leaf shape (`check_params`), at trace time.
     - `world(pipeline_state)`: the World of an episode; `viewer_pose(pipeline_state)` (3,) (x, y
       metres, theta radians; default `pipeline_state.robot.pose`, the true pose) and
       `viewer_beams(pipeline_state)` -> (angles (N,) radians relative to the heading, ranges (N,)
@@ -69,6 +130,9 @@ class JaxRobotEnv(Env):
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
+        reset = cls.__dict__.get("reset")
+        if reset is not None and not getattr(reset, "checks_params", False):
+            cls.reset = _checked_reset(reset)
         step = cls.__dict__.get("step")
         if step is None or getattr(step, "checks_action", False):
             return

@@ -94,7 +94,7 @@ from ..sensors.lidar import lidar, uniform_angles
 from ..worlds.bank import NUM_STARTS, Generator, WorldBank, make_generator
 from ..worlds.types import World, stack_worlds
 from . import specs
-from .base import JaxRobotEnv, State, raw_key
+from .base import JaxRobotEnv, check_physics_used, State, raw_key
 
 NUM_TARGETS = 3
 # palette for distractors that should not look like any target (filtered against the targets)
@@ -216,6 +216,7 @@ class ObjectSearchConfig:
 
     def __post_init__(self):
         check_backend("ObjectSearch", self.backend, self.dt, self.physics)
+        check_physics_used("ObjectSearch", self.backend, self.physics)
         for name in ("robot_radius", "max_speed", "max_turn", "max_pan_rate", "dt", "lidar_max_range",
                      "map_resolution", "camera_hfov", "camera_z", "camera_max_depth", "colour_spread",
                      "seam_object_size", "seam_min_pixels", "coverage_range", "classify_time", "crop_spacing",

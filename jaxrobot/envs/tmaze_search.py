@@ -54,7 +54,7 @@ from ..sensors.lidar import lidar, slayo_angles
 from ..worlds.bank import WorldBank, make_generator
 from ..worlds.types import World
 from . import specs
-from .base import JaxRobotEnv, State, raw_key
+from .base import JaxRobotEnv, check_physics_used, State, raw_key
 
 POSE_SOURCES = ("slam", "odometry", "true")
 EXP_SOURCES = ("mapping", "slam")
@@ -127,6 +127,7 @@ class TMazeSearchConfig:
 
     def __post_init__(self):
         check_backend("TMazeSearch", self.backend, self.dt, self.physics)
+        check_physics_used("TMazeSearch", self.backend, self.physics)
         for name in ("robot_radius", "max_speed", "max_turn", "dt", "lidar_max_range", "map_fov",
                      "map_max_range", "map_resolution", "slam_gate", "camera_hfov", "camera_z", "camera_max_depth"):
             if not getattr(self, name) > 0:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-from .base import raw_key
+from .base import check_params, raw_key
 from .core import Env, State, Wrapper
 
 _RESET_SALT = 0x5EED
@@ -20,6 +20,38 @@ def _reset(env: Env, rng, params):
     in `pipeline_state.params`, e.g. reward weights that a sweep vmaps over)."""
     # Env.reset declares rng only; envs with dynamic params also take params
     return env.reset(rng) if params is None else env.reset(rng, params)  # type: ignore[call-arg]
+
+
+def batch_params(env: Env, params, batch: int):
+    """`params` for a batch of `batch` envs: every leaf (B,) + the shape of the env's default params
+    leaf (`env.default_params()`), a shared leaf (the default's shape) broadcast to all B. A leaf of
+    any other shape raises ValueError naming the field, the two accepted shapes and the given one.
+    None stays None; params of an env without default params are broadcast leaf by leaf."""
+    if params is None:
+        return None
+    check_params(env, params, batch)
+    default = getattr(env, "default_params", None)
+    default = default() if callable(default) else None
+    if default is None:
+        return jax.tree_util.tree_map(lambda v: jnp.broadcast_to(v, (batch,) + jnp.shape(v)), params)
+    return jax.tree_util.tree_map(lambda v, d: jnp.broadcast_to(jnp.asarray(v), (batch,) + jnp.shape(d)),
+                                  params, default)
+
+
+def check_batched_action(env: Env, state: State, action) -> None:
+    """Raise ValueError (at trace time) unless `action` has shape (B,) + the env's action shape, B the
+    batch of `state` (its `done` (B,)); the message names the expected and the given shape."""
+    b = tuple(jnp.shape(state.done))
+    spec = getattr(env, "action_spec", None)
+    one = tuple(spec.shape) if spec is not None else (int(env.action_size),)
+    got = tuple(jnp.shape(action))
+    if got != b + one:
+        raise ValueError(f"{type(env.unwrapped).__name__} (batched, {b[0] if b else '?'} envs).step: action must "
+                         f"have shape (B, ...) = {b + one}, one action {one} per env, got shape {got}")
+
+
+def _batch(rng) -> int:
+    return int(jnp.shape(rng)[0])
 
 
 class EpisodeWrapper(Wrapper):
@@ -108,21 +140,26 @@ class AutoResetWrapper(Wrapper):
 
 class VmapWrapper(Wrapper):
     """Batches an env: `reset(keys)` with keys (B, 2) or a (B,) typed key array, or `reset(key)`
-    with `batch_size` set; `step(states, actions (B, action_size))`."""
+    with `batch_size` set; `step(states, actions (B, action_size))` (another action shape raises a
+    ValueError naming the expected (B, action_size) and the given shape)."""
 
     def __init__(self, env: Env, batch_size: int | None = None):
         super().__init__(env)
         self.batch_size = batch_size
 
     def reset(self, rng, params=None) -> State:
-        """`params`: the env's dynamic parameters, shared by the batch (broadcast), or None."""
+        """`params`: the env's dynamic parameters, or None (the env's defaults). Each leaf has the
+        shape of the env's `default_params()` leaf (shared by the batch) or a leading batch axis
+        (B,) + that shape (one setting per env); other shapes raise ValueError (`batch_params`)."""
         if self.batch_size is not None:
             rng = jax.random.split(rng, self.batch_size)
         if params is None:
             return jax.vmap(self.env.reset)(rng)
-        return jax.vmap(lambda k: self.env.reset(k, params))(rng)  # type: ignore[call-arg]  # envs with dynamic params
+        p = batch_params(self.env, params, _batch(rng))
+        return jax.vmap(lambda k, q: self.env.reset(k, q))(rng, p)  # type: ignore[call-arg]  # envs with dynamic params
 
     def step(self, state: State, action) -> State:
+        check_batched_action(self.env, state, action)
         return jax.vmap(self.env.step)(state, action)
 
 
@@ -185,7 +222,7 @@ def auto_reset_batch(env: Env, s: State, slots: int | None = None) -> State:
 
 class VmapAutoResetWrapper(Wrapper):
     """Batched env with fresh auto-reset computed for few envs per step (`auto_reset_batch`):
-    `reset(keys (B, 2))`, `step(states, actions (B, action_size))`. Same results as
+    `reset(keys (B, 2))`, `step(states, actions (B, action_size))` (checked as `VmapWrapper`'s). Same results as
     `VmapWrapper(AutoResetWrapper(env))`, cheaper when resets are rare."""
 
     def __init__(self, env: Env, batch_size: int | None = None, reset_slots: int | None = None):
@@ -195,12 +232,17 @@ class VmapAutoResetWrapper(Wrapper):
 
     def reset(self, rng, params=None) -> State:
         """The batch's first episodes (`first_reset` of the wrapped env: out of step when it is an
-        `EpisodeWrapper` with `out_of_step`); keys and `params` as `VmapWrapper.reset`."""
+        `EpisodeWrapper` with `out_of_step`); keys and `params` as `VmapWrapper.reset` (shared, or
+        one setting per env: each env's fresh episodes keep its own)."""
         if self.batch_size is not None:
             rng = jax.random.split(rng, self.batch_size)
-        return jax.vmap(lambda k: first_reset(self.env, k, params))(rng)
+        if params is None:
+            return jax.vmap(lambda k: first_reset(self.env, k))(rng)
+        p = batch_params(self.env, params, _batch(rng))
+        return jax.vmap(lambda k, q: first_reset(self.env, k, q))(rng, p)
 
     def step(self, state: State, action) -> State:
+        check_batched_action(self.env, state, action)
         return auto_reset_batch(self.env, jax.vmap(self.env.step)(state, action), self.reset_slots)
 
 

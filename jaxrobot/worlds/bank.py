@@ -16,6 +16,7 @@ import numpy as np
 from flax import struct
 
 from .._geometry import wrap_angle
+from ..config import UnknownKeyError
 from .clearance import clearance
 from .grid import pad_world
 from .types import World, index_world, stack_worlds
@@ -144,13 +145,16 @@ def register_generator(cls):
 
 
 def make_generator(name: str, **kwargs) -> Generator:
-    """The generator registered as `name` with its fields overridden by kwargs (unknown keys raise)."""
+    """The generator registered as `name` with its fields overridden by kwargs (its `world_options`).
+    An unknown name or option raises `jaxrobot.config.UnknownKeyError` (a KeyError and a ConfigError)
+    listing the known ones."""
     if name not in GENERATORS:
-        raise KeyError(f"unknown world generator {name!r}; known: {sorted(GENERATORS)}")
+        raise UnknownKeyError(f"unknown world generator {name!r}; known: {sorted(GENERATORS)}")
     cls = GENERATORS[name]
     # GENERATORS holds the registered generator classes, all dataclasses
     fields = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     bad = sorted(set(kwargs) - fields)
     if bad:
-        raise KeyError(f"unknown option(s) {bad} for world generator {name!r}; known: {sorted(fields)}")
+        raise UnknownKeyError(f"unknown key(s) {bad} in world_options of world generator {name!r}; known keys: "
+                              f"{sorted(fields)}")
     return cls(**kwargs)
