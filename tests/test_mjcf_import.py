@@ -343,3 +343,128 @@ def test_mjcf_generator_and_tmaze_search_on_a_scene(tmp_path):
     state = env.step(state, jnp.zeros(2))
     assert state.obs.shape == (22,) and np.all(np.isfinite(np.asarray(state.obs)))
     assert os.path.exists(q)
+
+
+# a room whose box faces are all off the 0.05 m grid (faces at x = 0.123 m, ...): table legs 4 cm wide,
+# a shelf turned by 90 deg, a crate, a low slab, a cylinder; the floor in group 1
+OFF_GRID = """<mujoco>
+  <worldbody>
+    <geom name="floor" type="plane" size="5 5 0.1" group="1"/>
+    <geom name="w_w" type="box" pos="-2.037 0.011 1.2" size="0.1 2.2 1.2"/>
+    <geom name="w_e" type="box" pos="2.013 0.011 1.2" size="0.1 2.2 1.2"/>
+    <geom name="w_s" type="box" pos="-0.012 -2.089 1.2" size="2.125 0.1 1.2"/>
+    <geom name="w_n" type="box" pos="-0.012 2.111 1.2" size="2.125 0.1 1.2"/>
+    <geom name="leg0" type="box" pos="0.143 0.517 0.36" size="0.02 0.02 0.36" rgba="0.6 0.3 0.1 1"/>
+    <geom name="leg1" type="box" pos="0.943 0.517 0.36" size="0.02 0.02 0.36" rgba="0.6 0.3 0.1 1"/>
+    <geom name="leg2" type="box" pos="0.143 1.137 0.36" size="0.02 0.02 0.36" rgba="0.6 0.3 0.1 1"/>
+    <geom name="shelf" type="box" pos="-1.2345 1.0021 0.61" size="0.3137 0.1211 0.61" euler="0 0 90"/>
+    <geom name="crate" type="box" pos="-0.777 -1.013 0.2" size="0.2017 0.1733 0.2" rgba="0.2 0.7 0.2 1"/>
+    <geom name="slab" type="box" pos="1.311 -0.903 0.05" size="0.4 0.233 0.05"/>
+    <geom name="bin" type="cylinder" pos="-0.4 0.3 0.3" size="0.127 0.3"/>
+  </worldbody>
+</mujoco>"""
+OFF_GRID_POSES = [(0.0, 0.0, 0.3), (0.55, 0.83, 1.9), (-0.5, -0.4, -2.2), (1.5, 1.5, -2.5), (-1.6, -1.5, 0.7),
+                  (0.5, -1.6, 1.2)]  # MuJoCo frame, free space
+
+
+def _posed(xml):
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    return m, d
+
+
+def test_off_grid_boxes_stay_exact_and_the_lidar_matches_mj_ray():
+    """Boxes whose faces lie off the grid are World boxes with the scene's faces (not cells), the grid
+    marks exactly the cells they overlap, and the lidar equals mj_ray within 1 mm on every beam
+    (6 poses x 90 beams x 3 heights; rasterised at 0.05 m the same scene was off by up to 3 m)."""
+    world, others = from_mjcf(OFF_GRID, others="return")
+    m, d = _posed(OFF_GRID)
+    org = others.origin
+    np.testing.assert_allclose(org, [-2.137, -2.189], atol=1e-9)
+    nb = int(np.asarray(world.box_valid).sum())
+    assert nb == world.num_boxes == 10
+    box_ids = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX]
+    for k, g in enumerate(box_ids):  # scene order; faces from MuJoCo's posed geom (the shelf turned)
+        half = np.abs(d.geom_xmat[g].reshape(3, 3)) @ m.geom_size[g]
+        lo, hi = d.geom_xpos[g] - half, d.geom_xpos[g] + half
+        want = np.array([lo[0] - org[0], lo[1] - org[1], hi[0] - org[0], hi[1] - org[1]])
+        np.testing.assert_allclose(np.asarray(world.boxes[k]), want, atol=2e-6, err_msg=m.geom(g).name)
+        assert float(world.box_height[k]) == pytest.approx(hi[2], abs=1e-6)
+    leg = np.asarray(world.boxes[4])
+    assert leg[2] - leg[0] == pytest.approx(0.04, abs=1e-6)  # a 4 cm leg stays 4 cm
+    # occupancy: a cell is solid exactly when it overlaps a box (with positive area)
+    h, w = world.shape
+    jj, ii = np.meshgrid(np.arange(w), np.arange(h))
+    cover = np.zeros((h, w), bool)
+    for x0, y0, x1, y1 in np.asarray(world.boxes, np.float64):
+        cover |= (jj * RES < x1 - 1e-6) & ((jj + 1) * RES > x0 + 1e-6) & (ii * RES < y1 - 1e-6) & ((ii + 1) * RES > y0 + 1e-6)
+    np.testing.assert_array_equal(np.asarray(world.occupancy), cover)
+    angles = np.asarray(jr.sensors.uniform_angles(90))
+    errs = []
+    for z in (0.07, 0.3, 0.9):
+        for x, y, th in OFF_GRID_POSES:
+            ours = np.asarray(jr.sensors.lidar(world, np.array([x - org[0], y - org[1], th], np.float32), angles, 8.0,
+                                               height=z))
+            ref = _mj_scan(m, d, (x, y), th, angles, z, 8.0, group=(1, 0, 0, 0, 0, 0))
+            errs.append(np.abs(ours - ref))
+    errs = np.concatenate(errs)
+    assert errs.max() < 1e-3, f"max error {errs.max() * 1e3:.3f} mm"
+    assert np.mean(errs < 8.0) > 0.5  # most beams hit something
+
+
+def _mj_depth(m, d, cam, xyz, theta):
+    """(H, W) z-depth of a `Camera` at MuJoCo point xyz, heading theta, by mj_ray (the camera's
+    documented pixel rays: d = fwd + a left + b up, so the ray parameter is the z-depth); 0 for none."""
+    p, c, s = cam.pitch, np.cos(theta), np.sin(theta)
+    fwd = np.array([np.cos(p) * c, np.cos(p) * s, np.sin(p)])
+    left = np.array([-s, c, 0.0])
+    up = np.array([-np.sin(p) * c, -np.sin(p) * s, np.cos(p)])
+    f = cam.width / 2 / np.tan(cam.hfov / 2)
+    out = np.zeros((cam.height, cam.width))
+    gid = np.zeros(1, np.int32)
+    for r in range(cam.height):
+        for col in range(cam.width):
+            v = fwd - (col + 0.5 - cam.width / 2) / f * left - (r + 0.5 - cam.height / 2) / f * up
+            n = np.linalg.norm(v)
+            t = mujoco.mj_ray(m, d, np.asarray(xyz, np.float64), v / n, None, 1, -1, gid)
+            out[r, col] = 0.0 if t < 0 or t / n > cam.max_depth else t / n
+    return out
+
+
+def test_off_grid_boxes_camera_depth_matches_mj_ray():
+    """The camera's z-depth of the off-grid scene equals mj_ray's per pixel within 1 mm (16 x 12, 3 poses)."""
+    import jax
+
+    world, others = from_mjcf(OFF_GRID, others="return")
+    m, d = _posed(OFF_GRID)
+    cam = jr.sensors.Camera(width=16, height=12, hfov=1.2, z=0.3, pitch=-0.25, max_depth=8.0)
+    render = jax.jit(lambda p: jr.sensors.render(world, p, cam).depth)
+    for x, y, th in OFF_GRID_POSES[:3]:
+        ours = np.asarray(render(np.array([x - others.origin[0], y - others.origin[1], th], np.float32)))
+        ref = _mj_depth(m, d, cam, (x, y, cam.z), th)
+        np.testing.assert_allclose(ours, ref, atol=1e-3, err_msg=f"pose {(x, y, th)}")
+
+
+def test_more_boxes_than_slots_are_rasterised_with_a_warning():
+    """Two boxes into one slot: rasterised (faces rounded to the grid) and merged, with a RasterWarning
+    giving the area added / removed and the largest face shift, numbers worked out by hand below."""
+    xml = ("<mujoco><worldbody>"
+           "<geom type='box' pos='0.256 0.255 0.5' size='0.244 0.235 0.5'/>"  # x 0.012-0.5, y 0.02-0.49
+           "<geom type='box' pos='0.7565 0.255 0.5' size='0.2565 0.235 0.5'/>"  # x 0.5-1.013
+           "</worldbody></mujoco>")
+    exact = from_mjcf(xml)
+    assert exact.num_boxes == 2 and int(np.asarray(exact.box_valid).sum()) == 2
+    with pytest.warns(jr.worlds.RasterWarning) as rec:
+        world = from_mjcf(xml, max_boxes=1)
+    # World frame (origin 0.012, 0.02): the union is [0, 1.001] x [0, 0.47]; rounded to the grid it is
+    # [0, 1.0] x [0, 0.45] (0.47 / 0.05 = 9.4 -> 9 cells): nothing added, 1.001 * 0.47 - 0.45 m^2
+    # removed; the largest shift is the north face, 0.02 m (the shared face moves 0.012 m)
+    msg = str(rec[0].message)
+    assert "2 boxes but max_boxes=1" in msg and "merged into 1 boxes" in msg
+    assert "adds 0 m^2" in msg and f"removes {1.001 * 0.47 - 0.45:.4g} m^2" in msg and "up to 0.02 m" in msg
+    np.testing.assert_allclose(np.asarray(world.boxes), [[0.0, 0.0, 1.0, 0.45]], atol=1e-6)
+    with pytest.raises(ValueError, match="has 2 boxes, 2 when merged on the 0.05 m grid, but max_boxes=1"):
+        from_mjcf(xml.replace("pos='0.7565 0.255 0.5' size='0.2565 0.235 0.5'",
+                              "pos='0.7565 0.255 0.4' size='0.2565 0.235 0.4'"), max_boxes=1)
+

@@ -126,6 +126,38 @@ def from_grid(occupancy, resolution: float = 0.05, heights=None, colors=None, ma
                           box_color=box_c, box_valid=valid, **_empty_objects()), resolution)
 
 
+def boxes_world(boxes, box_height, box_color, occupancy, heights, colors, resolution: float,
+                max_boxes: int | None = None) -> World:
+    """World whose boxes are the given exact boxes (host function), e.g. a scene's geometry whose faces
+    lie off the grid, with the grid arrays describing the same solids cell by cell.
+
+    boxes: (K, 4) [x0, y0, x1, y1] metres (x1 > x0, y1 > y0); box_height: (K,) metres (> 0);
+    box_color: (K, 3) integers 0-255. occupancy / heights / colors: (H, W), (H, W), (H, W, 3) as in
+    `from_grid` (e.g. every cell a box overlaps). resolution: metres per cell. max_boxes: box slots
+    (default K, at least 1; error when K is more). No objects; see `add_objects`."""
+    b = np.asarray(boxes, np.float64).reshape(-1, 4)
+    k = len(b)
+    bh = np.asarray(box_height, np.float64).reshape(-1)
+    if bh.shape != (k,):
+        raise ValueError(f"box_height must have shape ({k},), got {bh.shape}")
+    _check_finite("boxes", b)
+    _check_finite("box_height", bh)
+    if k and (np.any(b[:, 2] <= b[:, 0]) or np.any(b[:, 3] <= b[:, 1]) or np.any(bh <= 0)):
+        raise ValueError("boxes must have x1 > x0, y1 > y0 and height > 0")
+    bc = _as_color("box_color", np.asarray(box_color).reshape(-1, 3) if k else np.zeros((0, 3), np.uint8), (k, 3))
+    base = from_grid(occupancy, resolution, heights=heights, colors=colors, max_boxes=None)
+    kmax = max(1, k) if max_boxes is None else int(max_boxes)
+    if k > kmax:
+        raise ValueError(f"world needs {k} boxes but max_boxes={kmax}")
+    a = _host(base)
+    a["boxes"] = np.full((kmax, 4), FAR, np.float32)
+    a["box_height"] = np.zeros((kmax,), np.float32)
+    a["box_color"] = np.zeros((kmax, 3), np.uint8)
+    a["box_valid"] = np.zeros((kmax,), bool)
+    a["boxes"][:k], a["box_height"][:k], a["box_color"][:k], a["box_valid"][:k] = b, bh, bc, True
+    return _to_world(a, float(resolution))
+
+
 def _to_world(arrays: dict, resolution: float) -> World:
     return World(**{k: jnp.asarray(v) for k, v in arrays.items()}, resolution=resolution)
 

@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import warnings
 from typing import Any
 
 import numpy as np
 
-from .grid import add_objects, from_grid, pad_world
+from .grid import add_objects, boxes_world, from_grid, pad_world
 from .types import DEFAULT_WALL_HEIGHT, World
 
 GROUP_STATIC = 0
@@ -204,6 +205,95 @@ class MjcfOthers:
         return len(self.geom_ids)
 
 
+class RasterWarning(UserWarning):
+    """`from_mjcf` replaced exact scene geometry by cells of the World's grid; the message gives the
+    size of the change (solid area added / removed in m^2, the largest face shift in metres)."""
+
+
+SNAP = 1e-6  # metres: a box face this close to a cell boundary is put on it (round trips stay exact)
+
+
+def snap_box(rect, res: float) -> np.ndarray:
+    """(4,) float64 box [x0, y0, x1, y1] (metres) with every face within `SNAP` of a cell boundary
+    (a multiple of `res`) moved onto it; other faces are kept exactly."""
+    r = np.asarray(rect, np.float64)
+    k = np.round(r / res)
+    return np.where(np.abs(r - k * res) <= SNAP, k * res, r)
+
+
+def clip_box(rect, extent):
+    """(4,) box clipped to the grid [0, width] x [0, height] (metres), or None when nothing is left."""
+    wx, wy = (float(v) for v in extent)
+    x0, y0, x1, y1 = np.asarray(rect, np.float64)
+    out = np.array([max(x0, 0.0), max(y0, 0.0), min(x1, wx), min(y1, wy)])
+    return out if out[2] > out[0] and out[3] > out[1] else None
+
+
+def _cells(lo: float, hi: float, res: float, n: int, mode: str) -> slice:
+    """Cells [a, b) along one axis of the interval [lo, hi] metres: "cover" every cell it overlaps
+    with positive length; "round" its ends rounded to the nearest boundary (a piece thinner than one
+    cell keeps the cell under its centre)."""
+    if mode == "cover":
+        a, b = int(np.floor(lo / res + SNAP / res)), int(np.ceil(hi / res - SNAP / res))
+    else:
+        a, b = int(np.round(lo / res)), int(np.round(hi / res))
+    if b <= a:
+        a = int(np.floor((lo + hi) / 2 / res))
+        b = a + 1
+    return slice(min(max(a, 0), n), min(max(b, 0), n))
+
+
+def rasterise_boxes(rects, tops, rgb, shape, res: float, mode: str):
+    """(occupancy (H, W) bool, heights (H, W) float32 metres, colours (H, W, 3) uint8) of boxes
+    `rects` (K, 4) [x0, y0, x1, y1] metres with tops (K,) metres and colours (K, 3), on a grid of
+    `shape` cells of `res` metres. mode "cover": every cell a box overlaps is solid (a superset of
+    the boxes, for planning and start poses); "round": faces rounded to the nearest cell boundary.
+    Where boxes overlap, the taller one gives height and colour (ties: the earlier one)."""
+    h, w = shape
+    occ = np.zeros((h, w), bool)
+    hts = np.zeros((h, w), np.float32)
+    cols = np.zeros((h, w, 3), np.uint8)
+    for (x0, y0, x1, y1), top, c in zip(np.asarray(rects, np.float64).reshape(-1, 4), tops, rgb):
+        si, sj = _cells(y0, y1, res, h, mode), _cells(x0, x1, res, w, mode)
+        top32 = np.float32(top)
+        win = hts[si, sj] < top32
+        occ[si, sj] |= win
+        hts[si, sj] = np.where(win, top32, hts[si, sj])
+        cols[si, sj] = np.where(win[..., None], np.asarray(c, np.uint8), cols[si, sj])
+    return occ, hts, cols
+
+
+def raster_change(rects, occupancy, res: float) -> tuple[float, float]:
+    """(area added, area removed) in m^2 when the union of boxes `rects` (K, 4) metres is replaced by
+    the solid cells of `occupancy` (H, W) at `res` metres per cell (exact, by coordinate compression)."""
+    occ = np.asarray(occupancy, bool)
+    h, w = occ.shape
+    r = np.asarray(rects, np.float64).reshape(-1, 4)
+    xs = np.unique(np.concatenate([np.arange(w + 1) * res, r[:, 0], r[:, 2]]).clip(0, w * res))
+    ys = np.unique(np.concatenate([np.arange(h + 1) * res, r[:, 1], r[:, 3]]).clip(0, h * res))
+    inside = np.zeros((len(ys) - 1, len(xs) - 1), bool)
+    for x0, y0, x1, y1 in r:
+        inside[np.searchsorted(ys, y0):np.searchsorted(ys, y1), np.searchsorted(xs, x0):np.searchsorted(xs, x1)] = True
+    cx, cy = (xs[:-1] + xs[1:]) / 2, (ys[:-1] + ys[1:]) / 2
+    solid = occ[np.minimum((cy / res).astype(int), h - 1)[:, None], np.minimum((cx / res).astype(int), w - 1)[None]]
+    area = np.diff(ys)[:, None] * np.diff(xs)[None]
+    return float(area[solid & ~inside].sum()), float(area[inside & ~solid].sum())
+
+
+def snap_shift(rects, res: float) -> float:
+    """Largest distance in metres by which a face of boxes `rects` (K, 4) moves when it is rounded to
+    the nearest cell boundary ("round" rasterising); a box thinner than a cell counts its widening."""
+    r = np.asarray(rects, np.float64).reshape(-1, 4)
+    if not len(r):
+        return 0.0
+    k = np.round(r / res)
+    thin = np.tile(k[:, 2:] <= k[:, :2], 2)  # per face (x0, y0, x1, y1): its box is thinner than a cell
+    c = (r[:, :2] + r[:, 2:]) / 2
+    lo = np.floor(c / res) * res
+    cell = np.concatenate([lo, lo + res], 1)
+    return float(np.max(np.where(thin, np.abs(cell - r), np.abs(k * res - r))))
+
+
 def _load_model(xml_or_path):
     """(MjModel, source description) of an XML string or a file path; clear errors naming the file."""
     import mujoco
@@ -310,11 +400,16 @@ def from_mjcf(xml_or_path, *, resolution: float | None = None, others: str = "re
 
     - a plane with normal +z at z = 0 is the floor (ignored); geoms entirely below z = 0 are dropped;
     - a box whose axes are the world's (any rotation by multiples of 90 deg) and whose bottom is at or
-      below the floor (within `FLOOR_TOL` = 1 mm) becomes solid cells up to its top z (`heights`) with
-      its colour. Each box is snapped to the grid: its x / y edges are rounded to the nearest cell
-      boundary, and a box thinner than one cell keeps the cell under its centre. Where boxes overlap,
-      the taller wins. The World's merged boxes are then built from those cells by `from_grid`, so
-      boxes and occupancy agree;
+      below the floor (within `FLOOR_TOL` = 1 mm) becomes one exact World box (`boxes`, `box_height`
+      = its top z, `box_color`), in scene order, clipped to the grid; faces within `SNAP` (1 um) of a
+      cell boundary are put on it, others kept where they are, so the lidar, camera and collision
+      see the scene's faces (within float32 rounding) wherever they lie. The grid arrays
+      (`occupancy`, `heights`, `colors`) mark every cell a box overlaps (a superset of the boxes, for
+      start poses and planners); where boxes overlap, the taller wins. When the scene has more boxes
+      than `max_boxes` slots, the boxes are rasterised instead (faces rounded to the nearest cell
+      boundary, a box thinner than a cell keeps the cell under its centre) and the cells merged by
+      `from_grid`, with a `RasterWarning` giving the solid area added and removed (m^2) and the
+      largest face shift (metres); an error when even the merged cells do not fit;
     - an upright cylinder (axis along z, bottom at or above the floor, or clipped at it) becomes an
       object (xy, radius, height, base, colour); object k is the k-th such geom in scene order;
     - colours come from the geom's rgba, or its material's when the rgba is MuJoCo's default;
@@ -405,32 +500,32 @@ def from_mjcf(xml_or_path, *, resolution: float | None = None, others: str = "re
     w = max(1, int(np.ceil(wx / res - 1e-6)))
     h = max(1, int(np.ceil(wy / res - 1e-6)))
 
-    occ = np.zeros((h, w), bool)
-    hts = np.zeros((h, w), np.float32)
-    cols = np.zeros((h, w, 3), np.uint8)
-    for g, (x0, y0, x1, y1, top) in boxes:
-        sl = []
-        for lo, hi, n, o in ((y0, y1, h, origin[1]), (x0, x1, w, origin[0])):
-            a, b = int(np.round((lo - o) / res)), int(np.round((hi - o) / res))
-            if b <= a:  # thinner than a cell: the cell under its centre
-                a = int(np.floor(((lo + hi) / 2 - o) / res))
-                b = a + 1
-            sl.append(slice(min(max(a, 0), n), min(max(b, 0), n)))
-        top32 = np.float32(top)
-        win = hts[sl[0], sl[1]] < top32  # the taller box wins; ties: the earlier one
-        occ[sl[0], sl[1]] |= win
-        hts[sl[0], sl[1]] = np.where(win, top32, hts[sl[0], sl[1]])
-        cols[sl[0], sl[1]] = np.where(win[..., None], _geom_rgb(m, g), cols[sl[0], sl[1]])
-
     if max_boxes is None and meta_slots is not None and meta_slots.size == 2:
         max_boxes = int(meta_slots[0])
     if max_objects is None and meta_slots is not None and meta_slots.size == 2:
         max_objects = int(meta_slots[1])
-    world = from_grid(occ, res, heights=hts, colors=cols)
-    nb = int(np.asarray(world.box_valid).sum())
-    if max_boxes is not None and nb > max_boxes:
-        raise ValueError(f"from_mjcf: {source} needs {nb} boxes at resolution {res} m but max_boxes={max_boxes}")
-    world = pad_world(world, max_boxes=max_boxes)
+    rects = [(g, clip_box(snap_box(np.asarray(v[:4]) - np.tile(origin, 2), res), (w * res, h * res)), v[4])
+             for g, v in boxes]
+    rects = [(g, r, top) for g, r, top in rects if r is not None]
+    rgb = [_geom_rgb(m, g) for g, _, _ in rects]
+    exact = np.asarray([r for _, r, _ in rects], np.float64).reshape(-1, 4)
+    tops = np.asarray([top for _, _, top in rects], np.float64)
+    if max_boxes is None or len(rects) <= max_boxes:
+        occ, hts, cols = rasterise_boxes(exact, tops, rgb, (h, w), res, "cover")
+        world = boxes_world(exact, tops, rgb, occ, hts, cols, res, max(1, max_boxes or len(rects)))
+    else:  # more boxes than slots: the grid's merged cells instead, if they fit
+        occ, hts, cols = rasterise_boxes(exact, tops, rgb, (h, w), res, "round")
+        world = from_grid(occ, res, heights=hts, colors=cols)
+        nb = int(np.asarray(world.box_valid).sum())
+        if nb > max_boxes:
+            raise ValueError(f"from_mjcf: {source} has {len(rects)} boxes, {nb} when merged on the {res} m grid, "
+                             f"but max_boxes={max_boxes}")
+        added, removed = raster_change(exact, occ, res)
+        warnings.warn(f"from_mjcf: {source} has {len(rects)} boxes but max_boxes={max_boxes}: rasterised to the "
+                      f"{res} m grid and merged into {nb} boxes, which adds {added:.4g} m^2 of solid floor area and "
+                      f"removes {removed:.4g} m^2; box faces move by up to {snap_shift(exact, res):.4g} m "
+                      "(raise max_boxes to keep every box exact)", RasterWarning, stacklevel=2)
+        world = pad_world(world, max_boxes=max_boxes)
 
     if targets is None:
         targets = (_custom(m, META_TARGETS, "text") or "").split()

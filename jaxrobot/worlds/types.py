@@ -26,7 +26,10 @@ class World:
     occupancy: jax.Array  # (H, W) bool, True = solid cell
     heights: jax.Array  # (H, W) float32, block height of each cell in metres (0 for free cells)
     colors: jax.Array  # (H, W, 3) uint8, RGB colour of each cell
-    boxes: jax.Array  # (K, 4) float32 [x0, y0, x1, y1] metres: solid cells merged into rectangles
+    # (K, 4) float32 [x0, y0, x1, y1] metres: the solids that sensors, collision and clearance see; the
+    # solid cells merged into rectangles (generators, `from_grid`), or exact boxes whose faces may lie
+    # off the grid (`boxes_world`, `from_mjcf`; the grid then marks every cell a box overlaps)
+    boxes: jax.Array
     box_height: jax.Array  # (K,) float32 metres, top of each box (bottom is the floor, z = 0)
     box_color: jax.Array  # (K, 3) uint8
     box_valid: jax.Array  # (K,) bool, False for padding (padding boxes sit at FAR, zero size)
