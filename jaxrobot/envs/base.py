@@ -90,7 +90,8 @@ def check_params(env, params, batch: int | None = None) -> None:
         return
     name = type(getattr(env, "unwrapped", env)).__name__
     want, got = param_shapes(default), param_shapes(params)
-    if jax.tree_util.tree_structure(default) != jax.tree_util.tree_structure(params):
+    want_tree: Any = jax.tree_util.tree_structure(default)
+    if want_tree != jax.tree_util.tree_structure(params):
         raise ValueError(f"{name}.reset: params must be a {type(default).__name__} pytree with fields "
                          f"{sorted(want)}, got {type(params).__name__} with {sorted(got)}")
     for k, shape in want.items():
