@@ -468,3 +468,115 @@ def test_more_boxes_than_slots_are_rasterised_with_a_warning():
         from_mjcf(xml.replace("pos='0.7565 0.255 0.5' size='0.2565 0.235 0.5'",
                               "pos='0.7565 0.255 0.4' size='0.2565 0.235 0.4'"), max_boxes=1)
 
+
+def test_render_mjx_matches_mj_ray_per_pixel():
+    """render_mjx (mjx.ray through the Camera's pixel rays) against CPU mj_ray per pixel on a 16 x 12
+    image: z-depth within 1 mm and the same geom id, over the floor, a sphere, a capsule, an ellipsoid,
+    a tilted box and a mesh; a batch of poses (one jitted call) with the robot's body excluded; cylinders
+    and noisy cameras refused."""
+    import jax
+    from mujoco import mjx
+
+    m, d = _posed(MJX_SCENE)
+    mx, dx = mjx.put_model(m), mjx.put_data(m, d)
+    group = (1, 0, 0, 0, 0, 0)
+    bot = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "bot")
+    cam = jr.sensors.Camera(width=16, height=12, hfov=1.4, z=0.35, pitch=-0.2, yaw=0.1, max_depth=5.0)
+    poses = np.array([[0.0, 0.0, 0.0], [0.3, 0.2, 2.3], [-0.5, -0.4, -1.9], [-0.8, 0.0, 3.0]], np.float32)
+    f = jax.jit(lambda p: jr.sensors.render_mjx(mx, dx, p, cam, geomgroup=group, bodyexclude=bot))
+    out = f(poses)
+    assert out.depth.shape == (4, 12, 16) and out.geom.shape == (4, 12, 16) and out.geom.dtype == np.int32
+    fl = cam.width / 2 / np.tan(cam.hfov / 2)
+    seen = set()
+    for i, (x, y, th) in enumerate(poses.astype(np.float64)):
+        phi, p = th + cam.yaw, cam.pitch
+        f_ = np.array([np.cos(p) * np.cos(phi), np.cos(p) * np.sin(phi), np.sin(p)])
+        left = np.array([-np.sin(phi), np.cos(phi), 0.0])
+        up = np.array([-np.sin(p) * np.cos(phi), -np.sin(p) * np.sin(phi), np.cos(p)])
+        gid = np.zeros(1, np.int32)
+        for r in range(cam.height):
+            for c in range(cam.width):
+                v = f_ - (c + 0.5 - cam.width / 2) / fl * left - (r + 0.5 - cam.height / 2) / fl * up
+                n = np.linalg.norm(v)
+                t = mujoco.mj_ray(m, d, np.array([x, y, cam.z]), v / n, np.array(group, np.uint8), 1, bot, gid)
+                hit = t >= 0 and t / n <= cam.max_depth
+                want_d, want_g = (t / n, int(gid[0])) if hit else (0.0, -1)
+                assert abs(float(out.depth[i, r, c]) - want_d) < 1e-3, (i, r, c, float(out.depth[i, r, c]), want_d)
+                assert int(out.geom[i, r, c]) == want_g, (i, r, c)
+                seen.add(want_g)
+    names = {m.geom(g).name for g in seen if g >= 0}
+    assert {"floor", "ball", "pipe", "egg", "crate", "tet"} <= names, names
+    with pytest.raises(ValueError, match=r"render_mjx: mjx.ray cannot intersect 'post' \(geom 6\): cylinder"):
+        jr.sensors.render_mjx(mx, dx, poses, cam)
+    with pytest.raises(ValueError, match="noise options"):
+        jr.sensors.render_mjx(mx, dx, poses, jr.sensors.Camera(16, 12, 1.0, 0.3, 0.0, depth_noise_std=0.01))
+
+
+def test_mjcf_generator_returns_the_others_for_the_mjx_sensors(tmp_path):
+    """The `mjcf` world generator takes others="return" (as the reject message of from_mjcf advises):
+    the bank holds the World part, `scene_others()` gives the MjcfOthers, and start poses keep the
+    robot's clearance from the others' bounding discs; TMazeSearch builds on such a scene."""
+    extra = ("    <geom name='ball' type='sphere' pos='0 0 0.3' size='0.4'/>\n"
+             "    <geom name='tilted' type='box' pos='-1 -1.5 0.3' size='0.3 0.3 0.3' euler='0 0 30'/>\n")
+    p = _hand_scene(tmp_path, extra)
+    with pytest.raises(ValueError, match="others='return'"):
+        jr.worlds.make_generator("mjcf", path=str(p)).bank(1)
+    gen = jr.worlds.make_generator("mjcf", path=str(p), others="return", robot_radius=0.2)
+    bank = gen.bank(2, seed=3)
+    oth = gen.scene_others()
+    assert oth.names == ("ball", "tilted") and np.allclose(oth.origin, [-3.0, -3.0])
+    world = bank.world(0)
+    ref = from_mjcf(p, others="ignore")  # the World part: others='return' keeps the same World here
+    np.testing.assert_array_equal(np.asarray(world.boxes), np.asarray(ref.boxes))
+    for k, g in enumerate(oth.geom_ids):  # every start clear of each other's disc (centre, bounding radius)
+        c = np.asarray(oth.data.geom_xpos[g, :2]) - oth.origin
+        dist = np.hypot(*(np.asarray(bank.starts[:, :, :2]) - c).reshape(-1, 2).T)
+        assert np.all(dist >= oth.model.geom_rbound[g] + 0.25 - 1e-6), oth.names[k]
+    with pytest.raises(ValueError, match=r"scene_others\(\) needs the world option others='return'"):
+        jr.worlds.make_generator("mjcf", path=str(p), others="ignore").scene_others()
+    env = jr.envs.make("TMazeSearch", world="mjcf", world_options={"path": str(p), "others": "return",
+                                                                   "targets": ["post"]}, bank_size=1)
+    assert env.generator.scene_others().names == ("ball", "tilted")
+
+
+@pytest.mark.slow
+def test_tmaze_search_camera_mjx_images_match_mj_ray(tmp_path):
+    """TMazeSearch with camera_mjx on an MJCF scene with others: the depth image (World boxes and
+    cylinders by `render`, the sphere and tilted box by `render_mjx`) equals mj_ray's z-depth per pixel
+    on the whole scene within 1 mm, at the reset pose; without others='return' the option is refused."""
+    import jax
+
+    extra = ("    <geom name='ball' type='sphere' pos='0 0 0.3' size='0.4'/>\n"
+             "    <geom name='tilted' type='box' pos='-1 -1.5 0.3' size='0.3 0.3 0.3' euler='0 0 30'/>\n")
+    p = _hand_scene(tmp_path, extra)
+    opts = {"path": str(p), "others": "return", "targets": ["post"]}
+    with pytest.raises(ValueError, match="camera_mjx needs world='mjcf' with world_options others='return'"):
+        jr.envs.make("TMazeSearch", world="mjcf", world_options={**opts, "others": "ignore"}, camera_mjx=True,
+                     bank_size=1)
+    env = jr.envs.make("TMazeSearch", world="mjcf", world_options=opts, camera_mjx=True, obs_images=("depth",),
+                       camera_width=16, camera_height=12, bank_size=1)
+    m = mujoco.MjModel.from_xml_path(str(p))
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    org = env.generator.scene_others().origin
+    cam = env.camera
+    seen = set()
+    for seed in (0, 1, 2):
+        s = jax.jit(env.reset)(jax.random.PRNGKey(seed))
+        x, y, th = np.asarray(s.pipeline_state.robot.pose, np.float64)
+        depth = np.asarray(s.obs["image"][..., 0]) * env.config.camera_max_depth
+        ref = _mj_depth(m, d, cam, (x + org[0], y + org[1], cam.z), th)
+        np.testing.assert_allclose(depth, ref, atol=1e-3, err_msg=f"seed {seed}")
+        fl = cam.width / 2 / np.tan(cam.hfov / 2)
+        gid = np.zeros(1, np.int32)
+        for r in range(cam.height):
+            for c in range(cam.width):  # which geoms the reference saw
+                pc, ph = cam.pitch, th + cam.yaw
+                fwd = np.array([np.cos(pc) * np.cos(ph), np.cos(pc) * np.sin(ph), np.sin(pc)])
+                left = np.array([-np.sin(ph), np.cos(ph), 0.0])
+                up = np.array([-np.sin(pc) * np.cos(ph), -np.sin(pc) * np.sin(ph), np.cos(pc)])
+                v = fwd - (c + 0.5 - cam.width / 2) / fl * left - (r + 0.5 - cam.height / 2) / fl * up
+                t = mujoco.mj_ray(m, d, np.array([x + org[0], y + org[1], cam.z]), v, None, 1, -1, gid)
+                if 0 <= t <= cam.max_depth:  # v . fwd = 1: t is the z-depth
+                    seen.add(m.geom(int(gid[0])).name)
+    assert seen & {"ball", "tilted"}, seen  # the others are in view at some reset

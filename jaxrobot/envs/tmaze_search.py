@@ -14,6 +14,10 @@ the observation is a dict {"vector": (22,), "image":
 (height, width, C)} with the camera's channels stacked (CNN-ready, float32 in [0, 1]). With
 `obs_box=False` the vector leaves out the detector box ((18,): pose, lidar, speed, turn), so a policy
 sees the target only through the image (the reward still uses the detector's box for R_yolo).
+With `camera_mjx` (on `world: mjcf` with `world_options: {others: return}`) the camera images also
+show the scene's geoms that are no part of the World (spheres, meshes, tilted boxes, ...), cast by
+`mjx.ray` (`jaxrobot.sensors.render_mjx`): nearer pixels take their depth, label 1 and flat colour;
+the lidar, collision and geometric detector still see only the World.
 Action (2,): (linear, angular) in [-1, 1]. angular * max_turn is the turn rate (rad/s). With
 `linear_action="forward"` (the default) the linear command maps affinely onto forward speeds,
 (linear + 1) / 2 * max_speed in [0, max_speed] m/s: a differential-drive search robot whose camera and
@@ -51,6 +55,7 @@ from ..perception.detector import box_from_labels, detect_geometric
 from ..perception.saliency import saliency
 from ..sensors.camera import Camera, render
 from ..sensors.lidar import lidar, slayo_angles
+from ..sensors.mjx_ray import merge_frames, mjx_view, render_mjx
 from ..worlds.bank import WorldBank, make_generator
 from ..worlds.types import World
 from . import specs
@@ -116,6 +121,7 @@ class TMazeSearchConfig:
     det_similar_colour: float = 60.0  # RGB distance under which a distractor looks like the target
     obs_images: tuple = ()  # camera channels in the observation: any of "depth", "rgb", "label"
     obs_box: bool = True  # the detector box in the observation vector (False: the policy sees no box)
+    camera_mjx: bool = False  # camera images also see an MJCF scene's others by mjx.ray (world mjcf, others: return)
     contact_tolerance: float = 0.02  # metres: body-to-target gap that counts as touching
     w_exp: float = 1.0  # default weights of the reward terms (the dynamic params override them)
     w_yolo: float = 1.0
@@ -232,6 +238,13 @@ class TMazeSearch(JaxRobotEnv):
                                      odom_noise_drift=c.odom_noise_drift, substeps=c.substeps)
         self._odom_noisy = bool(c.odom_noise_v or c.odom_noise_w or c.odom_noise_drift)
         self.physics = MjxScene(self.bank.worlds, c.robot_radius, c.physics) if c.backend == "mjx" else None
+        self.camera_view = None  # the scene's others for the camera (`camera_mjx`), an MjxView
+        if c.camera_mjx:
+            if getattr(gen, "name", None) != "mjcf" or getattr(gen, "others", None) != "return":
+                raise ValueError("TMazeSearch: camera_mjx needs world='mjcf' with world_options others='return' "
+                                 f"(the scene's geoms that are no part of the World), got world={c.world!r}"
+                                 + (f", others={gen.others!r}" if hasattr(gen, "others") else ""))
+            self.camera_view = mjx_view(gen.scene_others())  # type: ignore[attr-defined]  # an MjcfScene
 
     # ------------------------------------------------------------------ interface
     @property
@@ -359,7 +372,14 @@ class TMazeSearch(JaxRobotEnv):
 
     def _frame(self, world, pose):
         need = self.config.detector == "render" or bool(self.config.obs_images)
-        return render(world, pose, self.camera) if need else None
+        if not need:
+            return None
+        frame = render(world, pose, self.camera)
+        v = self.camera_view
+        if v is None:
+            return frame
+        extra = render_mjx(v.model, v.data, pose, self.camera, origin=v.origin, geomgroup=v.GEOMGROUP)
+        return merge_frames(frame, extra, v.rgb)
 
     def _image(self, world, frame):
         c = self.config

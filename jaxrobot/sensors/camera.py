@@ -134,8 +134,10 @@ class Frame:
 # ------------------------------------------------------------------------------------------------
 # per-camera constants (numpy, at trace time)
 
-def _pixel_ab(cam: Camera):
-    """(H*W,) a and b coefficients of each pixel's ray d = fwd + a*left + b*up (float64)."""
+def pixel_ab(cam: Camera):
+    """(a, b): (H*W,) float64 coefficients of each pixel's ray d = fwd + a*left + b*up (row-major,
+    row 0 at the top; see the module docstring), so that d . fwd = 1 and the ray parameter is the
+    z-depth in metres."""
     f = cam.focal
     cc, rr = np.meshgrid(np.arange(cam.width) + 0.5 - cam.width / 2, np.arange(cam.height) + 0.5 - cam.height / 2)
     return (-cc / f).reshape(-1), (-rr / f).reshape(-1)
@@ -380,7 +382,7 @@ def _render_one(world: World, pose, yaw, cam: Camera, pitch=None, hfov=None):
     ox, oy, th = pose[0], pose[1], pose[2]
     phi = th + yaw
     z = jnp.float32(cam.z)
-    pa, pb = _pixel_ab(cam)
+    pa, pb = pixel_ab(cam)
     if hfov is not None:  # run-time zoom: the same pixel grid, focal (width / 2) / tan(hfov / 2)
         scale = jnp.tan(hfov / 2) / math.tan(cam.hfov / 2)
         pa, pb = jnp.asarray(pa, jnp.float32) * scale, jnp.asarray(pb, jnp.float32) * scale

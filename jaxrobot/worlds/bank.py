@@ -107,9 +107,11 @@ class Generator:
 
 
 def free_starts(world: World, clearance_m: float, n: int, rng: np.random.Generator,
-                region=None) -> np.ndarray:
+                region=None, keepout=None) -> np.ndarray:
     """Host: n random start poses (x, y, theta) on cell centres with at least `clearance_m` metres of
-    free space to every solid cell, the grid edge and every object. region: optional (x0, y0, x1, y1)."""
+    free space to every solid cell, the grid edge, every object and every `keepout` disc (an optional
+    (K, 3) array of (x, y, radius) metres, e.g. geoms that are no part of the World). region: optional
+    (x0, y0, x1, y1) metres."""
     import cv2
 
     occ = np.asarray(world.occupancy)
@@ -124,6 +126,8 @@ def free_starts(world: World, clearance_m: float, n: int, rng: np.random.Generat
     for k in np.flatnonzero(np.asarray(world.obj_valid)):
         c, r = np.asarray(world.obj_xy[k]), float(world.obj_radius[k])
         ok &= np.hypot(x - c[0], y - c[1]) >= r + clearance_m
+    for cx, cy, r in np.asarray(keepout if keepout is not None else np.zeros((0, 3)), np.float64).reshape(-1, 3):
+        ok &= np.hypot(x - cx, y - cy) >= r + clearance_m
     if region is not None:
         x0, y0, x1, y1 = region
         ok &= (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)

@@ -12,7 +12,7 @@ import numpy as np
 
 from .bank import Generator, free_starts, register_generator
 from .grid import add_objects, from_grid
-from .mjcf import from_mjcf
+from .mjcf import OTHERS_MODES, from_mjcf
 from .types import DEFAULT_WALL_COLOR, DEFAULT_WALL_HEIGHT
 
 TARGET_COLOR = (220, 30, 30)
@@ -715,11 +715,13 @@ class MjcfScene(Generator):
     robot's free space with at least `robot_radius + start_margin` metres to every solid cell, the
     grid's edge and every object (`free_starts`), optionally inside `start_region` (x0, y0, x1, y1)
     World metres, with uniform random headings. resolution: metres per cell (0: the scene's metadata,
-    else 0.05). others: "reject" (default) or "ignore" for the geoms a World cannot express (see
-    `from_mjcf`; a bank holds Worlds only, so "return" is not an option here). targets: names of
-    cylinder geoms marked `obj_target` (default: those `to_mjcf` recorded, else none; tasks that look
-    for a target, such as `TMazeSearch`, need one). max_boxes / max_objects: slot counts (0: exactly
-    what the scene needs).
+    else 0.05). others: what to do with the geoms a World cannot express (see `from_mjcf`): "reject"
+    (default: an error naming them), "ignore" (dropped) or "return" (left out of the World, which
+    keeps the frame they widen, and given by `scene_others()` as `MjcfOthers` for `lidar_mjx` /
+    `render_mjx`; start poses keep `robot_radius + start_margin` from their bounding spheres' discs).
+    targets: names of cylinder geoms marked `obj_target` (default: those `to_mjcf` recorded, else
+    none; tasks that look for a target, such as `TMazeSearch`, need one). max_boxes / max_objects:
+    slot counts (0: exactly what the scene needs).
     """
 
     path: str = ""
@@ -733,23 +735,42 @@ class MjcfScene(Generator):
 
     name = "mjcf"
 
-    def scene(self):
-        """The scene's World (slots padded to max_boxes / max_objects where > 0)."""
+    def _load(self):
+        """(World, MjcfOthers or None) of the scene (slots padded to max_boxes / max_objects where > 0)."""
         if not self.path:
             raise ValueError("mjcf: world option `path` (an MJCF .xml file) is required")
-        if self.others not in ("reject", "ignore"):
-            raise ValueError(f"mjcf: others must be 'reject' or 'ignore' for a world bank, got {self.others!r}")
+        if self.others not in OTHERS_MODES:
+            raise ValueError(f"mjcf: others must be one of {OTHERS_MODES}, got {self.others!r}")
         if self.start_region and len(self.start_region) != 4:
             raise ValueError(f"mjcf: start_region must be (x0, y0, x1, y1) metres, got {self.start_region}")
-        return from_mjcf(self.path, resolution=self.resolution or None, others=self.others,
-                         max_boxes=self.max_boxes or None, max_objects=self.max_objects or None,
-                         targets=tuple(self.targets) or None)
+        out = from_mjcf(self.path, resolution=self.resolution or None, others=self.others,
+                        max_boxes=self.max_boxes or None, max_objects=self.max_objects or None,
+                        targets=tuple(self.targets) or None)
+        return out if self.others == "return" else (out, None)
+
+    def scene(self):
+        """The scene's World (slots padded to max_boxes / max_objects where > 0)."""
+        return self._load()[0]
+
+    def scene_others(self):
+        """The scene's geoms that are no part of the World, as `MjcfOthers` (model, posed data, geom
+        ids, frame `origin`) for `lidar_mjx` / `render_mjx`; needs `others="return"`."""
+        if self.others != "return":
+            raise ValueError(f"mjcf: scene_others() needs the world option others='return', got "
+                             f"others={self.others!r}")
+        return self._load()[1]
 
     def build(self, rng, seed):
-        """The scene's World and start poses (S, 3) (x, y, theta) in its free space."""
-        world = self.scene()
+        """The scene's World and start poses (S, 3) (x, y, theta) in its free space (clear of the
+        returned others' bounding discs too)."""
+        world, oth = self._load()
         cr = self.robot_radius + self.start_margin
-        starts = free_starts(world, cr, 32, rng, region=tuple(self.start_region) or None)
+        keep = None
+        if oth is not None and len(oth):
+            g = np.asarray(oth.geom_ids)
+            xy = np.asarray(oth.data.geom_xpos, np.float64)[g, :2] - oth.origin
+            keep = np.concatenate([xy, np.asarray(oth.model.geom_rbound, np.float64)[g, None]], 1)
+        starts = free_starts(world, cr, 32, rng, region=tuple(self.start_region) or None, keepout=keep)
         if len(starts) == 0:
             where = f" inside start_region {tuple(self.start_region)}" if self.start_region else ""
             raise ValueError(f"mjcf: no free start pose with {cr:.3g} m clearance{where} in scene {self.path}")

@@ -185,7 +185,8 @@ class MjcfOthers:
     or upright cylinders (spheres, capsules, ellipsoids, meshes, height fields, tilted boxes, ...).
 
     model / data: the scene's `mujoco.MjModel` and its `mujoco.MjData` after `mj_forward` (pass
-    `mjx.put_model(model)` and `mjx.put_data(model, data)` to `jaxrobot.sensors.mjx_ray.lidar_mjx`).
+    `mjx.put_model(model)` and `mjx.put_data(model, data)` to `jaxrobot.sensors.lidar_mjx` / `render_mjx`,
+    or this object to `jaxrobot.sensors.mjx_view`).
     geom_ids: (K,) int geom indices, in scene order; names / types / reasons: (K,) strings (name or
     "geom <id>", MuJoCo type name, why it is not a World primitive). origin: (2,) metres, the MuJoCo
     (x, y) of the World's (0, 0): a World pose (x, y, theta) is the MuJoCo pose (x + origin[0],
@@ -329,8 +330,9 @@ def _custom(m, name: str, kind: str):
     return bytes(m.text_data[a:a + n]).split(b"\0", 1)[0].decode()
 
 
-def _geom_rgb(m, g: int) -> np.ndarray:
-    """(3,) uint8 colour of geom g: its rgba, or its material's when the rgba is MuJoCo's default."""
+def geom_rgb(m, g: int) -> np.ndarray:
+    """(3,) uint8 colour of geom g of MjModel `m`: its rgba, or its material's when the rgba is
+    MuJoCo's default (the rule of MuJoCo's renderer)."""
     rgba = np.asarray(m.geom_rgba[g], np.float64)
     mat = int(m.geom_matid[g])
     if mat >= 0 and np.allclose(rgba, _DEFAULT_RGBA, atol=1e-7):
@@ -476,8 +478,9 @@ def from_mjcf(xml_or_path, *, resolution: float | None = None, others: str = "re
         listed = "; ".join(f"{label(g)} ({type_name(g)}: {why})" for g, why in oth[:8])
         more = f" and {len(oth) - 8} more" if len(oth) > 8 else ""
         raise ValueError(f"from_mjcf: {source}: {len(oth)} geom(s) cannot be expressed as World boxes or upright "
-                         f"cylinders: {listed}{more}. Pass others='return' to get them back (for mjx.ray, "
-                         "jaxrobot.sensors.mjx_ray.lidar_mjx) or others='ignore' to drop them")
+                         f"cylinders: {listed}{more}. Pass others='return' to get them back (for mjx.ray: "
+                         "jaxrobot.sensors.lidar_mjx / render_mjx; the `mjcf` world generator takes it too) or "
+                         "others='ignore' to drop them")
     if others == "ignore":
         oth = []
 
@@ -507,7 +510,7 @@ def from_mjcf(xml_or_path, *, resolution: float | None = None, others: str = "re
     rects = [(g, clip_box(snap_box(np.asarray(v[:4]) - np.tile(origin, 2), res), (w * res, h * res)), v[4])
              for g, v in boxes]
     rects = [(g, r, top) for g, r, top in rects if r is not None]
-    rgb = [_geom_rgb(m, g) for g, _, _ in rects]
+    rgb = [geom_rgb(m, g) for g, _, _ in rects]
     exact = np.asarray([r for _, r, _ in rects], np.float64).reshape(-1, 4)
     tops = np.asarray([top for _, _, top in rects], np.float64)
     if max_boxes is None or len(rects) <= max_boxes:
@@ -540,7 +543,7 @@ def from_mjcf(xml_or_path, *, resolution: float | None = None, others: str = "re
     if cyls:
         v = np.asarray([val for _, val in cyls], np.float64)
         world = add_objects(world, xy=v[:, :2] - origin, radius=v[:, 2], height=v[:, 4],
-                            color=np.stack([_geom_rgb(m, g) for g, _ in cyls]), base=v[:, 3],
+                            color=np.stack([geom_rgb(m, g) for g, _ in cyls]), base=v[:, 3],
                             is_target=[n in targets for n in cyl_names])
     world = pad_world(world, max_objects=max(len(cyls), max_objects or 0))
     if others != "return":
