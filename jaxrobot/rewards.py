@@ -46,7 +46,9 @@ class SlayoWeights:
 
     @staticmethod
     def make(exp=1.0, yolo=1.0, hit=10.0, step=0.001) -> "SlayoWeights":
-        """Weights as float32 arrays (a leading axis on any of them makes a batch of settings)."""
+        """Weights as float32 arrays. Scalars for one env; a leading axis (B,) on any of them makes one
+        setting per env for a batched env's `reset(keys (B, 2), weights)` (scalars are then shared), or
+        a batch of settings for `jax.vmap(env.reset)`."""
         f = lambda v: jnp.asarray(v, jnp.float32)  # noqa: E731
         return SlayoWeights(exp=f(exp), yolo=f(yolo), hit=f(hit), step=f(step))
 
