@@ -283,11 +283,13 @@ def test_tmaze_map_mode_option():
 def test_batched_env_names_the_expected_action_and_param_shapes(contract_env):
     """A batched env given one unbatched action, or params whose leaves are neither shared (the default's
     shape) nor one per env ((B,) + that shape), raises a ValueError naming both shapes (at trace time);
-    so does an unbatched env given a batch of params."""
+    so does an unbatched env given a batch of params. One setting per env gives rewards (B,)."""
     env = contract_env("TMazeSearch")
     keys = jax.ShapeDtypeStruct((4, 2), jnp.uint32)
+    per_env = jr.rewards.SlayoWeights.make(exp=jnp.ones(4))  # (4,) exp, shared yolo / hit / step
     for wrapped in (jr.envs.VmapWrapper(env), jr.envs.wrap(env, episode_length=8)):
-        s = jax.eval_shape(wrapped.reset, keys)
+        s = jax.eval_shape(wrapped.reset, keys, per_env)
+        assert s.pipeline_state.params.exp.shape == s.pipeline_state.params.hit.shape == (4,)
         for bad in [(2,), (3, 2), (4, 3), (4, 2, 1)]:
             with pytest.raises(ValueError, match=re.escape(f"action must have shape (B, ...) = (4, 2), one action "
                                                            f"(2,) per env, got shape {bad}")):
@@ -298,13 +300,11 @@ def test_batched_env_names_the_expected_action_and_param_shapes(contract_env):
                                                            f"batch) or (4,) (one setting per env, batch of 4), "
                                                            f"got shape {bad}")):
                 jax.eval_shape(wrapped.reset, keys, w)
-        # one setting per env (and shared scalars): rewards (B,), each env keeps its own setting
-        sp = jax.eval_shape(wrapped.reset, keys, jr.rewards.SlayoWeights.make(exp=jnp.ones(4)))
-        assert sp.pipeline_state.params.exp.shape == sp.pipeline_state.params.hit.shape == (4,)
-        assert jax.eval_shape(wrapped.step, sp, jax.ShapeDtypeStruct((4, 2), jnp.float32)).reward.shape == (4,)
         with pytest.raises(ValueError, match=r"params must be a SlayoWeights pytree with fields \['exp', 'hit', "
                                              r"'step', 'yolo'\], got dict"):
             jax.eval_shape(wrapped.reset, keys, {"exp": 1.0})
+    # rewards (4,), not (4, 4) (the step of the plain VmapWrapper: the auto-reset one traces the same step)
+    assert jax.eval_shape(jr.envs.VmapWrapper(env).step, s, jax.ShapeDtypeStruct((4, 2), jnp.float32)).reward.shape == (4,)
     with pytest.raises(ValueError, match=re.escape("params field 'step' must have shape () (one setting per env")):
         jax.eval_shape(env.reset, jax.random.PRNGKey(0), jr.rewards.SlayoWeights.make(step=jnp.ones(4)))
 
