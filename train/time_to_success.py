@@ -6,8 +6,10 @@ reaches a target success rate on fresh episodes, for several batch sizes and see
         [--target 0.95] [--eval-episodes 4096] [--chunk 2] [--max-wall 120] [--max-iterations N] \
         [--out-of-step on off] [--keep-going K] [--out DIR]
 
-Every batch size uses the same env (the config's `env` section). Per (B, seed): build the trainer,
-then alternate `trainer.run(state, chunk)` (timed: the first call includes compilation) and an
+Every batch size uses the same env (the config's `env` section) and, as `jaxrobot train` does, the
+config's compilation cache (`run.compile_cache`; `--set run.compile_cache=off` for a cold compile).
+Per (B, seed): build the trainer, compile the training chunk and the evaluation program in the
+background while init runs, then alternate the chunk (timed: the first waits for its compile) and an
 evaluation on `--eval-episodes` fresh episodes (not timed: its time is left out of the wall clock),
 until the success rate reaches `--target`, the timed wall exceeds `--max-wall` seconds or
 `--max-iterations` iterations are done (at least one chunk runs). `--keep-going K` runs K more
@@ -40,7 +42,9 @@ import jax
 import numpy as np
 
 from jaxrobot.agents import config as C
+from jaxrobot.agents.loop import prepare_compilation
 from jaxrobot.agents.ppo import evaluate, make_train
+from jaxrobot.agents.precompile import Precompiler, eval_signature
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "eval"))
 from record import emit  # noqa: E402
@@ -69,27 +73,22 @@ def time_to_success(spec, batch: int, seed: int, args, log=print, out_of_step: b
         ppo = dataclasses.replace(ppo, out_of_step=bool(out_of_step))
     trainer = make_train(ppo, env)
     t0 = time.perf_counter()
+    # as `jaxrobot train`: the training chunk and the evaluation program compile in the background
+    # while init runs; the first chunk waits for its program (that wait is in the wall clock)
+    pre = Precompiler(trainer, [args.chunk], [eval_signature(trainer, args.eval_episodes)])
     state = trainer.init(jax.random.PRNGKey(seed))
     jax.block_until_ready(state)
     init_s = time.perf_counter() - t0  # compiles and runs the batched reset
-    wall, compile_s, evals = init_s, None, []
+    wall, evals = init_s, []
     reached, hit, extra = False, None, 0
     max_it = getattr(args, "max_iterations", 0) or 0
     keep = getattr(args, "keep_going", 0) or 0
     while not evals or (hit is not None and extra < keep) or (
             hit is None and wall < args.max_wall and not (max_it and int(state.iteration) >= max_it)):
         t = time.perf_counter()
-        state, _ = trainer.run(state, args.chunk)
+        state, _ = pre.run(state, args.chunk)
         jax.block_until_ready(state)
-        dt = time.perf_counter() - t
-        if compile_s is None:  # the first call compiles; a second one of the same length does not
-            t = time.perf_counter()
-            state, _ = trainer.run(state, args.chunk)
-            jax.block_until_ready(state)
-            run_s = time.perf_counter() - t
-            compile_s = max(dt - run_s, 0.0)
-            dt += run_s
-        wall += dt
+        wall += time.perf_counter() - t
         steps = int(state.iteration) * ppo.steps_per_iteration
         ev = evaluate(trainer, state, jax.random.PRNGKey(10_000 + seed), num_episodes=args.eval_episodes)
         evals.append({"wall_s": wall, "env_steps": steps, "iteration": int(state.iteration),
@@ -104,6 +103,10 @@ def time_to_success(spec, batch: int, seed: int, args, log=print, out_of_step: b
             if not keep:
                 break
     last = evals[hit if hit is not None else -1] if evals else {"wall_s": wall, "env_steps": 0, "iteration": 0}
+    pre.wait()
+    if pre.error is not None:
+        raise pre.error
+    compile_s = pre.seconds.get(f"train/{args.chunk}")  # the training program's (background) compile
     return {"batch": batch, "seed": seed, "out_of_step": ppo.out_of_step, "reached": reached,
             "wall_s": last["wall_s"], "init_s": init_s, "compile_s": compile_s, "env_steps": last["env_steps"],
             "iterations": last["iteration"], "evals": evals, "ppo": dataclasses.asdict(ppo),
@@ -137,7 +140,9 @@ def main(argv=None):
     if not 0 < args.target <= 1:
         ap.error("--target must be in (0, 1]")
     spec = C.load(args.config, args.set)
-    print(f"device {jax.devices()[0].device_kind}; env {spec.env_name} {spec.env_overrides}; recipe {args.recipe}")
+    cache = prepare_compilation(spec.run)  # the config's compilation cache (run.compile_cache) and XLA flags
+    print(f"device {jax.devices()[0].device_kind}; env {spec.env_name} {spec.env_overrides}; recipe {args.recipe}; "
+          f"compilation cache {cache or 'off'}")
     runs = []
     options = [None] if args.out_of_step is None else [o == "on" for o in args.out_of_step]
     os.makedirs(args.out, exist_ok=True)

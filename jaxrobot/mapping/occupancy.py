@@ -31,7 +31,9 @@ Dense ('dense'): every cell of a window bounded by the scan (a static size from 
 max_range) finds the K beams that can cross it from its centre's pseudo-angle (no arctan: a per-scan
 table maps each of `bearing_bins(layout)` pseudo-angle bins to its first candidate beam), and tests them.
 Nested near patches around the robot, where a cell subtends a wider angle, test more beams (the
-innermost every beam); `dense_plan` picks them at trace time. No scatter.
+innermost every beam); `dense_plan` picks them at trace time. Each patch is pasted into the one
+outside it by a select (elementwise under vmap); the largest is written over the window at the grid
+update (under vmap, a scatter of its cells only).
 Exact ('exact'): for each beam, the cell of its origin plus the cell entered at each crossing of a
 vertical and of a horizontal grid line (closed form; `1 + ceil(sqrt(2) * reach / res) + 4`
 candidates per beam), combined per cell by a sort or by scatters into a temporary buffer.
@@ -488,14 +490,14 @@ def _scan_window(layout, reach_cells, shape, u, v, dx, dy, extent, pad: int = 1)
     reach of `reach_cells`, placed at the scan's lower corner (whole grid for a traced range)."""
     h, w = shape
     if reach_cells is None:
-        return (h, w), (jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32))
+        return (h, w), (0, 0)
     ex, ey = _extent_cached(layout["key"], float(reach_cells))
     lw = min(w, int(math.ceil(ex)) + 2 + 2 * pad)
     lh = min(h, int(math.ceil(ey)) + 2 + 2 * pad)
 
     def start(length, dim, c, d):
         if length == dim:
-            return jnp.zeros((), jnp.int32)
+            return 0  # static: no batched index (a vmapped dynamic slice with one becomes a gather / scatter)
         lo = jnp.minimum(c, jnp.min(c + extent * d))
         lo = jnp.floor(jnp.where(jnp.isfinite(lo), lo, 0.0)).astype(jnp.int32) - pad
         return jnp.clip(lo, 0, dim - length)
@@ -528,9 +530,12 @@ def _first_candidates(layout, theta, p: int):
     return jnp.where(k >= n, 0, k)
 
 
-def _dense_eval(shape, layout, reach_cells, theta, u, v, dx, dy, feats, extent, kind, consts, l_free, l_occ):
+def _dense_eval(shape, layout, reach_cells, theta, u, v, dx, dy, feats, extent, kind, consts, l_free, l_occ,
+                split: bool = False):
     """Per-cell increments (or observed mask) of one scan over its window. Returns ((i0, j0) window
-    start, (Lh, Lw) array)."""
+    start, (Lh, Lw) array); split: ((i0, j0), outermost level (Lh, Lw), inner patch or None) with the
+    inner patch (its levels pasted together) as ((Ph, Pw) array, offset (pi0, pj0) in the window),
+    to be written over the outermost level by the caller."""
     (lh, lw), (i0, j0) = _scan_window(layout, reach_cells, shape, u, v, dx, dy, extent)
     n = layout["n"]
     table = jnp.stack(feats, -1)  # (N, F)
@@ -538,10 +543,10 @@ def _dense_eval(shape, layout, reach_cells, theta, u, v, dx, dy, feats, extent, 
         table = table[jnp.asarray(layout["order"])]  # circular order
     vi = jnp.floor(jnp.where(jnp.isfinite(v), v, 0.0)).astype(jnp.int32)
     uj = jnp.floor(jnp.where(jnp.isfinite(u), u, 0.0)).astype(jnp.int32)
-    out = None
+    levels = []  # (increments of the level's patch, its offset in the window), outermost first
     for rad, k, beyond in dense_plan(layout, (lh, lw), kind):
         if rad is None:
-            ph, pw, pi0, pj0 = lh, lw, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32)
+            ph, pw, pi0, pj0 = lh, lw, 0, 0
         else:
             ph, pw = min(2 * rad + 1, lh), min(2 * rad + 1, lw)
             pi0 = jnp.clip(vi - rad - i0, 0, lh - ph)
@@ -553,26 +558,56 @@ def _dense_eval(shape, layout, reach_cells, theta, u, v, dx, dy, feats, extent, 
         else:
             first = _first_candidates(layout, theta, beyond)
             win = jnp.asarray((np.arange(n)[:, None] + np.arange(k)[None, :]) % n, jnp.int32)
-            tk = table[win]  # (N, K, F): the K beams from each starting position
             cand = jnp.take(first, _bin_index(cx, cy, bearing_bins(layout)), mode="clip")
-            rows = jnp.take(tk, cand, axis=0, mode="clip")  # (ph, pw, K, F)
-            f = [rows[..., c] for c in range(table.shape[1])]
+            # one gather per feature ((N, K) rows of the K beams from each starting position), each
+            # fusible into its elementwise consumers (one gather of (N, K, F) rows is materialised)
+            f = [jnp.take(table[:, c][win], cand, axis=0, mode="clip") for c in range(table.shape[1])]
         vals = _pair(kind, consts, cx[..., None], cy[..., None], f, front=k < n and _front_safe(layout, k))
         if f[0].shape[-1] == 1:
             inc = _cell_increment(kind, l_free, l_occ, [x[..., 0] for x in vals], axis=None)
         else:
             inc = _cell_increment(kind, l_free, l_occ, vals)
-        out = inc if out is None else jax.lax.dynamic_update_slice(out, inc, (pi0, pj0))
+        levels.append((inc, pi0, pj0))
+    # each patch lies inside the one before it (both centred on the origin's cell, shifted into the
+    # window): paste from the innermost outwards, so only the outermost paste spans the window
+    out, oi, oj = levels[-1]
+    for inc, pi0, pj0 in reversed(levels[1 if split else 0:-1]):
+        out, oi, oj = paste(inc, out, oi - pi0, oj - pj0), pi0, pj0
+    if split:
+        return (i0, j0), levels[0][0], (None if len(levels) == 1 else (out, (oi, oj)))
     return (i0, j0), out
 
 
-def _window_update(grid: OccupancyGrid, i0, j0, inc):
+def paste(base, patch, i0, j0):
+    """`base` (Lh, Lw) with `patch` (Ph, Pw) written at (i0, j0) (int or () int32; the patch must
+    fit): as `lax.dynamic_update_slice`, but by a select over `base` and two gathers from the patch,
+    so that under vmap (one offset per robot) it stays elementwise and fusible instead of becoming
+    a scatter with an index per cell."""
+    lh, lw = base.shape
+    ph, pw = patch.shape
+    if isinstance(i0, int) and isinstance(j0, int):
+        return jax.lax.dynamic_update_slice(base, patch, (i0, j0))
+    ri = jnp.arange(lh, dtype=jnp.int32) - i0
+    cj = jnp.arange(lw, dtype=jnp.int32) - j0
+    inside = ((ri >= 0) & (ri < ph))[:, None] & ((cj >= 0) & (cj < pw))[None, :]
+    g = jnp.take(jnp.take(patch, jnp.clip(ri, 0, ph - 1), axis=0), jnp.clip(cj, 0, pw - 1), axis=1)
+    return jnp.where(inside, g, base)
+
+
+def _window_update(grid: OccupancyGrid, i0, j0, inc, patch=None):
     """Add a window of increments at (i0, j0) to the grid's log-odds and clamp (cells with a zero
-    increment keep their stored value exactly)."""
+    increment keep their stored value exactly). patch: None or ((Ph, Pw) increments, (pi0, pj0)
+    offset in the window) that replace `inc` there (the only part written at a per-robot offset
+    inside the window: a scatter of Ph x Pw cells under vmap)."""
     lh, lw = inc.shape
     stored = jax.lax.dynamic_slice(grid.log_odds, (i0, j0), (lh, lw))
-    new = jnp.clip(log_odds_value(grid, stored) + inc, grid.l_min, grid.l_max)
-    return jax.lax.dynamic_update_slice(grid.log_odds, encode_log_odds(grid, new), (i0, j0))
+    new = encode_log_odds(grid, jnp.clip(log_odds_value(grid, stored) + inc, grid.l_min, grid.l_max))
+    if patch is not None:
+        pinc, (pi0, pj0) = patch
+        pold = jax.lax.dynamic_slice(stored, (pi0, pj0), pinc.shape)
+        pnew = jnp.clip(log_odds_value(grid, pold) + pinc, grid.l_min, grid.l_max)
+        new = jax.lax.dynamic_update_slice(new, encode_log_odds(grid, pnew), (pi0, pj0))
+    return jax.lax.dynamic_update_slice(grid.log_odds, new, (i0, j0))
 
 
 def _dense_update(grid: OccupancyGrid, pose, ranges, angles, max_range, mode, softness, layout):
@@ -583,9 +618,9 @@ def _dense_update(grid: OccupancyGrid, pose, ranges, angles, max_range, mode, so
     u, v, dx, dy, feats, extent, consts = _beam_setup(pose, ranges, angles, rmax, mode, softness, res)
     extra = HIT_OFFSET / res + (_soft_extra(res, softness) if mode == "soft" else 0.0)
     reach_cells = None if isinstance(rmax, jax.Array) else bound + extra
-    (i0, j0), inc = _dense_eval((h, w), layout, reach_cells, pose[2], u, v, dx, dy, feats, extent, mode, consts,
-                                grid.l_free, grid.l_occ)
-    out = _window_update(grid, i0, j0, inc)
+    (i0, j0), inc, patch = _dense_eval((h, w), layout, reach_cells, pose[2], u, v, dx, dy, feats, extent, mode,
+                                       consts, grid.l_free, grid.l_occ, split=True)
+    out = _window_update(grid, i0, j0, inc, patch)
     finite = jnp.all(jnp.isfinite(pose))
     return grid.replace(log_odds=jnp.where(finite, out, jnp.asarray(jnp.nan, out.dtype) if out.dtype != jnp.int8
                                            else out))
@@ -623,7 +658,7 @@ def update(grid: OccupancyGrid, pose, ranges, angles, max_range, *, mode: str = 
     W l_occ + (1 - W) S l_free; cells no beam reaches get exactly 0.
 
     method: 'dense' (every cell of a window bounded by the scan tests the beams that can cross it,
-    found from a pseudo-angle table; no scatter, coalesced reads and writes), 'exact' (the
+    found from a pseudo-angle table; coalesced reads and writes), 'exact' (the
     traversal of each beam's cells, reduced by a sort or scatters, see `dedup`) or 'auto' ('dense'
     on GPU / TPU when the angles are concrete at trace time, as when closed over; 'exact' on the CPU
     and for traced angles, see `update_method`). Both evaluate the same function on the same
