@@ -257,6 +257,13 @@ PARTS: tuple[Part, ...] = (
          timeout_s=240, estimate_s=150, dry_estimate_s=40,
          figures="depth camera frames/s (64 x 48 depth + labels), B = 4,096 and 16,384, ours (full, culled) and the "
                  "plain-XLA peer of ../shared/bench (carried as .peer) side by side"),
+    Part("render-mjx", (Step(("{py}", "eval/render_bench.py", "1024", "4096", "--scenes", "apartment", "office",
+                              "--variants", "full", "--mjx"),
+                             ("{py}", "eval/render_bench.py", "4", "--scenes", "apartment", "--variants", "full",
+                              "--mjx")),),
+         timeout_s=300, estimate_s=200, needs=("mujoco", "mujoco.mjx"), dry_estimate_s=40,
+         figures="render_mjx (mjx.ray per pixel) frames/s, 64 x 48 depth + geom id, B = 1,024 and 4,096, on the "
+                 "apartment and office exported to MJCF, beside render on the same World"),
     Part("lidar", (Step(("{py}", "eval/lidar_variants.py", "16384", "65536"), ("{py}", "eval/lidar_variants.py", "8")),),
          timeout_s=180, estimate_s=90, dry_estimate_s=30,
          figures="in-loop lidar rays/s (64 beams, 8 m), B = 16,384 and 65,536 (eval/lidar_variants.py)"),

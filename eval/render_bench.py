@@ -13,6 +13,11 @@ out/peer then ../shared/bench), its own `render` is timed side by side the same 
 
     python3 eval/render_bench.py 1024 16384          # batch sizes
     python3 eval/render_bench.py 256 --scenes apartment --variants full
+    python3 eval/render_bench.py 1024 4096 --scenes apartment --variants full --mjx   # + render_mjx
+
+--mjx also times `jr.sensors.render_mjx` (`mjx.ray` per pixel, depth + geom id) on the same scenes
+exported to MJCF (`jr.worlds.to_mjcf`) with the same camera and poses, as variant `mjx/<scene>`
+(the objects, cylinders, which `mjx.ray` does not intersect, are left out).
 """
 from __future__ import annotations
 
@@ -51,6 +56,23 @@ def scenes():
     return out, bench.free_poses
 
 
+def mjx_step(world):
+    """Pi (B, 3) -> (depth, geom id) of `render_mjx` on `world` exported to MJCF (its own floor and
+    boundary walls included), the camera CAM, poses in the World frame (the export keeps it)."""
+    import mujoco
+    from mujoco import mjx
+
+    m = mujoco.MjModel.from_xml_string(jr.worlds.to_mjcf(world))
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    mx, dx = mjx.put_model(m), mjx.put_data(m, d)
+
+    def step(Pi):
+        fr = jr.sensors.render_mjx(mx, dx, Pi, CAM, unsupported="ignore")
+        return fr.depth, fr.geom
+    return step
+
+
 def loop_fn(step, b):
     """jit(P -> checksum) running `step(P_i)` REPS times with P_i rotated by 0.01 rad each iteration."""
     def prog(P):
@@ -85,6 +107,7 @@ def main():
     ap.add_argument("--scenes", nargs="*", default=["apartment", "office", "peer"])
     ap.add_argument("--variants", nargs="*", default=["full", "cull"])
     ap.add_argument("--peer-dir", default=None)
+    ap.add_argument("--mjx", action="store_true", help="also time render_mjx on each scene exported to MJCF")
     args = ap.parse_args()
     dev = jax.devices()[0]
     sizes = args.sizes or ([64, 256] if dev.platform == "cpu" else [1024, 4096, 16384])
@@ -116,6 +139,8 @@ def main():
                     over = jax.jit(lambda P, world=world, cam=cam: render(world, P, cam).overflow)(P)
                     extra = f"  overflow {float(np.mean(np.asarray(over))):.3%} (max_primitives={cam.max_primitives}, max_objects={cam.max_objects})"
                 measure(f"ours/{v}/{s}", loop_fn(step, b), P, b, extra)
+            if args.mjx:
+                measure(f"mjx/{s}", loop_fn(mjx_step(world), b), P, b)
         if peer is not None:
             P = jnp.asarray(free_poses(worlds["peer"], b))
             measure("xla-baseline/peer", loop_fn(peer.render, b), P, b)
