@@ -4,10 +4,20 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 CHUNK = 32  # primitives unrolled per loop iteration
 UNROLL_ALL = 96  # at most this many primitives are unrolled completely
 EPS = 1e-9  # |direction component| below which a ray counts as parallel to that axis
+
+
+def device_array(x, dtype=None) -> jax.Array:
+    """A host value (numpy array, list, scalar) as a device array, by one transfer: no program is
+    compiled (`jnp.asarray` of a numpy array compiles a small one per shape and dtype, which adds up
+    in an env's construction, most on a GPU). dtype: numpy dtype to convert to on the host first;
+    float64 / int64 become float32 / int32 (x64 off)."""
+    a = np.asarray(x) if dtype is None else np.asarray(x, dtype)
+    return jax.device_put(a)
 
 
 def wrap_angle(a):

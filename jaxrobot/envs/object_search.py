@@ -80,7 +80,7 @@ from flax import struct
 from jax import lax
 
 from .. import robot as rb
-from .._geometry import world_to_cell
+from .._geometry import device_array, world_to_cell
 from ..physics import MjxScene, PhysicsConfig, check_backend
 from ..mapping import coverage as cv
 from ..mapping import occupancy as mp
@@ -354,8 +354,8 @@ class ObjectSearch(JaxRobotEnv):
         ov = np.full((n, m, 0), np.nan, np.float32) if obj_views is None else np.asarray(obj_views, np.float32)
         if ov.ndim != 3 or ov.shape[:2] != (n, m):
             raise ValueError(f"ObjectSearch: obj_views must be ({n}, {m}, K) radians, got {ov.shape}")
-        self.obj_views = jnp.asarray(np.nan_to_num(ov))  # (N, M, K) characteristic viewing directions, radians
-        self.obj_views_valid = jnp.asarray(np.isfinite(ov))  # (N, M, K) bool
+        self.obj_views = device_array(np.nan_to_num(ov))  # (N, M, K) characteristic viewing directions, radians
+        self.obj_views_valid = device_array(np.isfinite(ov))  # (N, M, K) bool
         wx, wy = self.bank.worlds.extent
         self.extent = (float(wx), float(wy))
         r = c.map_resolution

@@ -43,9 +43,11 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from .. import rewards as rw
+from .._geometry import device_array
 from .. import robot as rb
 from ..physics import MjxScene, PhysicsConfig, check_backend
 from ..mapping import exploration as ex
@@ -226,11 +228,11 @@ class TMazeSearch(JaxRobotEnv):
                                  f"({float(wx):.2f} x {float(wy):.2f} m)")
             n = int(math.ceil(c.exp_map_size / c.map_resolution - 1e-6))
             self.exp_shape = (n, n)
-            self.exp_offset = jnp.array([(n * c.map_resolution - float(wx)) / 2,
-                                         (n * c.map_resolution - float(wy)) / 2, 0.0], jnp.float32)
+            self.exp_offset = device_array([(n * c.map_resolution - float(wx)) / 2,
+                                            (n * c.map_resolution - float(wy)) / 2, 0.0], np.float32)
         else:
             self.exp_shape = self.map_shape
-            self.exp_offset = jnp.zeros((3,), jnp.float32)
+            self.exp_offset = device_array(np.zeros(3), np.float32)
         self.camera = Camera(width=c.camera_width, height=c.camera_height, hfov=c.camera_hfov, z=c.camera_z,
                              pitch=c.camera_pitch, max_depth=c.camera_max_depth)
         self.params = rb.RobotParams(radius=c.robot_radius, max_speed=c.max_speed, max_turn=c.max_turn, dt=c.dt,

@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._geometry import EPS, circle_t, running_min, safe_inv
+from .._geometry import EPS, circle_t, device_array, running_min, safe_inv
 from ..worlds.types import World
 
 _GROW = 1e-5  # metres: slab widening for beams exactly parallel to an axis (see `lidar`)
@@ -28,7 +28,7 @@ def slayo_angles() -> jax.Array:
     """
     front = np.linspace(-np.pi / 3, np.pi / 3, 10)
     back = np.array([3 * np.pi / 4, np.pi, -3 * np.pi / 4])
-    return jnp.asarray(np.concatenate([front, back]), jnp.float32)
+    return device_array(np.concatenate([front, back]), np.float32)
 
 
 def uniform_angles(n: int, fov: float = 2 * math.pi) -> jax.Array:
@@ -36,8 +36,8 @@ def uniform_angles(n: int, fov: float = 2 * math.pi) -> jax.Array:
     if n < 1:
         raise ValueError(f"number of beams must be >= 1, got {n}")
     if fov >= 2 * math.pi - 1e-9:
-        return jnp.asarray(np.linspace(-np.pi, np.pi, n, endpoint=False), jnp.float32)
-    return jnp.asarray(np.linspace(-fov / 2, fov / 2, n), jnp.float32)
+        return device_array(np.linspace(-np.pi, np.pi, n, endpoint=False), np.float32)
+    return device_array(np.linspace(-fov / 2, fov / 2, n), np.float32)
 
 
 def lidar(world: World, pose, angles, max_range, *, height=None, noise_std: float = 0.0,

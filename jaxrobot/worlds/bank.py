@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from .._geometry import wrap_angle
+from .._geometry import device_array, wrap_angle
 from ..config import UnknownKeyError
 from .clearance import clearance
 from .grid import pad_world
@@ -95,9 +95,10 @@ class Generator:
             raise ValueError(f"bank size must be >= 1, got {size}")
         made = [self.make(seed + i) for i in range(size)]
         return WorldBank(worlds=stack_worlds([m[0] for m in made]),
-                         starts=jnp.asarray(np.stack([m[1] for m in made])),
-                         heading_jitter=jnp.float32(self.heading_jitter),
-                         position_jitter=jnp.float32(self.position_jitter), robot_radius=self.robot_radius)
+                         starts=device_array(np.stack([m[1] for m in made]), np.float32),
+                         heading_jitter=device_array(self.heading_jitter, np.float32),
+                         position_jitter=device_array(self.position_jitter, np.float32),
+                         robot_radius=self.robot_radius)
 
     def __call__(self, key, bank: WorldBank | None = None) -> World:
         """A World drawn by `key` from `bank` (default: a bank of one world, seed 0). Jittable."""

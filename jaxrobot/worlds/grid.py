@@ -7,6 +7,7 @@ import os
 import numpy as np
 import jax.numpy as jnp
 
+from .._geometry import device_array
 from .types import DEFAULT_WALL_COLOR, DEFAULT_WALL_HEIGHT, FAR, World
 
 
@@ -159,7 +160,7 @@ def boxes_world(boxes, box_height, box_color, occupancy, heights, colors, resolu
 
 
 def _to_world(arrays: dict, resolution: float) -> World:
-    return World(**{k: jnp.asarray(v) for k, v in arrays.items()}, resolution=resolution)
+    return World(**{k: device_array(v) for k, v in arrays.items()}, resolution=resolution)
 
 
 def _host(world: World) -> dict:

@@ -3,8 +3,11 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any, cast
 import jax
+import numpy as np
 import jax.numpy as jnp
 from flax import struct
+
+from .._geometry import device_array
 
 # Coordinates given to padding boxes: far outside any world, so that no ray or body reaches them.
 FAR = 1.0e6
@@ -72,7 +75,8 @@ def stack_worlds(worlds: list[World]) -> World:
     shapes = {jax.tree_util.tree_map(lambda a: a.shape, w).__repr__() for w in worlds}
     if len(shapes) != 1:
         raise ValueError("stack_worlds: worlds have different shapes; pad them with pad_world first")
-    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *worlds)
+    # stacked on the host: one transfer per field, no per-shape op compiled on the device
+    return jax.tree_util.tree_map(lambda *xs: device_array(np.stack([np.asarray(x) for x in xs])), *worlds)
 
 
 def index_world(worlds: World, i) -> World:
