@@ -10,6 +10,7 @@ actions), sweeps, video and `brax_ppo.train` per env. Envs come at their small `
 (tests/conftest.py)."""
 from __future__ import annotations
 
+import os
 import re
 import types
 
@@ -370,3 +371,25 @@ def test_sweep_runs_for_every_env(name, tmp_path):
     assert res["settings"] == ["a", "b"] and len(res["per_run"]["success_rate"]) == 2
     assert all(np.isfinite(res["per_run"]["mean_episode_length"]))
     assert (tmp_path / "sw" / "ablation.md").is_file()
+
+
+def test_env_construction_compiles_no_program():
+    """Building TMazeSearch (world bank, angle tables, offsets) moves host arrays to the device
+    without compiling anything (each `jnp.asarray` of a numpy array compiled a program: 36 of them,
+    most costly on a GPU). A fresh process, so that no earlier test's programs are reused."""
+    import subprocess
+    import sys
+    code = ("import jax, jax.monitoring as m\n"
+            "ev = []\n"
+            "m.register_event_duration_secs_listener(lambda e, d, **k: ev.append(e))\n"
+            "import jaxrobot as jr\n"
+            "env = jr.make('TMazeSearch', pose_source='slam', bank_size=3)\n"
+            "n = sum(e == '/jax/core/compile/backend_compile_duration' for e in ev)\n"
+            "import jax.numpy as jnp, numpy as np\n"
+            "jnp.asarray(np.zeros((3, 5)))  # the listener does see a compile\n"
+            "print(n, sum(e == '/jax/core/compile/backend_compile_duration' for e in ev) - n)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "JAX_PLATFORMS": "cpu"})
+    assert out.returncode == 0, out.stderr[-2000:]
+    during, after = (int(x) for x in out.stdout.split()[-2:])
+    assert after == 1 and during == 0, out.stdout

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 __all__ = ["NUM_FEATURES", "rgb_to_lab", "box_mean", "rgb_features", "feature_params"]
 
@@ -28,10 +29,10 @@ NUM_FEATURES = 39
 _SCALES = 3
 
 # sRGB (D65) -> XYZ, as OpenCV
-_M = jnp.array([[0.412453, 0.357580, 0.180423],
-                [0.212671, 0.715160, 0.072169],
-                [0.019334, 0.119193, 0.950227]], jnp.float32)
-_WHITE = jnp.array([0.950456, 1.0, 1.088754], jnp.float32)
+_M = np.array([[0.412453, 0.357580, 0.180423],
+               [0.212671, 0.715160, 0.072169],
+               [0.019334, 0.119193, 0.950227]], np.float32)  # numpy: no device program at import
+_WHITE = np.array([0.950456, 1.0, 1.088754], np.float32)
 
 
 def rgb_to_lab(rgb) -> jax.Array:
