@@ -260,8 +260,9 @@ def main(argv=None):
     ap.add_argument("--reps", type=int, default=7, help="timed calls per measurement (median; >= 7 advised)")
     ap.add_argument("--scan-steps", type=int, default=100, help="env steps inside one lax.scan")
     ap.add_argument("--env", default="TMazeSearch", help="environment name for jr.make")
-    ap.add_argument("--backends", nargs="+", default=["kinematic"], choices=["kinematic", "mjx"],
-                    help="robot backends of the env, benchmarked side by side (e.g. --backends kinematic mjx)")
+    ap.add_argument("--backends", nargs="+", default=["kinematic"], choices=["kinematic", "mjx", "mjx-wheeled"],
+                    help="robot backends of the env, benchmarked side by side (e.g. --backends kinematic mjx); "
+                         "mjx-wheeled: backend mjx with physics.robot = wheeled")
     ap.add_argument("--skip", nargs="*", default=[], choices=["ours", "arg", "mjx", "xla", "env", "agreement"],
                     help="groups of measurements to leave out")
     ap.add_argument("--scenes", nargs="*", help="scenes of ours to run (default all)")
@@ -490,7 +491,8 @@ def main(argv=None):
             env = None
             label = args.env if backend == "kinematic" else f"{args.env}@{backend}"
             try:
-                env = jr.make(args.env, backend=backend)
+                env = (jr.make(args.env, backend="mjx", physics={"robot": "wheeled"}) if backend == "mjx-wheeled"
+                       else jr.make(args.env, backend=backend))
             except Exception as e:  # noqa: BLE001
                 log(f"skip env: jr.make({args.env!r}, backend={backend!r}) failed: {type(e).__name__}: {e}")
             if env is not None:

@@ -220,7 +220,7 @@ def test_env_on_mjx_tracks_the_physics_and_moves_objects(name):
     for _ in range(5):
         s = step(s, a)
     ps = s.pipeline_state
-    np.testing.assert_allclose(np.asarray(ps.robot.pose), np.asarray(P.MjxScene.pose(ps.physics)), atol=1e-6)
+    np.testing.assert_allclose(np.asarray(ps.robot.pose), np.asarray(env.physics.pose(ps.physics)), atol=1e-6)
     assert float(ps.physics.time) == pytest.approx(5 * env.config.dt, abs=1e-4)
     w = env.world(ps)
     np.testing.assert_allclose(np.asarray(w.obj_xy), np.asarray(env.physics.object_xy(ps.physics, ps.world_id,
