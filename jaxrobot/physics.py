@@ -21,8 +21,8 @@ the axle's midpoint, two spherical tyres of `wheel_radius` on hinges `axle_width
 driven by a velocity servo that tracks `wheel_speeds(v, w)` (rolling without slip), and two
 frictionless ball casters front and back. Its bumper, the sphere that meets walls and objects,
 is the robot's disc in the contact plane z = `bumper_height` (low, so that a push cannot tip the
-robot over), where the objects and walls meet it; only the tyres and casters touch the floor. The tyres' grip (`wheel_friction`) limits what the drive can do: accelerating, turning,
-pushing.
+robot over), where the objects and walls meet it; only the tyres and casters touch the floor. The
+tyres' grip (`wheel_friction`) limits what the drive can do: accelerating, turning, pushing.
 
 Objects: a movable object has two slide joints (x, y) and mass `object_mass`, with Coulomb friction
 against the floor (`floor_friction` * mass * g as the joints' friction loss); a fixed object is a
@@ -92,7 +92,8 @@ class PhysicsConfig:
     floor_friction: float = 0.3  # Coulomb friction coefficient of a movable object on the floor
     solver_iterations: int = 4  # MJX Newton iterations per step
     ls_iterations: int = 8  # line-search iterations
-    robot: str = "planar"  # robot model: "planar" (servoed x / y / yaw, no gravity) | "wheeled" (differential drive under gravity)
+    robot: str = "planar"  # robot model: "planar" (servoed x / y / yaw, no gravity) | "wheeled" (differential
+    #                        drive under gravity)
     # the wheeled robot (robot="wheeled"; robot_mass is its total mass, wheels included)
     wheel_radius: float = 0.05  # metres
     axle_width: float = 0.2  # metres between the wheels' contact points (axle_width / 2 + wheel_radius <= robot radius)
@@ -106,7 +107,8 @@ class PhysicsConfig:
     #                                  implicit damping and rings)
     com_height: float = 0.05  # metres: the chassis's centre of mass above the floor
     caster_radius: float = 0.02  # metres: the two frictionless ball casters, front and back
-    caster_gap: float = 0.002  # metres: the casters' clearance above the floor at rest (they touch when the body pitches)
+    caster_gap: float = 0.002  # metres: the casters' clearance above the floor at rest (they touch when the body
+    #                            pitches)
     bumper_height: float = 0.05  # metres: the wheeled model's contact plane (bumper, objects and walls meet there);
     #                              low, so that pushing with the tyres' full grip cannot tip the body onto a caster
 
@@ -465,7 +467,8 @@ class MjxScene:
         """(M, 2) float32 object centres (metres): movable ones from `data`, the others `obj_xy`."""
         if not self.has_bodies:
             return jnp.asarray(obj_xy, jnp.float32)
-        q = data.qpos[self.obj_qpos0:self.obj_qpos0 + 2 * self.num_objects].reshape(self.num_objects, 2).astype(jnp.float32)
+        q0 = self.obj_qpos0
+        q = data.qpos[q0:q0 + 2 * self.num_objects].reshape(self.num_objects, 2).astype(jnp.float32)
         return jnp.where(self.movable[world_id][:, None], q, jnp.asarray(obj_xy, jnp.float32))
 
     def drive(self, data, world_id, world: World, robot: rb.RobotState, action, params: rb.RobotParams,
