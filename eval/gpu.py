@@ -269,12 +269,13 @@ PARTS: tuple[Part, ...] = (
          figures="in-loop lidar rays/s (64 beams, 8 m), B = 16,384 and 65,536 (eval/lidar_variants.py)"),
     Part("mjx", (
         Step(("{py}", "eval/bench.py", "--skip", "ours", "arg", "mjx", "xla", "agreement", "--backends", "kinematic",
-              "mjx", "--env-sizes", "1024", "16384", "65536", "--scan-steps", "50", "--reps", "5"),
+              "mjx", "mjx-wheeled", "--env-sizes", "1024", "16384", "65536", "--scan-steps", "50", "--reps", "5"),
              ("{py}", "eval/bench.py", "--skip", "ours", "arg", "mjx", "xla", "agreement", "--backends", "kinematic",
               "mjx", "--env-sizes", "4", "--scan-steps", "2", "--reps", "1")),
         _train_step("mjx_train", "configs/slayo_mjx.yaml", "slayo_mjx")),
         timeout_s=560, estimate_s=480, needs=("mujoco", "mujoco.mjx"), dry_estimate_s=90,
-        figures="TMazeSearch env steps/s on the kinematic and MJX backends, B = 1,024 / 16,384 / 65,536; "
+        figures="TMazeSearch env steps/s on the kinematic and MJX backends (planar disc and wheeled robot), "
+                "B = 1,024 / 16,384 / 65,536; "
                 "configs/slayo_mjx.yaml trained to success"),
     Part("slayo-ablation", (Step(("{py}", "-m", "jaxrobot.cli", "train", "--config", "configs/slayo_ablation.yaml",
                                   "--out", "{out}/ablation", "{resume}") + NOPROG,
