@@ -193,8 +193,12 @@ def step_cost(batch: int = 64):
     FLOPs per robot per step, beside the state bytes per robot the step reads and writes."""
     from jaxrobot.envs.tmaze_search import TMazeSearch, TMazeSearchConfig
 
-    for name in ("slam", "true"):
-        env = TMazeSearch(TMazeSearchConfig(pose_source=name))
+    for name, method in (("slam", "auto"), ("slam", "dense"), ("true", "auto"), ("true", "dense")):
+        if method == "dense" and jax.default_backend() != "cpu":
+            continue  # 'auto' is the dense form already
+        env = TMazeSearch(TMazeSearchConfig(pose_source=name, map_method=method))
+        if method == "dense":
+            name = f"{name}, dense maps (the GPU's form)"
         st = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), batch))
         c = jax.jit(jax.vmap(env.step)).lower(st, jnp.zeros((batch, env.action_size))).compile()
         ca = c.cost_analysis()
