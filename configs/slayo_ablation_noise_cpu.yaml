@@ -70,6 +70,7 @@ env:
   camera_z: 0.8
   camera_pitch: -0.6
   camera_max_depth: 6.0
+  camera_mjx: false        # camera images from the World only (no MJCF others)
   det_jitter: 0.1  # YOLO-like box noise: corner std of 0.1 box sizes
   det_miss_rate: 0.2  # a visible target is missed in 20 % of the frames
   det_false_positive_rate: 0.05  # look-alikes reported in 5 % of frames (the T-maze has none: no effect)

@@ -68,6 +68,7 @@ env:
   camera_z: 0.8
   camera_pitch: -0.6
   camera_max_depth: 6.0
+  camera_mjx: false        # camera images from the World only (no MJCF others)
   det_jitter: 0.0
   det_miss_rate: 0.0
   det_false_positive_rate: 0.0

@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 
 import numpy as np
-import jax.numpy as jnp
 
 from .._geometry import device_array
 from .types import DEFAULT_WALL_COLOR, DEFAULT_WALL_HEIGHT, FAR, World

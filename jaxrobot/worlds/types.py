@@ -4,7 +4,6 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any, cast
 import jax
 import numpy as np
-import jax.numpy as jnp
 from flax import struct
 
 from .._geometry import device_array
