@@ -44,7 +44,7 @@ ROOM = """<mujoco>
 </mujoco>"""
 
 # (seconds, linear m/s, angular rad/s): forward, an arc to the left, straight at the east wall, back
-PLAN = ((1.0, 0.4, 0.0), (2.0, 0.35, 0.8), (1.0, 0.4, -1.2), (3.0, 0.5, 0.0), (1.0, -0.3, 0.0))
+PLAN = ((1.0, 0.4, 0.0), (1.0, 0.35, 0.8), (1.0, 0.35, -0.8), (6.0, 0.5, 0.0), (1.0, -0.3, 0.0))
 DT = 0.1
 
 
@@ -57,7 +57,7 @@ def main(argv=None):
     import matplotlib.pyplot as plt
     import mujoco
 
-    world, _ = jr.worlds.from_mjcf(ROOM, others="ignore")
+    world = jr.worlds.from_mjcf(ROOM, others="ignore")
     radius = 0.15
     cfg = PhysicsConfig(robot="wheeled")
     scene = MjxScene(jr.worlds.stack_worlds([world]), radius, cfg)
@@ -65,7 +65,8 @@ def main(argv=None):
     gid = {n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n)
            for n in ("robot", "wheel_left", "wheel_right", "caster_front", "caster_back")}
     wx, wy = (float(v) for v in world.extent)
-    start = jnp.asarray([0.45, wy / 2 - 1.55, 0.0], jnp.float32)
+    start = jnp.asarray([0.5, 2.0, 0.0], jnp.float32)  # World metres (the room's south-west inner corner is
+    # at about (0.2, 0.2)); the path passes between the crate and the table at y = 2.0 ... 2.3
     data = scene.init(0, start, world.obj_xy)
     step = jax.jit(lambda d, c: scene.step(d, 0, c, DT))
     t, poses, z, pitch, geoms = [], [], [], [], []
@@ -91,7 +92,7 @@ def main(argv=None):
         if ok:
             ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, color="0.55"))
     ax.plot(poses[:, 0], poses[:, 1], color=(0.12, 0.35, 0.86), lw=1.5)
-    for k in np.linspace(0, len(t) - 1, 6).round().astype(int):
+    for k in (0, 19, 29, 49, 69, len(t) - 1):
         x, y, th = poses[k]
         ax.add_patch(plt.Circle((x, y), radius, fill=False, color=(0.12, 0.35, 0.86), lw=1.2))
         for side in ("wheel_left", "wheel_right"):
@@ -99,7 +100,7 @@ def main(argv=None):
             c, s = np.cos(th), np.sin(th)
             ax.plot([gx - cfg.wheel_radius * c, gx + cfg.wheel_radius * c],
                     [gy - cfg.wheel_radius * s, gy + cfg.wheel_radius * s], color="k", lw=3, solid_capstyle="butt")
-        ax.text(x, y + radius + 0.05, f"{t[k]:.1f} s", ha="center", fontsize=8)
+        ax.text(x, y + (radius + 0.05) * (1 if k % 20 < 10 else -1.6), f"{t[k]:.1f} s", ha="center", fontsize=8)
     ax.set_xlim(0, wx)
     ax.set_ylim(0, wy)
     ax.set_aspect("equal")
@@ -120,8 +121,8 @@ def main(argv=None):
     side.set_xlim(-0.35, 0.35)
     side.set_ylim(-0.03, 0.25)
     side.set_aspect("equal")
-    side.set_title(f"at {t[k_wall]:.1f} s, from its left: bumper {1000 * max(-gap, 0):.1f} mm into the wall "
-                   f"(gap {1000 * gap:.1f} mm)", fontsize=9)
+    side.set_title(f"{t[k_wall]:.1f} s, from its left: tyre, casters, bumper (dashed); wall gap {1000 * gap:.1f} mm",
+                   fontsize=9)
     side.set_xlabel("forward (m)", fontsize=8)
 
     hz = fig.add_axes([0.56, 0.08, 0.42, 0.25])
