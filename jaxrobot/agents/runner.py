@@ -10,6 +10,7 @@ bar, `metrics.jsonl`, TensorBoard logs, orbax checkpoints, `--resume`, evaluatio
                          eval_mean_episode_length, eval_episodes, eval_wall_s of fresh episodes)
     DIR/tb/              TensorBoard event files (tensorboardX)
     DIR/checkpoints/     orbax checkpoints of the whole TrainState, numbered by iteration
+    DIR/provenance.json  commit, device, library versions, command line and date of the run
     DIR/eval.json        success_rate, mean_return, mean_episode_length, episode_length, env_steps
                          (+ every env metric), on fresh episodes; wall_s (with the evaluation),
                          train_wall_s (to the end of training), init_s (env build and batched reset),
@@ -47,6 +48,7 @@ import jax
 import numpy as np
 
 from .. import config as _cfg
+from .._provenance import provenance
 from .. import viz
 from .config import ConfigError, TrainSpec, load
 from .logging import (MIN_EPISODES, MetricsLog, ProgressBar, TensorBoardLog, jsonable, metric_rows,
@@ -155,6 +157,8 @@ def train_run(spec: TrainSpec, out: str, resume: bool = False, log=print, progre
     eval_batch = _eval_batch(run, trainer)  # one evaluation program for the curve and eval.json
     pre = precompile_run(trainer, ppo, run, eval_batch=eval_batch)  # compiles the training chunk and evaluation meanwhile
     _cfg.dump_yaml(jsonable(spec.raw), os.path.join(out, "config.yaml"))
+    with open(os.path.join(out, "provenance.json"), "w") as f:  # commit, device, versions, command
+        json.dump(provenance(), f, indent=2)
     ck = checkpointer(out, run["max_checkpoints"])
     state = trainer.init(jax.random.PRNGKey(run["seed"]))
     prior_wall = 0.0

@@ -31,6 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._provenance import provenance
 from ..config import dump_yaml
 from ..envs.registry import fields_of, with_params
 from . import loop
@@ -169,6 +170,7 @@ def sweep_run(spec, out: str, resume: bool = False, log=print, progress_fn=None)
         result["summary"][name] = {k: dict(zip(("mean", "ci_low", "ci_high"), bootstrap_ci(np.asarray(v)[sl])))
                                    for k, v in per_run.items()}
     result["wall_s"] = prior_wall + time.perf_counter() - t_start
+    result["provenance"] = provenance()  # commit, device, versions, command, date
     with open(os.path.join(out, "sweep_eval.json"), "w") as f:
         json.dump(jsonable(result), f, indent=2)
     _plots(rows, result, names, n_seeds, out)

@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 
+from .._provenance import provenance
 from ..agents.sweep import bootstrap_ci
 from ..config import ConfigError, apply_sets, build, dump_yaml, read_mapping
 from ..envs.base import apply_overrides
@@ -64,12 +65,13 @@ def experiment_main(name: str, cls, run_experiment, figures, config_path: str | 
                     sets: list[str]) -> int:
     """The CLI body shared by the behaviour experiments: parse `cls` from `config_path` + `sets`, make
     the output folder, `run_experiment(cfg) -> (results dict, extra)`, write DIR/results.json (with
-    `wall_s`) and, if `cfg.figures`, `figures(results, extra, out)`. Returns 0."""
+    `wall_s` and `provenance`: commit, device, versions, command, date) and, if `cfg.figures`, `figures(results, extra, out)`. Returns 0."""
     cfg = parse_config(cls, config_path, list(sets))
     out = out_dir(out, name, cfg)
     t0 = time.time()
     results, extra = run_experiment(cfg)
     results["wall_s"] = time.time() - t0
+    results["provenance"] = {**provenance(), "wall_s": results["wall_s"]}
     write_json(f"{out}/results.json", results)
     if getattr(cfg, "figures", True):
         figures(results, extra, out)

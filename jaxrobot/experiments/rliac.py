@@ -56,6 +56,7 @@ from ..planning.rliac import STRATEGIES, PlannerConfig
 from ..tasks.rliac import (Act, RliacSimConfig, build_bank, build_world, camera_of, frame_key,
                            interest_boxes, learner_config, make_act, pose_sampler, progress_of, render_frames,
                            seg_config)
+from .._provenance import provenance
 from ._common import mean_ci, out_dir, parse_config, write_json
 from .rliac_proposals import plot_proposals, run_proposals
 
@@ -415,7 +416,7 @@ def run(cfg: RliacConfig, out: str | None = None, verbose: bool = True) -> dict:
     t3 = time.time()
     meta = {"config": dataclasses.asdict(cfg), "num_regions": regions.num_regions,
             "area_names": list(regions.area_names), "setup_s": t1 - t0, "simulation_s": t2 - t1,
-            "proposals_s": t3 - t2, "device": str(jax.devices()[0])}
+            "proposals_s": t3 - t2, "device": str(jax.devices()[0]), "provenance": provenance()}
     if out is not None:
         write_json(os.path.join(out, "results.json"), {**res, **extra, "meta": meta})
         _figures(out, res, regions.area_names, regions, world)

@@ -30,6 +30,7 @@ from ..agents.config import ConfigError
 from ..agents.runner import load_run, load_trained
 from ..planning.rliac import STRATEGIES
 from . import rliac as X
+from .._provenance import provenance
 from ._common import mean_ci, out_dir, parse_config, write_json
 
 NAME = "rliac-ppo"
@@ -159,7 +160,8 @@ def run(cfg: RliacPPOConfig, out: str | None = None, verbose: bool = True) -> di
     wall["baselines"] = time.time() - t1
     meta = {"config": dataclasses.asdict(cfg), "env_config": dataclasses.asdict(env0.config),
             "budget_s": budget, "num_regions": env0.regions.num_regions, "wall_s": wall,
-            "total_s": time.time() - t0, "device": str(jax.devices()[0])}
+            "total_s": time.time() - t0, "device": str(jax.devices()[0]),
+            "provenance": provenance()}
     if out is not None:
         write_json(os.path.join(out, "results.json"), {**res, "meta": meta})
         _figure(os.path.join(out, "error.png"), res, budget)
