@@ -134,7 +134,8 @@ def test_free_space_trajectories_match_the_kinematic_backend():
 def test_no_penetration_on_1000_random_collisions():
     """1,000 robots driven at walls (T-maze worlds: random start, heading and turn rate, full speed
     for 3 s): the sphere never sinks more than 1 cm into a wall (exact clearance of the World's
-    boxes), and most runs do hit one (measured: deepest 6.0 mm on 64 runs)."""
+    boxes), and most runs do hit one (measured on these 1,000 runs: deepest 6.5 mm, 93 % touch a
+    wall; docs/mjx.md)."""
     env = jr.make("TMazeSearch")
     world = env.bank.world(0)
     rng = np.random.default_rng(1)
