@@ -324,13 +324,14 @@ def cg_claims(d):
 def cg_saliency(d):
     rows = []
     for r in need(d, "rows"):
-        rows.append([r["program"], str(r["batch"]), f"{r['height']} x {r['width']}", f"{r['ms_per_frame']:.1f}",
+        rows.append([r["program"], str(r["batch"]), f"{r['width']} x {r['height']}", f"{r['ms_per_frame']:.1f}",
                      f"{r['call_s']:.3f}", f"{r['compile_s']:.1f}"])
     p = d.get("provenance") or {}
     load = p.get("load_avg")
     what = (f"{need(d, 'image')[1]} x {need(d, 'image')[0]} frames (the paper's image size), median of {need(d, 'reps')} "
-            "calls after the first; compile s = the first call (compile, or a load from the persistent compilation "
-            "cache)" + (f"; load average at the end {load[0]:.1f}" if load else ""))
+            "calls after the first; compile s = the first call"
+            + ("" if not d.get("compilation_cache_dir") else " (with a persistent compilation cache: compile or load)")
+            + (f"; load average at the end {load[0]:.1f}" if load else ""))
     paper = need(d, "paper", "s_per_frame")
     verdicts = []
     for r in need(d, "rows"):
@@ -418,7 +419,7 @@ def slayo_random_policy(d):
         r = _reach_cell(d, mode, stem)["reach"][str(T)]
         rows.append([mode + (" (default)" if mode == "forward" else ""), mci(r["seen"]), mci(r["success"]),
                      mci(r["crossbar"])])
-    what = (f"{need(d, 'episodes')} random-policy episodes of {T} steps ({T * _reach_cell(d, 'forward', stem)['dt_s']:.0f} s) "
+    what = (f"{need(d, 'episodes'):,} random-policy episodes of {T} steps ({T * _reach_cell(d, 'forward', stem)['dt_s']:.0f} s) "
             f"per setting, the default T-maze (stem {stem:g} m), mean [95 % bootstrap CI] over episodes")
     return caption(d, what) + "\n\n" + md_table(["linear_action", "saw the target", "touched it (success)",
                                                  "reached the crossbar"], rows)
@@ -430,7 +431,7 @@ def slayo_random_reach(d):
     for c in need(d, "cells"):
         for key, lab in (("crossbar", "crossbar"), ("seen", "saw target"), ("success", "success")):
             rows.append([c["linear_action"], f"{c['stem_m']:g}", lab] + [mci(c["reach"][str(T)][key]) for T in lengths])
-    what = (f"{need(d, 'episodes')} random-policy episodes per row (seed {need(d, 'seed')}); the fraction that reached "
+    what = (f"{need(d, 'episodes'):,} random-policy episodes per row (seed {need(d, 'seed')}); the fraction that reached "
             "the crossbar / detected the target / touched it within T steps of 0.1 s, mean [95 % bootstrap CI] over "
             "episodes; all lengths from the same episodes (the env has no step limit of its own)")
     return caption(d, what) + "\n\n" + md_table(["linear_action", "stem (m)", "reached"] + [f"T = {T}" for T in lengths], rows)

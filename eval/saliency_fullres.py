@@ -94,6 +94,7 @@ def main(argv=None) -> int:
     os.makedirs(a.out, exist_ok=True)
     res = {"experiment": "saliency_fullres", "image": [H, W], "batch": a.batch, "reps": a.reps,
            "paper": {"s_per_frame": 0.1, "previous_s_per_frame": 3.0, "image": [768, 1024]},
+           "compilation_cache_dir": getattr(jax.config, "jax_compilation_cache_dir", None),
            "rows": rows, "provenance": provenance()}
     write_json(os.path.join(a.out, "results.json"), res)
     print(f"wrote {os.path.join(a.out, 'results.json')}")

@@ -31,6 +31,14 @@ def _cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+def _prog(argv0: str) -> str:
+    """The program of the command line: a script of the source tree by its path in it, else its name."""
+    p = os.path.abspath(argv0)
+    if os.path.isfile(p) and p.startswith(_REPO + os.sep):
+        return "python3 " + os.path.relpath(p, _REPO)
+    return os.path.basename(argv0)
+
+
 def provenance() -> dict:
     """{"commit", "dirty", "date", "command", "device", "backend", "cpu", "cpu_count", "load_avg",
     "versions"} of this process. `commit` is `git rev-parse HEAD` of the source tree (or the
@@ -53,6 +61,6 @@ def provenance() -> dict:
         load = None
     return {"commit": commit, "dirty": dirty,
             "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
-            "command": " ".join([os.path.basename(sys.argv[0])] + sys.argv[1:]) if sys.argv else None,
+            "command": " ".join([_prog(sys.argv[0])] + sys.argv[1:]) if sys.argv else None,
             "device": str(jax.devices()[0]), "backend": jax.default_backend(), "cpu": _cpu_model(),
             "cpu_count": os.cpu_count(), "load_avg": load, "versions": versions}

@@ -115,9 +115,10 @@ def test_random_reach_fractions_equal_the_episodes_first_steps():
             for T in d["lengths"]:
                 want = float(np.mean((fs >= 1) & (fs <= T)))
                 assert c["reach"][str(T)][key]["mean"] == pytest.approx(want, abs=1e-12)
-        # touching the target is seen first; more steps never reach less
-        su, se = np.asarray(c["first_step"]["success"]), np.asarray(c["first_step"]["seen"])
-        assert np.all(se[su > 0] > 0) and np.all(se[su > 0] <= su[su > 0])
+        # more steps never reach less
+        for key in ("seen", "success", "crossbar"):
+            r = [c["reach"][str(T)][key]["mean"] for T in sorted(d["lengths"])]
+            assert r == sorted(r)
 
 
 def test_rliac_mean_over_time_equals_numpy_from_the_per_run_errors():
@@ -129,3 +130,19 @@ def test_rliac_mean_over_time_equals_numpy_from_the_per_run_errors():
         row = next(ln for ln in table.splitlines() if ln.startswith(f"| {s} |"))
         assert row.split(" | ")[len(P.RLIAC_TIMES) + 1].split(" [")[0] == f"{want:.3f}"
         assert np.asarray(d[s]["error_mean"]) == pytest.approx(runs.mean(0), abs=1e-9)
+
+
+@pytest.mark.slow
+def test_first_reach_agrees_with_the_per_episode_rollout():
+    """eval/random_policy.py's first-step record, cut at T, gives the same seen / success / crossbar
+    episodes as the plain T-step rollout (`random_rollouts`, max y against the stem's end) on the
+    same keys (a 1 m stem, so that all three happen)."""
+    import jaxrobot as jr
+    import random_policy as R
+
+    env = jr.make("TMazeSearch", world_options=(("stem", 1.0),), episode_length=80)
+    seen, done, maxy = (np.asarray(x) for x in R.random_rollouts(env, 48, seed=3))
+    fs, fd, fc = (np.asarray(x) for x in R.first_reach(env, 48, 80, seed=3))
+    assert np.array_equal(seen, fs > 0) and np.array_equal(done, fd > 0)
+    assert np.array_equal(maxy > R._stem_end(env), fc > 0)
+    assert 0 < (fc > 0).sum() and 0 < (fs > 0).sum()
