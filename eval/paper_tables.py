@@ -214,6 +214,10 @@ def _rliac_error(d: dict, sfx: str) -> str:
     what = (f"{n} runs per strategy, {c['duration_s']:.0f} s simulated, {need(d, 'meta', 'num_regions')} regions, "
             f"planner {c['planner']}, seed {c['seed']}; mean [95 % bootstrap CI] over runs; 'mean over time' is each "
             f"run's error averaged over the {len(t) - 1} evaluation times after t = 0, then the interval over runs")
+    m = d["meta"]
+    if sfx == "" and "setup_s" in m:
+        what += (f"; wall: setup {m['setup_s']:.0f} s, simulation (with compile) {m['simulation_s']:.0f} s, "
+                 f"box proposals {m['proposals_s']:.0f} s")
     return caption(d, what) + "\n\n" + md_table(head, rows)
 
 
@@ -234,10 +238,10 @@ def rliac_area_share(d):
         runs = need(d, s, "area_share_runs")
         cells = []
         for a in areas:
-            v = np.asarray(need(d, s, "area_share_runs", a), np.float64)  # (times, runs)
+            v = np.asarray(need(d, s, "area_share_runs", a), np.float64)  # (runs, times)
             parts = []
             for x in at:
-                col = v[t.index(x)]
+                col = v[:, t.index(x)]
                 col = col[np.isfinite(col)]
                 m, lo, hi = _bootstrap(col * 100)
                 parts.append(f"{m:.0f} [{lo:.0f}, {hi:.0f}]")

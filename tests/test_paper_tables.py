@@ -146,3 +146,18 @@ def test_first_reach_agrees_with_the_per_episode_rollout():
     assert np.array_equal(seen, fs > 0) and np.array_equal(done, fd > 0)
     assert np.array_equal(maxy > R._stem_end(env), fc > 0)
     assert 0 < (fc > 0).sum() and 0 < (fs > 0).sum()
+
+
+def test_rliac_verdict_quotes_only_numbers_of_the_generated_tables():
+    """Every 'mean [lo, hi]' quoted in docs/rliac.md's verdict table appears in one of its generated
+    tables (the quoted figures follow the result file)."""
+    import re
+
+    text = open(os.path.join(REPO, "docs", "rliac.md")).read()
+    gen = "".join(P._block(text, t.name) for t in P.TABLES if t.doc == "rliac.md")
+    a = text.index("## Verdict on the paper's claims")
+    verdicts = text[a:text.index("\n\n", text.index("| GPU-sized runs", a))]
+    quoted = re.findall(r"\d+\.?\d* \[\d+\.?\d*, \d+\.?\d*\]", verdicts)
+    assert len(quoted) > 10
+    missing = [q for q in quoted if q not in gen]
+    assert missing == []
