@@ -140,7 +140,9 @@ def caption(d: dict, what: str) -> str:
     """The provenance line of a table: file, commit, date, device, command."""
     p = d.get("provenance") or d.get("meta", {}).get("provenance") or {}
     commit = (p.get("commit") or "")[:7] or "unknown"
-    dirty = " + uncommitted changes" if p.get("dirty") else ""
+    dirty = p.get("dirty") or []
+    dirty = (f" + uncommitted changes to {', '.join(dirty)}" if len(dirty) <= 3 else
+             f" + uncommitted changes to {len(dirty)} files") if dirty else ""
     cpu = p.get("cpu")
     dev = p.get("device") or "?"
     dev = f"{dev} ({p.get('cpu_count')}-core {cpu})" if p.get("backend") == "cpu" and cpu else dev
