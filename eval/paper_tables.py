@@ -465,7 +465,7 @@ def slayo_cpu_default(d):
                      f"{ev['wall_s'] / 60:.0f} min {ev['wall_s'] % 60:.0f} s",
                      f"{(p.get('date') or '?')[:10]}, {(p.get('commit') or '?')[:7]}, "
                      f"{p.get('cpu_count')}-core {p.get('cpu')}" + (f", load {load[0]:.1f} at the start" if load else "")])
-    what = (f"`jaxrobot train` with the packaged default ({need(d, 'config_name')}), evaluated on "
+    what = (f"`jaxrobot train` with the packaged default (`{need(d, 'config_name')}`), evaluated on "
             f"{int(need(d, 'runs')[0]['eval']['num_episodes']):,} fresh episodes per run with the deterministic policy; "
             "success with its Wilson 95 % interval over episodes")
     return (caption(d, what) + "\n\n"
@@ -591,7 +591,7 @@ def collect(name: str, run_dir: str, root: str = RESULTS) -> str:
         run = {"seed": cfg["run"]["seed"], "iterations": cfg["ppo"]["num_iterations"], "config": cfg, "eval": ev,
                "provenance": prov, "run_dir": os.path.basename(os.path.normpath(run_dir))}
         res = json.load(open(dst)) if os.path.exists(dst) else {"experiment": name, "runs": []}
-        res.setdefault("config_name", "configs/slayo_tmaze.yaml (packaged)")
+        res.setdefault("config_name", "configs/slayo_tmaze.yaml")
         res["runs"] = [r for r in res["runs"] if (r["seed"], r["iterations"]) != (run["seed"], run["iterations"])]
         res["runs"].append(run)
         res["runs"].sort(key=lambda r: (r["seed"], r["iterations"]))
