@@ -85,7 +85,8 @@ def result_path(exp: str) -> str:
 def load(exp: str, root: str = RESULTS) -> dict:
     """The parsed docs/results/<exp>/results.json; ResultFileError naming the file otherwise."""
     path = os.path.join(root, exp, "results.json")
-    rel = os.path.relpath(path, REPO)
+    inside = os.path.abspath(path).startswith(REPO + os.sep)
+    rel = os.path.relpath(path, REPO) if inside else os.path.abspath(path)
     if not os.path.exists(path):
         raise ResultFileError(f"{rel}: missing (produce it with the command in `{TOOL} --list`, then --collect)")
     try:
@@ -97,7 +98,8 @@ def load(exp: str, root: str = RESULTS) -> dict:
         raise ResultFileError(f"{rel}: unreadable ({e})") from e
     if not isinstance(d, dict):
         raise ResultFileError(f"{rel}: not a JSON object")
-    d["_file"] = rel
+    d["_file"] = f"docs/results/{exp}/results.json"  # the committed name, whatever the root (captions)
+    d["_path"] = rel
     return d
 
 
@@ -109,7 +111,7 @@ def need(d: dict, *keys):
             cur = cur[k]
         except (KeyError, IndexError, TypeError):
             path = "".join(f"[{x!r}]" for x in keys[:i + 1])
-            raise ResultFileError(f"{d.get('_file', '?')}: no {path} (the table needs it)") from None
+            raise ResultFileError(f"{d.get('_path', '?')}: no {path} (the table needs it)") from None
     return cur
 
 
@@ -331,7 +333,7 @@ def cg_saliency(d):
     rows = []
     for r in need(d, "rows"):
         rows.append([r["program"], str(r["batch"]), f"{r['width']} x {r['height']}", f"{r['ms_per_frame']:.1f}",
-                     f"{r['call_s']:.3f}", f"{r['compile_s']:.1f}"])
+                     f"{r['call_s']:.3f}", f"{min(r['calls_s']):.3f}–{max(r['calls_s']):.3f}", f"{r['compile_s']:.1f}"])
     p = d.get("provenance") or {}
     load = p.get("load_avg")
     what = (f"{need(d, 'image')[1]} x {need(d, 'image')[0]} frames (the paper's image size), median of {need(d, 'reps')} "
@@ -345,7 +347,8 @@ def cg_saliency(d):
             x = r["ms_per_frame"] / 1e3
             rel = f"{paper / x:.1f} x faster than" if x < paper else f"{x / paper:.1f} x slower than"
             verdicts.append(f"`{r['program']}` batch {r['batch']}: {x:.3f} s per frame, {rel} the paper's {paper} s")
-    return (caption(d, what) + "\n\n" + md_table(["program", "batch", "frame", "ms / frame", "s / call", "compile s"], rows)
+    return (caption(d, what) + "\n\n" + md_table(["program", "batch", "frame", "ms / frame", "s / call (median)", "s / call (min–max)",
+                                                  "compile s"], rows)
             + "\n\nLike for like (1024 x 768, after compile): " + "; ".join(verdicts) + ".")
 
 
@@ -414,7 +417,7 @@ def _reach_cell(d, mode, stem):
     for c in need(d, "cells"):
         if c["linear_action"] == mode and c["stem_m"] == stem:
             return c
-    raise ResultFileError(f"{d['_file']}: no cell linear_action={mode} stem_m={stem}")
+    raise ResultFileError(f"{d['_path']}: no cell linear_action={mode} stem_m={stem}")
 
 
 def slayo_random_policy(d):
