@@ -161,3 +161,19 @@ def test_rliac_verdict_quotes_only_numbers_of_the_generated_tables():
     assert len(quoted) > 10
     missing = [q for q in quoted if q not in gen]
     assert missing == []
+
+
+def test_provenance_names_the_checked_out_commit_and_this_machine():
+    import re
+    import subprocess
+
+    from jaxrobot._provenance import provenance
+
+    p = provenance()
+    head = subprocess.run(["git", "-C", REPO, "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    if head:
+        assert p["commit"] == head and isinstance(p["dirty"], list)
+    assert p["cpu_count"] == os.cpu_count() and p["backend"] in ("cpu", "gpu", "tpu")
+    assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ", p["date"])
+    assert p["versions"]["jax"] and p["device"]
+    json.dumps(p)  # JSON-ready

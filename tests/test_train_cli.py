@@ -199,6 +199,8 @@ def test_sweep_trains_settings_x_seeds_in_one_program(tmp_path):
     for f in ("curves_reward.png", "curves_episode_length.png", "final_eval.png", "ablation.md", "sweep_eval.json"):
         assert (tmp_path / "sw" / f).is_file(), f
     assert len(res["per_run"]["success_rate"]) == 4
+    prov = json.loads((tmp_path / "sw" / "sweep_eval.json").read_text())["provenance"]  # commit, device, command, date
+    assert prov["device"].startswith(("cpu", "TFRT_CPU", "cuda")) and prov["date"].endswith("Z")
     assert runner.load_run(str(tmp_path / "sw")).raw == spec.raw  # the recorded config reads back equal
     s = res["summary"]["a"]["mean_return"]
     assert s["ci_low"] <= s["mean"] <= s["ci_high"]
