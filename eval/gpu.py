@@ -264,6 +264,13 @@ PARTS: tuple[Part, ...] = (
          timeout_s=300, estimate_s=200, needs=("mujoco", "mujoco.mjx"), dry_estimate_s=40,
          figures="render_mjx (mjx.ray per pixel) frames/s, 64 x 48 depth + geom id, B = 1,024 and 4,096, on the "
                  "apartment and office exported to MJCF, beside render on the same World"),
+    Part("saliency-fullres", (Step(("{py}", "eval/saliency_fullres.py", "--out", "{out}/saliency", "--batch", "8",
+                                    "--reps", "15"),
+                                   ("{py}", "eval/saliency_fullres.py", "--out", "{out}/saliency", "--batch", "2",
+                                    "--reps", "1")),),
+         timeout_s=240, estimate_s=90, dry_estimate_s=60,
+         figures="Curious George's spectral saliency and attention step on 1024 x 768 frames (the paper's size): "
+                 "ms per frame, one frame and a batch of 8, compile s (eval/saliency_fullres.py)"),
     Part("lidar", (Step(("{py}", "eval/lidar_variants.py", "16384", "65536"), ("{py}", "eval/lidar_variants.py", "8")),),
          timeout_s=180, estimate_s=90, dry_estimate_s=30,
          figures="in-loop lidar rays/s (64 beams, 8 m), B = 16,384 and 65,536 (eval/lidar_variants.py)"),

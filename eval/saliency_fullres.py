@@ -37,6 +37,9 @@ from jaxrobot.agents.baselines.attention import AttentionConfig, attend  # noqa:
 from jaxrobot.experiments._common import write_json  # noqa: E402
 from jaxrobot.perception.saliency import saliency  # noqa: E402
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from record import emit  # noqa: E402
+
 H, W = 768, 1024
 
 
@@ -89,6 +92,8 @@ def main(argv=None) -> int:
             row = {"program": name, "batch": b, "height": H, "width": W, **t,
                    "ms_per_frame": t["call_s"] / b * 1e3}
             rows.append(row)
+            emit("ms per 1024 x 768 frame", row["ms_per_frame"], "ms", batch=b, variant=name,
+                 compile_s=t["compile_s"], call_s=t["call_s"])
             print(f"{name:14s} batch {b:3d}: {row['ms_per_frame']:9.2f} ms / frame (call {t['call_s']:.3f} s, "
                   f"compile {t['compile_s']:.1f} s)", flush=True)
     os.makedirs(a.out, exist_ok=True)
