@@ -243,6 +243,14 @@ PARTS: tuple[Part, ...] = (
     Part("tts-large", (dataclasses.replace(_tts((16384, 65536), "tts_large", 80), dry=()),),  # tts-small's code path
          timeout_s=560, estimate_s=540, dry_estimate_s=1,
          figures="time to 0.95 success on 4,096 fresh episodes, B = 16,384 / 65,536, seeds 0 / 1 / 2"),
+    Part("out-of-step", (Step(("{py}", "train/time_to_success.py", "--config", CFG, "--set", "env.pose_source=odometry",
+                               "--recipe", "config", "--batch", "16384", "--seeds", "0", "1", "2", "--out-of-step",
+                               "on", "off", "--target", "0.95", "--eval-episodes", "512", "--chunk", "2",
+                               "--max-wall", "1e9", "--max-iterations", "60", "--keep-going", "2",
+                               "--out", "{out}/out_of_step"), ()),),  # tts-small's code path in the dry run
+         timeout_s=560, estimate_s=480, dry_estimate_s=1,
+         figures="iterations to 0.95 on 512 fresh episodes with PPOConfig.out_of_step on and off, B = 16,384, "
+                 "seeds 0 / 1 / 2, odometry pose (the CPU table of docs/training.md at the batch the CPU cannot run)"),
     Part("pixels", tuple(
         Step(("{py}", "eval/ppo_bench.py", "4096", "--config", f"configs/{c}.yaml", "--iters", "3"),
              ("{py}", "eval/ppo_bench.py", "4", "--config", f"configs/{c}.yaml", "--iters", "1",
