@@ -254,3 +254,19 @@ def clear_poses(world, n: int, rng: np.random.Generator, clearance: int, margin:
         if not solid[max(i - clearance, 0):i + clearance + 1, max(j - clearance, 0):j + clearance + 1].any():
             out.append([x, y, rng.uniform(-np.pi, np.pi)])
     return np.asarray(out, np.float32)
+
+
+def open_room(w=12.0, h=12.0, res=0.1):
+    """A walled w x h metre room (walls one cell thick, 0.1 m cells by default), no objects."""
+    import jaxrobot as jr
+
+    occ = np.zeros((int(round(h / res)), int(round(w / res))), bool)
+    occ[0], occ[-1], occ[:, 0], occ[:, -1] = True, True, True, True
+    return jr.worlds.from_grid(occ, resolution=res)
+
+
+def stacked(world):
+    """A World with a leading bank axis of one (what `MjxScene` takes)."""
+    import jaxrobot as jr
+
+    return jr.worlds.stack_worlds([world])

@@ -16,21 +16,12 @@ from jaxrobot import physics as P
 from jaxrobot import robot as rb
 from jaxrobot.config import ConfigError
 from jaxrobot.worlds.clearance import clearance
+from reference import open_room, stacked
 
 R = 0.15  # robot radius, metres
 WHEELED = P.PhysicsConfig(robot="wheeled")
 PARAMS = rb.RobotParams(radius=R, max_speed=0.5, max_turn=1.5, dt=0.1, substeps=2)
 
-
-def open_room(w=12.0, h=12.0, res=0.1):
-    """A walled w x h metre room (walls one cell thick), no objects."""
-    occ = np.zeros((int(round(h / res)), int(round(w / res))), bool)
-    occ[0], occ[-1], occ[:, 0], occ[:, -1] = True, True, True, True
-    return jr.worlds.from_grid(occ, resolution=res)
-
-
-def stacked(world):
-    return jax.tree_util.tree_map(lambda a: a[None], world)
 
 
 # ------------------------------------------------------------------ model (fast)
