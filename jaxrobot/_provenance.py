@@ -9,6 +9,8 @@ import platform
 import subprocess
 import sys
 
+import jax
+
 _REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -47,8 +49,6 @@ def provenance() -> dict:
     commit = (_git("rev-parse", "HEAD") or "").strip() or os.environ.get("JAXROBOT_COMMIT")
     status = _git("status", "--porcelain", "--untracked-files=no")
     dirty = None if status is None else [ln[3:] for ln in status.splitlines() if ln.strip()]
-    import jax
-
     versions = {}
     for pkg in ("jax", "jaxlib", "numpy", "flax", "optax", "mujoco", "mujoco-mjx"):
         try:
