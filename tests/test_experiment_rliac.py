@@ -15,7 +15,7 @@ from jaxrobot.config import UnknownKeyError, build
 from jaxrobot.experiments import rliac as X
 from jaxrobot.experiments._common import parse_config
 
-TINY = ["runs=2", "duration_s=240", "eval_every=40", "sim.regions=rooms", "sim.num_orientations=2",
+TINY = ["runs=2", "duration_s=240", "eval_every=40", "sim.regions=rooms", "sim.num_orientations=2", "eval_set=objects",
         "sim.frames_per_region=3", "eval_frames=6", "sim.camera_width=32", "sim.camera_height=24",
         "eval_min_object_px=8", "sim.random_features=64", "sim.memory=1024", "sim.samples_per_learn=128",
         "sim.steps_per_learn=8", "sim.batch_size=64", "sim.lr=0.03"]
@@ -49,13 +49,16 @@ def test_contract_keys_and_shapes(result):
         # window travelling); the last windows (240 s, 500 s wide) hold frames of every run
         runs = 2
         assert np.allclose(tot * runs, np.round(tot * runs), atol=1e-6) and np.isclose(tot[-1], 1.0)
+        al = r["allocation"]  # whole-run shares (runs, areas) sum to 1; correlations with an interval
+        assert np.allclose(np.sum(al["share_runs"], 1), 1.0) and np.shape(al["progress_runs"]) == (runs, 4)
+        assert set(al["share_vs_progress"]) == {"r", "ci95", "pairs", "runs", "method"}
     for png in ("error.png", "area_share.png", "regions.png"):
         assert os.path.getsize(os.path.join(out, png)) > 1000
     # the fully resolved config, the embedded simulation config included, in results.json and config.yaml
     cfg = parse_config(X.RliacConfig, None, TINY)
     assert build(X.RliacConfig, res["meta"]["config"], "meta") == cfg
     assert parse_config(X.RliacConfig, os.path.join(out, "config.yaml"), []) == cfg
-    assert res["meta"]["config"]["sim"]["lr"] == 0.03 and len(res["meta"]["config"]["sim"]) == 35
+    assert res["meta"]["config"]["sim"]["lr"] == 0.03 and len(res["meta"]["config"]["sim"]) == 36
 
 
 @pytest.mark.slow
@@ -140,5 +143,7 @@ def test_gpu_config_loads():
     assert cfg.sim.frames_per_region >= 50 and cfg.sim.bank_poses == "spread"  # >= 50 frames per region, spread
     assert cfg.sim.memory_kind == "reservoir" and cfg.sim.learner == "ferns" and cfg.edge_method == "edgeboxes"
     assert cfg.epsilon_move == "region" and not cfg.sim.seg_remove_supports and cfg.sim.ground_truth == "interest"
+    assert cfg.sim.regions == "graph" and cfg.sim.bases_per_area == 4 and cfg.eval_frames == 100
+    assert cfg.eval_set == "paper" and cfg.epsilon_compare == "action" and cfg.duration_s >= cfg.horizon_s
     cpu = X.RliacConfig()
-    assert 0 < cpu.sim.frames_per_region < cfg.sim.frames_per_region and cpu.runs >= 10  # smaller bank on the CPU
+    assert cpu.sim.frames_per_region == 50 and cpu.runs >= 10

@@ -24,7 +24,7 @@ def test_experiment_config_embeds_the_sim_and_round_trips():
 
     sim_fields = {f.name for f in dataclasses.fields(T.RliacSimConfig)}
     exp_fields = {f.name for f in dataclasses.fields(X.RliacConfig)}
-    assert "sim" in exp_fields and not sim_fields & exp_fields and len(sim_fields) == 35  # embedded, not repeated
+    assert "sim" in exp_fields and not sim_fields & exp_fields and len(sim_fields) == 36  # embedded, not repeated
     sim = T.RliacSimConfig(regions="rooms", camera_width=16, lr=0.5)
     cfg = X.RliacConfig(sim=sim, runs=3)
     assert cfg.sim == sim and cfg.runs == 3 and cfg.sim.camera_width == 16

@@ -132,7 +132,7 @@ def run(cfg: RliacPPOConfig, out: str | None = None, verbose: bool = True) -> di
         raise ConfigError(f"RliacPPOConfig.eval_every ({cfg.eval_every}) must be <= the env's budget_s ({budget})")
     rcfg = X.RliacConfig(sim=env0.config.sim, runs=cfg.runs, duration_s=budget, eval_every=cfg.eval_every,
                          seed=cfg.seed, eval_frames=cfg.eval_frames, eval_min_object_px=cfg.eval_min_object_px,
-                         proposals=False)
+                         eval_set="objects", proposals=False)
     rcfg.validate()
     ev = X.build_eval(rcfg, env0.office, env0.regions)
     verr_both = X.make_overall_error(rcfg, ev)
@@ -154,7 +154,7 @@ def run(cfg: RliacPPOConfig, out: str | None = None, verbose: bool = True) -> di
         names.append(name)
     t1 = time.time()
     sim = X.make_simulation(rcfg, env0.office, env0.regions, env0.bank, ev)
-    errs, _, learns, moves, _ = jax.device_get(sim(jax.random.PRNGKey(cfg.seed)))
+    errs, _, learns, moves, _, _ = jax.device_get(sim(jax.random.PRNGKey(cfg.seed)))
     for s, name in enumerate(STRATEGIES):
         res[name] = _summary(errs[:, s, :, g], times, learns[s], moves[s], cfg.seed)
     wall["baselines"] = time.time() - t1

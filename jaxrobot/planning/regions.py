@@ -43,7 +43,7 @@ from ..worlds.generators import Office
 from .wavefront import inflate, obstacle_grid, path_length, point_mask, wavefront
 
 __all__ = ["MOVES", "NUM_MOVES", "LEARN", "NUM_ACTIONS", "OFFICE_AREAS", "Regions", "grid_regions",
-           "room_regions", "office_regions", "sample_pose", "region_of"]
+           "room_regions", "graph_regions", "area_bases", "office_regions", "sample_pose", "region_of"]
 
 MOVES = ("stay", "up", "down", "left", "right", "ccw", "cw")
 NUM_MOVES = len(MOVES)
@@ -413,16 +413,84 @@ def room_regions(world, rooms: dict, num_orientations: int = 1, *, robot_radius:
                   num_samples=num_samples, max_regions=max_regions, seed=seed)
 
 
+def area_bases(reach: np.ndarray, amap: np.ndarray, num_areas: int, per_area: int, res: float,
+               iters: int = 25) -> np.ndarray:
+    """(H, W) int32 base id of every reachable cell: `per_area` bases in each of `num_areas` areas,
+    roughly equally spaced (host, deterministic).
+
+    reach: (H, W) bool reachable floor; amap: (H, W) int32 area of every reachable cell (-1 none);
+    res: metres per cell. In each area, Lloyd's k-means (`iters` rounds, farthest-point start from
+    the cell nearest the area's mean) on the reachable cells' centres (metres) gives `per_area`
+    centres; the seed of a base is the area's reachable cell nearest its centre, and every cell of
+    the area joins the seed it reaches first through the area's floor (4-connected breadth-first:
+    a geodesic Voronoi partition, so walls split bases). Base ids: area a's bases are
+    a * per_area .. (a + 1) * per_area - 1. Floor of no area joins the nearest base (geodesic)."""
+    h, w = reach.shape
+    out = np.full((h, w), -1, np.int32)
+    for a in range(num_areas):
+        m = reach & (amap == a)
+        ii, jj = np.nonzero(m)
+        if len(ii) < per_area:
+            raise ValueError(f"area_bases: area {a} has {len(ii)} reachable cells, fewer than {per_area} bases")
+        pts = np.stack([(jj + 0.5) * res, (ii + 0.5) * res], 1)
+        first = int(np.argmin(((pts - pts.mean(0)) ** 2).sum(1)))
+        cen = [pts[first]]
+        d = ((pts - cen[0]) ** 2).sum(1)
+        for _ in range(per_area - 1):
+            k = int(np.argmax(d))
+            cen.append(pts[k])
+            d = np.minimum(d, ((pts - pts[k]) ** 2).sum(1))
+        cen = np.asarray(cen)
+        for _ in range(iters):
+            lab = np.argmin(((pts[:, None] - cen[None]) ** 2).sum(-1), 1)
+            cen = np.asarray([pts[lab == k].mean(0) if (lab == k).any() else cen[k] for k in range(per_area)])
+        seeds = np.full((h, w), -1, np.int32)
+        for k in range(per_area):
+            s = int(np.argmin(((pts - cen[k]) ** 2).sum(1)))
+            seeds[ii[s], jj[s]] = a * per_area + k
+        grown = _propagate(seeds, m)
+        out[m] = grown[m]
+    return _propagate(out, reach)
+
+
+def graph_regions(world, areas: dict, bases_per_area: int = 4, num_orientations: int = 2, *,
+                  robot_radius: float = 0.15, speed: float = 0.3, turn_speed: float = 0.5, learn_time: float = 1.0,
+                  distance: str = "euclidean", num_samples: int = 64, max_regions: int | None = None,
+                  seed: int = 0) -> Regions:
+    """Regions of a hand-style navigation graph: `bases_per_area` bases in every area, roughly equally
+    spaced within it (`area_bases`), x `num_orientations` heading bins (host).
+
+    areas: {name: rect or list of rects (x0, y0, x1, y1) metres} (every area gets the same number of
+    bases, so the share of regions per area is 1 / len(areas)); speed, ...: as `grid_regions`.
+    Returns a `Regions` with len(areas) * bases_per_area * num_orientations regions.
+    """
+    _check_common(num_orientations, speed, turn_speed, learn_time, distance, num_samples)
+    if isinstance(bases_per_area, bool) or not isinstance(bases_per_area, (int, np.integer)) or bases_per_area < 1:
+        raise ValueError(f"graph_regions: bases_per_area must be an integer >= 1, got {bases_per_area!r}")
+    if not areas:
+        raise ValueError("graph_regions: need at least one area")
+    res = world.resolution
+    reach = _reachable(world, robot_radius)
+    amap, names = _area_map(reach.shape, res, reach, areas)
+    base_map = area_bases(reach, amap, len(names), int(bases_per_area), res)
+    return _build(world, base_map, reach, num_orientations=num_orientations, area_map=amap, area_names=names,
+                  speed=speed, turn_speed=turn_speed, learn_time=learn_time, distance=distance,
+                  num_samples=num_samples, max_regions=max_regions, seed=seed)
+
+
 def office_regions(world, kind: str = "grid", **kw) -> Regions:
     """Regions of the `Office` world with the paper's four areas (lab, office = office1 + office2,
     corridor, hall). kind "grid": `grid_regions(world, **kw)`; "rooms": `room_regions` over
-    `Office.REGIONS` (corridor, lab, office1, office2, hall)."""
+    `Office.REGIONS` (corridor, lab, office1, office2, hall); "graph": `graph_regions(world, areas,
+    **kw)` (a few bases per area, the paper's Fig. 2 style)."""
     areas = {a: [Office.REGIONS[r] for r in rs] for a, rs in OFFICE_AREAS.items()}
     if kind == "grid":
         return grid_regions(world, areas=areas, **kw)
     if kind == "rooms":
         return room_regions(world, dict(Office.REGIONS), areas=areas, **kw)
-    raise ValueError(f"office_regions: kind must be 'grid' or 'rooms', got {kind!r}")
+    if kind == "graph":
+        return graph_regions(world, areas, **kw)
+    raise ValueError(f"office_regions: kind must be 'grid', 'rooms' or 'graph', got {kind!r}")
 
 
 # ------------------------------------------------------------------------------------------------

@@ -82,8 +82,9 @@ class PlannerConfig:
                 raise ValueError(f"PlannerConfig: {name} must be an integer >= 1, got {v!r}")
         if not self.horizon_s > 0:
             raise ValueError(f"PlannerConfig: horizon_s must be > 0 seconds, got {self.horizon_s}")
-        if self.epsilon_move not in ("region", "adjacent"):
-            raise ValueError(f"PlannerConfig: epsilon_move must be 'region' or 'adjacent', got {self.epsilon_move!r}")
+        if self.epsilon_move not in ("region", "action", "adjacent"):
+            raise ValueError("PlannerConfig: epsilon_move must be 'region', 'action' or 'adjacent', "
+                             f"got {self.epsilon_move!r}")
         for name in ("episode_epsilon", "epsilon"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"PlannerConfig: {name} must be in [0, 1], got {getattr(self, name)}")
@@ -208,14 +209,16 @@ def rliac_action(regions: Regions, progress, region, key, cfg: PlannerConfig = P
     (R,), then Eq. 7. With `cfg.epsilon_move="adjacent"`, with probability `cfg.epsilon` a uniformly
     random available move (not learn) instead; with "region" (the default) the epsilon step is a
     move to a random region, kept in the `StrategyState` (`select_action`, `strategy_update`), and
-    this is Eq. 7 alone. Batched use: vmap over (progress, region, key)."""
+    this is Eq. 7 alone. With "action" (textbook epsilon-greedy), with probability `cfg.epsilon` a
+    uniformly random available action of M u {learn} (learn included). Batched use: vmap over
+    (progress, region, key)."""
     k1, k2, k3, k4 = jax.random.split(key, 4)
     q = plan(regions, progress, region, k1, cfg)
     mask = regions.action_mask()[region]
     act = greedy(q[region], mask, k4)
     if cfg.epsilon_move == "region":
         return act
-    moves = mask & (jnp.arange(NUM_ACTIONS) < NUM_MOVES)
+    moves = mask if cfg.epsilon_move == "action" else mask & (jnp.arange(NUM_ACTIONS) < NUM_MOVES)
     explore = jax.random.uniform(k2) < cfg.epsilon
     return jnp.where(explore, _random_action(k3, moves), act)
 

@@ -60,7 +60,8 @@ class RliacSimConfig:
 
     world_seed: int = 0
     # regions / navigation graph
-    regions: str = "grid"  # grid | rooms
+    regions: str = "graph"  # graph (the paper's Fig. 2: a few bases per area) | grid | rooms
+    bases_per_area: int = 4  # graph: bases per area (x num_orientations regions)
     cell_size: float = 2.0  # metres (grid)
     num_orientations: int = 2
     distance: str = "euclidean"  # euclidean | wavefront
@@ -68,7 +69,7 @@ class RliacSimConfig:
     turn_speed: float = 0.5  # rad/s
     learn_time: float = 1.0  # s
     # frames
-    frames_per_region: int = 8  # 0: render and segment live at every learn action
+    frames_per_region: int = 50  # 0: render and segment live at every learn action
     bank_poses: str = "spread"  # spread (farthest-point positions, stratified headings) | random
     camera_width: int = 64
     camera_height: int = 48
@@ -106,7 +107,7 @@ class RliacSimConfig:
 
 def check_sim(cfg, where: str) -> None:
     """ConfigError naming `where.field` for the first impossible `RliacSimConfig` field of `cfg`."""
-    for name in ("num_orientations", "camera_width", "camera_height", "tau", "history", "memory",
+    for name in ("num_orientations", "bases_per_area", "camera_width", "camera_height", "tau", "history", "memory",
                  "samples_per_learn", "batch_size", "trees", "tree_depth"):
         if getattr(cfg, name) < 1:
             raise ConfigError(f"{where}.{name} must be >= 1, got {getattr(cfg, name)}")
@@ -119,8 +120,8 @@ def check_sim(cfg, where: str) -> None:
         raise ConfigError(f"{where}.bank_poses must be 'spread' or 'random', got {cfg.bank_poses!r}")
     if cfg.ground_truth not in ("interest", "objects"):
         raise ConfigError(f"{where}.ground_truth must be 'interest' or 'objects', got {cfg.ground_truth!r}")
-    if cfg.regions not in ("grid", "rooms"):
-        raise ConfigError(f"{where}.regions must be 'grid' or 'rooms', got {cfg.regions!r}")
+    if cfg.regions not in ("graph", "grid", "rooms"):
+        raise ConfigError(f"{where}.regions must be 'graph', 'grid' or 'rooms', got {cfg.regions!r}")
     if cfg.distance not in ("euclidean", "wavefront"):
         raise ConfigError(f"{where}.distance must be 'euclidean' or 'wavefront', got {cfg.distance!r}")
     if cfg.learner not in ("ferns", "logistic", "mlp"):
@@ -161,6 +162,8 @@ def build_world(cfg):
               learn_time=cfg.learn_time, distance=cfg.distance, seed=cfg.world_seed)
     if cfg.regions == "grid":
         kw["cell_size"] = cfg.cell_size
+    if cfg.regions == "graph":
+        kw["bases_per_area"] = cfg.bases_per_area
     return world, office_regions(world, kind=cfg.regions, **kw)
 
 
