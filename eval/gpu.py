@@ -300,9 +300,11 @@ PARTS: tuple[Part, ...] = (
          timeout_s=560, estimate_s=540, resumable=True, checkpoint_dir="ablation", dry_estimate_s=60,
          figures="SLAYO-RL reward ablation (3 rewards x gamma 0.095 / 0.95 / 0.99 x 16 seeds): success per setting; "
                  "checkpoints under $OUT/gpu/slayo-ablation.ckpt.tar.gz to continue with --resume"),
-    Part("rliac", (_experiment("rliac", "configs/rliac_gpu.yaml", "rliac", ("--set", "runs=1", "--set", "duration_s=20", "--set", "eval_every=10")),),
-         timeout_s=300, estimate_s=180, needs=("cv2.ximgproc",), dry_estimate_s=60,
-         figures="RL-IAC at GPU size: per strategy error and area shares (results.json summary)"),
+    Part("rliac", (_experiment("rliac", "configs/rliac_gpu.yaml", "rliac", ("--set", "runs=1", "--set", "duration_s=20", "--set", "eval_every=10",
+                                                                          "--set", "sim.frames_per_region=8", "--set", "eval_frames=24")),),
+         timeout_s=560, estimate_s=500, needs=("cv2.ximgproc",), dry_estimate_s=60,
+         figures="RL-IAC at GPU size (32 runs, 3,600 s, the regions graph, epsilon read both ways): per strategy "
+                 "error, area shares and their correlation with learning progress (results.json summary)"),
     Part("informed-search", (_experiment("informed-search", "configs/informed_search_gpu.yaml", "informed",
                                          ("--set", "runs=2", "--set", "batch=2", "--set", "time_budget=8",
                                           "--set", "figures=false")),),
