@@ -41,6 +41,21 @@ correct / run and C/VP with the paired informed - uninformed differences and the
 intervals over the runs, and the fraction of grid points where informed > uninformed holds (the
 interval of the difference above 0).
 
+Stopping rule (`stop`): "budget" (every run lasts `time_budget` simulated seconds; a run whose
+targets are all identified is frozen) or "exhausted" (the paper's "until no further viewpoints are
+found": an informed run ends at the first plan that finds no unvisited viewpoint suggestion, no
+laser frontier and no visual-exploration goal left, `informed.exhausted`, and is frozen from then
+on; every run is capped at `max_time` seconds, and behaviours without such a rule run to the cap).
+Each entry then has time_per_run (simulated seconds until the run stopped), stop_reasons (counts of
+"exhausted", "cap", "budget", "all_found") and per_run "time" / "stop_reason"; viewpoints_per_s is
+per run over its own time under "exhausted" (over the budget under "budget").
+
+Budget sweep (`budgets`, e.g. [90, 300, 600] s): one more rollout per behaviour of max(budgets)
+seconds under the budget rule, its per-step metrics read off at each budget's last step (a shorter
+budget is a prefix of the longer run: same worlds, starts, keys and plan schedule, so this equals
+separate runs); results.json's "budgets" is a list of {"time_budget_s", "steps", name: entry as
+above} per budget, viewpoints per run non-decreasing in the budget for every run.
+
 A non-empty `ppo_run` adds "ppo" to `policies` if it is not there, and makes the env the run's
 (its env section: sensors, recogniser, reward, episode_length; the bank stays the experiment's
 `runs` apartments from `bank_seed`, unseen in training when the run used another bank_seed), so every
@@ -61,13 +76,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..agents.baselines import frontier as F
-from ..agents.baselines.informed import InformedConfig, make_informed
+from ..agents.baselines.informed import InformedConfig, exhausted, make_informed
 from ..agents.baselines.reactive import ReactiveConfig, make_reactive
 from ..agents.baselines.runner import rollout
 from ..perception.recognition import class_probabilities, object_stats, view_factor
 from ._common import ConfigError, experiment_main, mean_ci, search_env
 from ._ppo import check_obs, load_ppo, ppo_behaviour
 
+STOPS = ("budget", "exhausted")  # values of InformedSearchConfig.stop
+STOP_REASONS = ("all_found", "exhausted", "cap", "budget")
 POLICIES = ("informed", "uninformed", "frontier", "ppo", "ppo_sampled", "ppo_untrained")
 COLOURS = {"informed": "tab:green", "uninformed": "tab:gray", "frontier": "tab:blue", "ppo": "tab:purple",
            "ppo_sampled": "tab:olive", "ppo_untrained": "tab:pink"}
@@ -103,6 +120,9 @@ class InformedSearchConfig:
     sweep_n_scale: tuple[float, ...] = (5.0, 10.0, 20.0, 40.0, 80.0)
     sweep_d_half: tuple[float, ...] = (1.0, 1.5, 2.5, 4.0)
     sweep_fp_rate: tuple[float, ...] = (0.0, 0.1, 0.3, 0.6)
+    stop: str = "budget"  # one of STOPS: "budget" (time_budget s) or "exhausted" (no viewpoint left; cap max_time)
+    max_time: float = 600.0  # simulated seconds: the safety cap of stop=exhausted
+    budgets: tuple[float, ...] = ()  # budget sweep: simulated seconds per run, each summarised (empty: none)
 
     def names(self) -> tuple[str, ...]:
         """The policies run, in order: `policies`, plus "ppo" when `ppo_run` is set and it is missing."""
@@ -142,12 +162,28 @@ class InformedSearchConfig:
         if self.sweep and not all(len(g) for g in (self.sweep_p_max, self.sweep_n_scale, self.sweep_d_half,
                                                    self.sweep_fp_rate)):
             raise ConfigError("InformedSearchConfig: every sweep_* grid needs at least one value")
+        if self.stop not in STOPS:
+            raise ConfigError(f"InformedSearchConfig.stop must be one of {list(STOPS)}, got {self.stop!r}")
+        if not self.max_time > 0:
+            raise ConfigError(f"InformedSearchConfig.max_time must be > 0 s, got {self.max_time}")
+        if any(not float(b) > 0 for b in self.budgets):
+            raise ConfigError(f"InformedSearchConfig.budgets must all be > 0 s, got {list(self.budgets)}")
+        if self.sweep and self.stop != "budget":
+            raise ConfigError("InformedSearchConfig.sweep needs stop=budget (the replay assumes whole-budget paths)")
         if not self.frontier_view_period > 0 or self.frontier_plan_every < 1:
             raise ConfigError("InformedSearchConfig: frontier_view_period must be > 0 s and frontier_plan_every >= 1")
 
 
 def _record(state, memory, action):
     return {"pose": state.pipeline_state.robot.pose}
+
+
+METRIC_KEYS = ("correct", "false_positives", "viewpoints", "classifications", "coverage", "t", "success")
+
+
+def _metric_record(state, memory, action):
+    """Per-step record of the budget sweep: pose (3,) and the env metrics METRIC_KEYS (() each)."""
+    return {"pose": state.pipeline_state.robot.pose, **{k: state.metrics[k] for k in METRIC_KEYS}}
 
 
 def _sweep_record(env):
@@ -245,19 +281,35 @@ def _sweep_summary(cfg: "InformedSearchConfig", env, recs: dict, vps: dict) -> d
             "note": "expected outcomes replayed from the recorded views (shared layers, no fusion)"}
 
 
-def _summary(final: dict, budget: float) -> dict:
+def stop_reasons(final: dict, stopped, rule: str) -> list[str]:
+    """Why each run ended: "all_found" (every target identified), "exhausted" (the stopping rule
+    fired), else "cap" (rule "exhausted": max_time reached) or "budget". final: metrics (R,) each;
+    stopped: (R,) bool or None (no stopping rule)."""
+    success = np.asarray(final["success"]) > 0
+    st = np.zeros_like(success) if stopped is None else np.asarray(stopped, bool)
+    last = "cap" if rule == "exhausted" else "budget"
+    return ["all_found" if a else ("exhausted" if b else last) for a, b in zip(success, st)]
+
+
+def _summary(final: dict, budget: float, reasons: list[str] | None = None, per_run_time: bool = False) -> dict:
+    """One behaviour's entry of results.json from its final metrics (R,) each (see the module docstring).
+    budget: seconds; per_run_time: viewpoints_per_s over each run's own time final["t"] (else budget)."""
     correct, fp, vp = (np.asarray(final[k], np.float64) for k in ("correct", "false_positives", "viewpoints"))
     cls, cov = np.asarray(final["classifications"], np.float64), np.asarray(final["coverage"], np.float64)
+    t = np.asarray(final["t"], np.float64)
     has = vp > 0
     cpv = correct[has] / vp[has]
+    rate = vp / np.maximum(t, 1e-9) if per_run_time else vp / budget
+    reasons = reasons if reasons is not None else stop_reasons(final, None, "budget")
     out = {"correct_per_run": mean_ci(correct), "false_positives_per_run": mean_ci(fp),
-           "viewpoints_per_run": mean_ci(vp), "viewpoints_per_s": mean_ci(vp / budget),
+           "viewpoints_per_run": mean_ci(vp), "viewpoints_per_s": mean_ci(rate),
+           "time_per_run": mean_ci(t), "stop_reasons": {r: reasons.count(r) for r in STOP_REASONS},
            "correct_per_viewpoint": mean_ci(cpv) if len(cpv) else {"mean": float("nan"), "ci95": [float("nan")] * 2},
            "correct_per_viewpoint_pooled": float(correct.sum() / max(vp.sum(), 1.0)),
            "classifications_per_run": mean_ci(cls), "coverage": mean_ci(cov),
            "runs_without_viewpoint": int((~has).sum()),
            "per_run": {"correct": correct.tolist(), "false_positives": fp.tolist(), "viewpoints": vp.tolist(),
-                       "classifications": cls.tolist()}}
+                       "classifications": cls.tolist(), "time": t.tolist(), "stop_reason": list(reasons)}}
     return out
 
 
@@ -296,39 +348,78 @@ def make_behaviours(cfg: InformedSearchConfig, log=print) -> tuple:
     return env, steps, budget, behaviours, extras, pols
 
 
+def _rollouts(env, beh, keys_all, cfg: InformedSearchConfig, steps: int, record, stop=None, freeze_done=True):
+    """All cfg.runs runs of `beh` in batches of cfg.batch (the last padded: one shape, one compile).
+    Returns (final metrics {k: (R,)}, records {k: (steps, R, ...)}, stopped (R,) bool or None)."""
+    finals, recs, stops = [], [], []
+    for lo in range(0, cfg.runs, cfg.batch):
+        ids = np.arange(lo, min(lo + cfg.batch, cfg.runs))
+        n = len(ids)
+        pad = np.concatenate([ids, np.full(cfg.batch - n, ids[-1])])
+        st, mem, rec = rollout(env, beh, keys_all[pad], steps, record=record, mode=cfg.rollout_mode,
+                               reset_kwargs={"world_id": jnp.asarray(pad, jnp.int32)}, freeze_done=freeze_done,
+                               stop=stop)
+        finals.append({k: np.asarray(v)[:n] for k, v in st.metrics.items()})
+        recs.append({k: np.asarray(v)[:, :n] for k, v in rec.items()})
+        if stop is not None:
+            stops.append(np.asarray(jax.vmap(stop)(st, mem))[:n])
+    final = {k: np.concatenate([f[k] for f in finals]) for k in finals[0]}
+    rec = {k: np.concatenate([r[k] for r in recs], axis=1) for k in recs[0]}
+    return final, rec, (np.concatenate(stops) if stop is not None else None)
+
+
+def budget_sweep(env, behaviours: dict, keys_all, cfg: InformedSearchConfig, log=print) -> list[dict]:
+    """The "budgets" entry of results.json: per budget b of cfg.budgets (seconds) {"time_budget_s",
+    "steps", name: `_summary` entry} from one budget-rule rollout of max(cfg.budgets) s per behaviour,
+    metrics read at step round(b / dt) (a shorter budget is a prefix of the longer run)."""
+    dt = float(env.config.dt)
+    nsteps = [max(1, int(round(float(b) / dt))) for b in cfg.budgets]
+    out = [{"time_budget_s": n * dt, "steps": n} for n in nsteps]
+    for name, beh in behaviours.items():
+        t1 = time.time()
+        _, rec, _ = _rollouts(env, beh, keys_all, cfg, max(nsteps), _metric_record)
+        for entry, n in zip(out, nsteps):
+            final = {k: rec[k][n - 1] for k in METRIC_KEYS}
+            entry[name] = _summary(final, n * dt)
+        log(f"  budgets {name}: VP/run " + ", ".join(f"{e['time_budget_s']:.0f} s {e[name]['viewpoints_per_run']['mean']:.2f}"
+                                                     for e in out) + f"  [{time.time() - t1:.0f} s]")
+    return out
+
+
 def run_experiment(cfg: InformedSearchConfig, log=print) -> tuple[dict, dict]:
     """Run every policy of `cfg.names()` on the same apartments, starts, keys and budget; returns
     (results dict, {"env", "paths", "ppo"}) (paths: name -> (steps, runs, 3) poses x, y metres, theta
     rad after each step; ppo: name -> the restored `_ppo.PPOPolicy`)."""
     env, steps, budget, behaviours, extras, pols = make_behaviours(cfg, log)
     keys_all = jax.random.split(jax.random.PRNGKey(cfg.seed), cfg.runs)
-    results = {"runs": cfg.runs, "time_budget_s": budget, "steps": steps, "paper": PAPER,
+    rule = cfg.stop
+    if rule == "exhausted":
+        steps = max(1, int(round(cfg.max_time / float(env.config.dt))))
+        budget = steps * float(env.config.dt)
+    results = {"runs": cfg.runs, "time_budget_s": budget, "steps": steps, "paper": PAPER, "stop": rule,
+               "max_time_s": budget if rule == "exhausted" else None,
                "config": dataclasses.asdict(cfg), "policies": list(behaviours)}
     paths = {}
     record = _sweep_record(env) if cfg.sweep else _record
     sweep_recs, sweep_vps = {}, {}
     for name, beh in behaviours.items():
         t1 = time.time()
-        finals, recs = [], []
-        for lo in range(0, cfg.runs, cfg.batch):
-            ids = np.arange(lo, min(lo + cfg.batch, cfg.runs))
-            n = len(ids)
-            pad = np.concatenate([ids, np.full(cfg.batch - n, ids[-1])])  # one batch shape: one compile
-            st, _, rec = rollout(env, beh, keys_all[pad], steps, record=record, mode=cfg.rollout_mode,
-                                 reset_kwargs={"world_id": jnp.asarray(pad, jnp.int32)}, freeze_done=not cfg.sweep)
-            finals.append({k: np.asarray(v)[:n] for k, v in st.metrics.items()})
-            recs.append({k: np.asarray(v)[:, :n] for k, v in rec.items()})
-        final = {k: np.concatenate([f[k] for f in finals]) for k in finals[0]}
-        rec = {k: np.concatenate([r[k] for r in recs], axis=1) for k in recs[0]}
+        stop = exhausted if (rule == "exhausted" and name == "informed") else None
+        final, rec, stopped = _rollouts(env, beh, keys_all, cfg, steps, record, stop=stop, freeze_done=not cfg.sweep)
         paths[name] = rec["pose"]
         if cfg.sweep:
             sweep_recs[name], sweep_vps[name] = rec, np.asarray(final["viewpoints"], np.float64)
-        results[name] = {**_summary(final, budget), **extras.get(name, {})}
+        reasons = stop_reasons(final, stopped, rule)
+        results[name] = {**_summary(final, budget, reasons, per_run_time=(rule == "exhausted")),
+                         **extras.get(name, {})}
         results[name]["wall_s"] = time.time() - t1
         r = results[name]
         log(f"  {name}: correct {r['correct_per_run']['mean']:.2f}, FP {r['false_positives_per_run']['mean']:.2f}, "
             f"VP {r['viewpoints_per_run']['mean']:.2f} ({r['viewpoints_per_s']['mean']:.3f}/s), "
-            f"C/VP {r['correct_per_viewpoint']['mean']:.3f}  [{r['wall_s']:.0f} s]")
+            f"C/VP {r['correct_per_viewpoint']['mean']:.3f}, time {r['time_per_run']['mean']:.0f} s, "
+            f"stops {r['stop_reasons']}  [{r['wall_s']:.0f} s]")
+    if cfg.budgets:
+        results["budgets"] = budget_sweep(env, behaviours, keys_all, cfg, log)
     if cfg.sweep:
         t1 = time.time()
         results["sweep"] = sw = _sweep_summary(cfg, env, sweep_recs, sweep_vps)

@@ -220,3 +220,10 @@ def make_informed(env, cfg: InformedConfig = InformedConfig()) -> Behaviour:
         return action, mem
 
     return Behaviour(init=init, policy=policy, plan=plan, plan_every=every, name="informed")
+
+
+def exhausted(state, mem: InformedMemory) -> jax.Array:
+    """() bool: the informed search has nothing left to do: its last plan found no unvisited strong or
+    weak viewpoint suggestion, fewer than `min_frontier` reachable laser-frontier cells and fewer than
+    `min_visual` reachable unseen cells (mode DONE). A stopping rule for `runner.rollout(stop=...)`."""
+    return mem.mode == DONE
