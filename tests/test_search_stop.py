@@ -23,7 +23,8 @@ from jaxrobot.agents.baselines.runner import Behaviour, rollout
 from jaxrobot.agents.config import ConfigError
 from jaxrobot.envs.object_search import ObjectSearch
 from jaxrobot.experiments._common import parse_config
-from jaxrobot.experiments.informed_search import (InformedSearchConfig, _rollouts, budget_sweep, stop_reasons)
+from jaxrobot.experiments.informed_search import (InformedSearchConfig, _rollouts, _stop_record, budget_sweep,
+                                                  stop_reasons, truncate_at_stop)
 
 
 def test_runner_stop_freezes_at_first_true_step():
@@ -112,6 +113,15 @@ def test_exhausted_stops_when_no_viewpoint_is_left_and_cap(room):
     assert stop_reasons(fin, stopped, "exhausted") == ["cap", "cap"]
     fin1 = {k: np.asarray(v) for k, v in st.metrics.items()}
     assert stop_reasons(fin1, np.asarray(jax.vmap(exhausted)(st, mem)), "exhausted") == ["exhausted"] * 2
+    # the experiment's shortcut: an unstopped run truncated at its first stop step equals the stopped run
+    cfg = InformedSearchConfig(runs=2, batch=2, rollout_mode="loop")
+    _, rec, _ = _rollouts(env, beh, keys, cfg, steps, _stop_record(exhausted))
+    final, stopped, k = truncate_at_stop(rec, steps)
+    assert stopped.all()
+    for key in ("t", "viewpoints", "classifications", "correct", "coverage"):
+        np.testing.assert_allclose(final[key], fin1[key], rtol=1e-6)
+    f2, s2, k2 = truncate_at_stop(rec, 40)
+    assert not s2.any() and np.all(k2 == 39) and np.allclose(f2["t"], 10.0)
 
 
 @pytest.mark.slow

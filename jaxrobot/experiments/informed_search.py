@@ -54,7 +54,10 @@ Budget sweep (`budgets`, e.g. [90, 300, 600] s): one more rollout per behaviour 
 seconds under the budget rule, its per-step metrics read off at each budget's last step (a shorter
 budget is a prefix of the longer run: same worlds, starts, keys and plan schedule, so this equals
 separate runs); results.json's "budgets" is a list of {"time_budget_s", "steps", name: entry as
-above} per budget, viewpoints per run non-decreasing in the budget for every run.
+above} per budget, viewpoints per run non-decreasing in the budget for every run. With stop
+"exhausted" and budgets together, one unstopped rollout of max(max_time, budgets) s per behaviour
+serves both: the exhausted outcome of a run is its records at its first stop step (a stopped run is
+frozen: `truncate_at_stop`).
 
 A non-empty `ppo_run` adds "ppo" to `policies` if it is not there, and makes the env the run's
 (its env section: sensors, recogniser, reward, episode_length; the bank stays the experiment's
@@ -368,18 +371,45 @@ def _rollouts(env, beh, keys_all, cfg: InformedSearchConfig, steps: int, record,
     return final, rec, (np.concatenate(stops) if stop is not None else None)
 
 
-def budget_sweep(env, behaviours: dict, keys_all, cfg: InformedSearchConfig, log=print) -> list[dict]:
+def _stop_record(stop):
+    """`_metric_record` plus "stop": stop(state, memory) () bool (False without a rule)."""
+    def record(state, memory, action):
+        flag = jnp.zeros((), bool) if stop is None else stop(state, memory)
+        return {**_metric_record(state, memory, action), "stop": flag}
+
+    return record
+
+
+_STOP_RECORDS: dict = {}
+
+
+def truncate_at_stop(rec: dict, cap: int) -> tuple[dict, np.ndarray, np.ndarray]:
+    """The stopping rule applied to an unstopped run's records rec {k: (S, R, ...)} with rec["stop"]
+    (S, R) bool: each run ends at its first step k where stop is True, or at the cap (step cap - 1).
+    A stopped run is frozen, so its final metrics are the records at k. Returns (final {k: (R, ...)},
+    stopped (R,) bool, k (R,) int)."""
+    st = np.asarray(rec["stop"])[:cap]
+    stopped = st.any(axis=0)
+    k = np.where(stopped, np.argmax(st, axis=0), cap - 1)
+    runs = np.arange(st.shape[1])
+    return {key: np.asarray(rec[key])[k, runs] for key in METRIC_KEYS}, stopped, k
+
+
+def budget_sweep(env, behaviours: dict, keys_all, cfg: InformedSearchConfig, log=print, recs: dict | None = None) -> list[dict]:
     """The "budgets" entry of results.json: per budget b of cfg.budgets (seconds) {"time_budget_s",
     "steps", name: `_summary` entry} from one budget-rule rollout of max(cfg.budgets) s per behaviour,
-    metrics read at step round(b / dt) (a shorter budget is a prefix of the longer run)."""
+    metrics read at step round(b / dt) (a shorter budget is a prefix of the longer run). recs: {name:
+    records of `_metric_record` of such a rollout} already run (at least max(budgets) s; else run here)."""
     dt = float(env.config.dt)
     nsteps = [max(1, int(round(float(b) / dt))) for b in cfg.budgets]
     out = [{"time_budget_s": n * dt, "steps": n} for n in nsteps]
     for name, beh in behaviours.items():
         t1 = time.time()
-        _, rec, _ = _rollouts(env, beh, keys_all, cfg, max(nsteps), _metric_record)
+        rec = (recs or {}).get(name)
+        if rec is None:
+            _, rec, _ = _rollouts(env, beh, keys_all, cfg, max(nsteps), _metric_record)
         for entry, n in zip(out, nsteps):
-            final = {k: rec[k][n - 1] for k in METRIC_KEYS}
+            final = {k: np.asarray(rec[k])[n - 1] for k in METRIC_KEYS}
             entry[name] = _summary(final, n * dt)
         log(f"  budgets {name}: VP/run " + ", ".join(f"{e['time_budget_s']:.0f} s {e[name]['viewpoints_per_run']['mean']:.2f}"
                                                      for e in out) + f"  [{time.time() - t1:.0f} s]")
@@ -402,10 +432,25 @@ def run_experiment(cfg: InformedSearchConfig, log=print) -> tuple[dict, dict]:
     paths = {}
     record = _sweep_record(env) if cfg.sweep else _record
     sweep_recs, sweep_vps = {}, {}
+    dt = float(env.config.dt)
+    # with the exhausted rule and a budget sweep, one unstopped rollout per behaviour serves both: a
+    # stopped run is frozen, so its outcome is the unstopped run's records at its stop step
+    one = rule == "exhausted" and bool(cfg.budgets)
+    long_steps = max([steps] + [max(1, int(round(float(b) / dt))) for b in cfg.budgets])
+    budget_recs = {}
     for name, beh in behaviours.items():
         t1 = time.time()
         stop = exhausted if (rule == "exhausted" and name == "informed") else None
-        final, rec, stopped = _rollouts(env, beh, keys_all, cfg, steps, record, stop=stop, freeze_done=not cfg.sweep)
+        if one:
+            rec_fn = _STOP_RECORDS.setdefault(stop, _stop_record(stop))
+            _, rec, _ = _rollouts(env, beh, keys_all, cfg, long_steps, rec_fn)
+            final, stopped, kstop = truncate_at_stop(rec, steps)
+            budget_recs[name] = rec
+            idx = np.minimum(np.arange(steps)[:, None], kstop[None, :])
+            rec = {"pose": np.asarray(rec["pose"])[idx, np.arange(cfg.runs)[None, :]]}
+        else:
+            final, rec, stopped = _rollouts(env, beh, keys_all, cfg, steps, record, stop=stop,
+                                            freeze_done=not cfg.sweep)
         paths[name] = rec["pose"]
         if cfg.sweep:
             sweep_recs[name], sweep_vps[name] = rec, np.asarray(final["viewpoints"], np.float64)
@@ -419,7 +464,7 @@ def run_experiment(cfg: InformedSearchConfig, log=print) -> tuple[dict, dict]:
             f"C/VP {r['correct_per_viewpoint']['mean']:.3f}, time {r['time_per_run']['mean']:.0f} s, "
             f"stops {r['stop_reasons']}  [{r['wall_s']:.0f} s]")
     if cfg.budgets:
-        results["budgets"] = budget_sweep(env, behaviours, keys_all, cfg, log)
+        results["budgets"] = budget_sweep(env, behaviours, keys_all, cfg, log, recs=budget_recs)
     if cfg.sweep:
         t1 = time.time()
         results["sweep"] = sw = _sweep_summary(cfg, env, sweep_recs, sweep_vps)
