@@ -141,3 +141,28 @@ def test_budget_sweep_is_prefix_of_separate_runs(room):
     np.testing.assert_allclose(per["time"], 9.0)
     assert sweep[1]["informed"]["viewpoints_per_s"]["mean"] == pytest.approx(np.mean(final["viewpoints"]) / 9.0)
     assert sweep[1]["informed"]["stop_reasons"]["budget"] == 3
+
+
+@pytest.mark.slow
+def test_experiment_exhausted_with_budgets(tmp_path):
+    import json
+
+    from jaxrobot.experiments import run
+
+    out = str(tmp_path / "out")
+    assert run("informed-search", None, out, ["runs=2", "batch=2", "stop=exhausted", "max_time=6", "budgets=[3, 6]",
+                                              "reactive_period=1.0", "figures=false"]) == 0
+    res = json.load(open(os.path.join(out, "results.json")))
+    assert res["stop"] == "exhausted" and res["max_time_s"] == pytest.approx(6.0)
+    assert [b["time_budget_s"] for b in res["budgets"]] == [3.0, 6.0]
+    for name in ("informed", "uninformed"):
+        r, per = res[name], res[name]["per_run"]
+        assert sum(r["stop_reasons"].values()) == 2 and set(per["stop_reason"]) <= {"exhausted", "cap", "all_found"}
+        assert all(0 < t <= 6.0 + 1e-6 for t in per["time"])
+        assert r["viewpoints_per_s"]["mean"] == pytest.approx(np.mean(np.divide(per["viewpoints"], per["time"])))
+        last = res["budgets"][1][name]["per_run"]
+        assert all(a <= b for a, b in zip(per["viewpoints"], last["viewpoints"]))  # stopped early: no more
+        assert all(a <= b for a, b in zip(res["budgets"][0][name]["per_run"]["viewpoints"], last["viewpoints"]))
+    # the uninformed baseline has no stopping rule: it runs to the cap, equal to the 6 s budget entry
+    assert res["uninformed"]["per_run"]["stop_reason"] == ["cap", "cap"]
+    assert res["uninformed"]["per_run"]["viewpoints"] == res["budgets"][1]["uninformed"]["per_run"]["viewpoints"]

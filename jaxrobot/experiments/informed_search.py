@@ -372,9 +372,10 @@ def _rollouts(env, beh, keys_all, cfg: InformedSearchConfig, steps: int, record,
 
 
 def _stop_record(stop):
-    """`_metric_record` plus "stop": stop(state, memory) () bool (False without a rule)."""
+    """`_metric_record` plus "stop": stop(state, memory) bool (False without a rule); records are taken on
+    the batched state, so `stop` must be elementwise over a leading batch axis (as `informed.exhausted`)."""
     def record(state, memory, action):
-        flag = jnp.zeros((), bool) if stop is None else stop(state, memory)
+        flag = jnp.zeros_like(state.metrics["t"], bool) if stop is None else stop(state, memory)
         return {**_metric_record(state, memory, action), "stop": flag}
 
     return record
