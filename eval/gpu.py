@@ -307,9 +307,10 @@ PARTS: tuple[Part, ...] = (
                  "error, area shares and their correlation with learning progress (results.json summary)"),
     Part("informed-search", (_experiment("informed-search", "configs/informed_search_gpu.yaml", "informed",
                                          ("--set", "runs=2", "--set", "batch=2", "--set", "time_budget=8",
-                                          "--set", "figures=false")),),
-         timeout_s=240, estimate_s=150, dry_estimate_s=60,
-         figures="Ziegler et al. informed vs reactive search at GPU size (results.json summary)"),
+                                          "--set", "stop=budget", "--set", "budgets=[]", "--set", "figures=false")),),
+         timeout_s=560, estimate_s=480, dry_estimate_s=60,
+         figures="Ziegler et al. informed vs reactive search at GPU size, searched until no viewpoint is left "
+                 "(600 s cap) and read at budgets of 90 / 300 / 600 s (results.json summary)"),
     Part("curious-george", (_experiment("curious-george", "configs/curious_george_gpu.yaml", "curious",
                                         ("--set", "runs=2", "--set", "batch=2", "--set", "time_budget=8",
                                          "--set", "figures=false", "--set", "variants=[attention]")),),
