@@ -393,7 +393,7 @@ def truncate_at_stop(rec: dict, cap: int) -> tuple[dict, np.ndarray, np.ndarray]
     stopped = st.any(axis=0)
     k = np.where(stopped, np.argmax(st, axis=0), cap - 1)
     runs = np.arange(st.shape[1])
-    return {key: np.asarray(rec[key])[k, runs] for key in METRIC_KEYS}, stopped, k
+    return {key: np.asarray(rec[key])[k, runs] for key in METRIC_KEYS}, np.asarray(stopped), k
 
 
 def budget_sweep(env, behaviours: dict, keys_all, cfg: InformedSearchConfig, log=print, recs: dict | None = None) -> list[dict]:
@@ -403,7 +403,7 @@ def budget_sweep(env, behaviours: dict, keys_all, cfg: InformedSearchConfig, log
     records of `_metric_record` of such a rollout} already run (at least max(budgets) s; else run here)."""
     dt = float(env.config.dt)
     nsteps = [max(1, int(round(float(b) / dt))) for b in cfg.budgets]
-    out = [{"time_budget_s": n * dt, "steps": n} for n in nsteps]
+    out: list[dict[str, Any]] = [{"time_budget_s": n * dt, "steps": n} for n in nsteps]
     for name, beh in behaviours.items():
         t1 = time.time()
         rec = (recs or {}).get(name)

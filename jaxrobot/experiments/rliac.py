@@ -404,7 +404,7 @@ def allocation_summary(counts, progress, area, num_areas: int, seed: int = 0) ->
     a = np.asarray(area)
     rshare = np.bincount(a[a >= 0], minlength=num_areas) / max(int((a >= 0).sum()), 1)
     diff = share - rshare[None]
-    dm = [mean_ci(diff[np.isfinite(diff[:, k]), k], seed=seed + k) if np.isfinite(diff[:, k]).any()
+    dm: list[Any] = [mean_ci(diff[np.isfinite(diff[:, k]), k], seed=seed + k) if np.isfinite(diff[:, k]).any()
           else {"mean": float("nan"), "ci95": [float("nan")] * 2} for k in range(num_areas)]
     return {"share_runs": share.tolist(), "progress_runs": lp.tolist(), "region_share": rshare.tolist(),
             "share_vs_progress": share_correlation(share, lp, seed=seed),

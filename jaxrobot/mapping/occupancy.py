@@ -544,6 +544,8 @@ def _dense_eval(shape, layout, reach_cells, theta, u, v, dx, dy, feats, extent, 
     vi = jnp.floor(jnp.where(jnp.isfinite(v), v, 0.0)).astype(jnp.int32)
     uj = jnp.floor(jnp.where(jnp.isfinite(u), u, 0.0)).astype(jnp.int32)
     levels = []  # (increments of the level's patch, its offset in the window), outermost first
+    pi0: Any
+    pj0: Any
     for rad, k, beyond in dense_plan(layout, (lh, lw), kind):
         if rad is None:
             ph, pw, pi0, pj0 = lh, lw, 0, 0

@@ -434,13 +434,13 @@ def area_bases(reach: np.ndarray, amap: np.ndarray, num_areas: int, per_area: in
             raise ValueError(f"area_bases: area {a} has {len(ii)} reachable cells, fewer than {per_area} bases")
         pts = np.stack([(jj + 0.5) * res, (ii + 0.5) * res], 1)
         first = int(np.argmin(((pts - pts.mean(0)) ** 2).sum(1)))
-        cen = [pts[first]]
-        d = ((pts - cen[0]) ** 2).sum(1)
+        picked = [pts[first]]
+        d = ((pts - picked[0]) ** 2).sum(1)
         for _ in range(per_area - 1):
             k = int(np.argmax(d))
-            cen.append(pts[k])
+            picked.append(pts[k])
             d = np.minimum(d, ((pts - pts[k]) ** 2).sum(1))
-        cen = np.asarray(cen)
+        cen = np.asarray(picked)
         for _ in range(iters):
             lab = np.argmin(((pts[:, None] - cen[None]) ** 2).sum(-1), 1)
             cen = np.asarray([pts[lab == k].mean(0) if (lab == k).any() else cen[k] for k in range(per_area)])
