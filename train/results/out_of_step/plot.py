@@ -14,11 +14,17 @@ LINE = re.compile(r"B=(\d+) seed=(\d+) out_of_step=(True|False) it=(\d+) .* succ
 here = os.path.dirname(os.path.abspath(__file__))
 curves: dict = {}
 for path in sorted(glob.glob(os.path.join(here, "*", "log.txt"))):
+    res = os.path.join(os.path.dirname(path), "time_to_success.json")
+    done = set()  # runs that finished (a run still going is left out)
+    if os.path.exists(res):
+        import json
+        done = {(r["batch"], r["seed"], r["out_of_step"]) for r in json.load(open(res))["runs"]}
     for line in open(path):
         m = LINE.search(line)
         if m:
             b, s, o, it, sr = m.groups()
-            curves.setdefault((int(b), int(s), o == "True"), []).append((int(it), float(sr)))
+            if (int(b), int(s), o == "True") in done:
+                curves.setdefault((int(b), int(s), o == "True"), []).append((int(it), float(sr)))
 fig, ax = plt.subplots(figsize=(6.4, 3.8))
 for (b, s, o), pts in sorted(curves.items()):
     ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-" if o else "s--", ms=3,
