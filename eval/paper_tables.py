@@ -118,7 +118,8 @@ def need(d: dict, *keys):
 def _bootstrap(values, seed: int = 0):
     """(mean, lo, hi): the mean and 95 % percentile-bootstrap interval of `values` (10,000 resamples),
     the same rule as `jaxrobot.agents.sweep.bootstrap_ci` (imported: the tables use the project's)."""
-    sys.path.insert(0, REPO)
+    if REPO not in sys.path:  # imported lazily: the tables of other pages need no jax
+        sys.path.insert(0, REPO)
     from jaxrobot.agents.sweep import bootstrap_ci
 
     return bootstrap_ci(np.asarray(values, np.float64).ravel(), 0.95, 10_000, seed)

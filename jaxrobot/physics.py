@@ -41,7 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import robot as rb
-from ._geometry import wrap_angle
+from ._geometry import device_array, wrap_angle
 from .worlds.clearance import clearance
 from .worlds.mjcf import boundary_walls
 from .worlds.types import World
@@ -382,13 +382,14 @@ class MjxScene:
                 size[i, fixed_ids[k], 0] = max(orad[i, k], 1e-3)
                 if self.has_bodies:
                     size[i, obj_ids[k], 0] = max(orad[i, k], 1e-3)
-        self.geom_pos = jnp.asarray(pos, jnp.float32)  # (N, ngeom, 3) metres
-        self.geom_size = jnp.asarray(size, jnp.float32)  # (N, ngeom, 3) metres
-        self.geom_rbound = jnp.asarray(np.linalg.norm(size, axis=-1), jnp.float32)
-        self.movable = jnp.asarray(move)  # (N, M) bool
+        # host arrays to the device by one transfer each (no program compiled: `device_array`)
+        self.geom_pos = device_array(pos, np.float32)  # (N, ngeom, 3) metres
+        self.geom_size = device_array(size, np.float32)  # (N, ngeom, 3) metres
+        self.geom_rbound = device_array(np.linalg.norm(size, axis=-1), np.float32)
+        self.movable = device_array(move)  # (N, M) bool
         # parking spots of unused object bodies (qpos), metres
-        self.park = jnp.asarray(np.stack([_FAR + 10.0 * np.arange(m_max), np.full(m_max, _FAR + 100.0)], -1),
-                                jnp.float32)
+        self.park = device_array(np.stack([_FAR + 10.0 * np.arange(m_max), np.full(m_max, _FAR + 100.0)], -1),
+                                 np.float32)
 
     # ------------------------------------------------------------------ model and state
     def world_model(self, world_id) -> Any:

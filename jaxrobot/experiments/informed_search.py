@@ -443,7 +443,9 @@ def run_experiment(cfg: InformedSearchConfig, log=print) -> tuple[dict, dict]:
         t1 = time.time()
         stop = exhausted if (rule == "exhausted" and name == "informed") else None
         if one:
-            rec_fn = _STOP_RECORDS.setdefault(stop, _stop_record(stop))
+            if stop not in _STOP_RECORDS:  # one record function per rule: a stable jit cache key
+                _STOP_RECORDS[stop] = _stop_record(stop)
+            rec_fn = _STOP_RECORDS[stop]
             _, rec, _ = _rollouts(env, beh, keys_all, cfg, long_steps, rec_fn)
             final, stopped, kstop = truncate_at_stop(rec, steps)
             budget_recs[name] = rec
